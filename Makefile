@@ -1,0 +1,53 @@
+# The Makefile is the interface: every target is a thin call of the `patrol` CLI.
+# `make run` and `make test` install what they need into .venv first.
+PY       ?= python3.11
+VENV     ?= .venv
+BIN      := $(VENV)/bin
+PATROL   := $(BIN)/patrol
+SCENARIO ?= synthetic
+ALGO     ?= greedy
+SEEDS    ?= 0
+RUNS_DIR ?= runs
+STAMP    := $(VENV)/.installed
+
+.PHONY: setup run test test-slow smoke lint type format bench nets data forecast clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+run: $(STAMP)
+	$(PATROL) demo run --scenario $(SCENARIO) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow" -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -m slow -q
+
+smoke: $(STAMP)
+	$(BIN)/python -m pytest -m "realdata and not slow" -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+type: $(STAMP)
+	$(BIN)/mypy
+
+bench: $(STAMP)
+	$(PATROL) bench run --runs-dir $(RUNS_DIR)
+
+nets: $(STAMP)
+	$(PATROL) nets build --scenario $(SCENARIO)
+
+clean:
+	rm -rf build $(RUNS_DIR)

@@ -1,0 +1,1 @@
+"""Sub-commands of the `patrol` CLI, one module per stage."""
