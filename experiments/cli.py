@@ -1,8 +1,9 @@
-"""The `patrol <stage> <verb>` command line: one sub-command module per stage.
+"""The `patrol <stage> <verb>` command line.
 
-Each stage module in :mod:`experiments.commands` exposes ``register(subparsers)``;
-this file only wires them together, so stages can be added without touching
-each other.
+Each stage lists the modules under :mod:`experiments.commands` that add its
+verbs: every module exposes ``register(verbs)``, where ``verbs`` is the
+stage's sub-parser collection, and sets ``func`` on each verb it adds. Stages
+and verbs can so be added without touching each other.
 """
 
 from __future__ import annotations
@@ -12,41 +13,44 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-# Stage name -> module under experiments.commands. Imported lazily so that
-# `patrol nets build` does not pay for importing torch.
-STAGES: dict[str, str] = {
-    "nets": "experiments.commands.nets",
-    "sim": "experiments.commands.sim",
-    "data": "experiments.commands.data",
-    "forecast": "experiments.commands.forecast",
-    "demo": "experiments.commands.demo",
-    "bench": "experiments.commands.bench",
+STAGES: dict[str, tuple[str, list[str]]] = {
+    "nets": ("build and inspect SUMO scenarios", ["experiments.commands.nets"]),
+    "sim": ("run the patrol environment with a policy", ["experiments.commands.sim"]),
+    "data": (
+        "crime data: download, ingest, zones, snapping, explore",
+        ["experiments.commands.data", "experiments.commands.data_risk"],
+    ),
+    "forecast": ("crime-risk forecasting and risk export", ["experiments.commands.forecast"]),
+    "demo": ("the embedded end-to-end demo (make run)", ["experiments.commands.demo"]),
+    "bench": ("benchmarks: runs/bench/<name>.json", ["experiments.commands.bench"]),
 }
 
 
-def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+def _stage_requested(argv: Sequence[str]) -> str | None:
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in STAGES else None
+
+
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="patrol",
         description="Crime-risk-aware autonomous patrol testbed (SUMO + forecasting + RL).",
     )
-    sub = parser.add_subparsers(dest="stage", metavar="<stage>", required=True)
-    wanted = None
-    if argv:
-        first = next((a for a in argv if not a.startswith("-")), None)
-        if first in STAGES:
-            wanted = first
-    for name, module_name in STAGES.items():
+    stages = parser.add_subparsers(dest="stage", metavar="<stage>", required=True)
+    wanted = _stage_requested(argv)
+    for name, (help_text, modules) in STAGES.items():
+        stage = stages.add_parser(name, help=help_text, description=help_text)
         if wanted is not None and name != wanted:
-            # Register a placeholder so `--help` of another stage stays cheap.
-            sub.add_parser(name)
-            continue
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name != module_name:
-                raise
-            continue
-        module.register(sub)
+            continue  # only import what this call needs (torch is slow to import)
+        verbs = stage.add_subparsers(dest="verb", metavar="<verb>", required=True)
+        for module_name in modules:
+            try:
+                module = importlib.import_module(module_name)
+            except ModuleNotFoundError as exc:
+                if exc.name != module_name:
+                    raise
+                continue
+            module.register(verbs)
     return parser
 
 
@@ -54,16 +58,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
     args = parser.parse_args(argv)
-    func = getattr(args, "func", None)
-    if func is None:
-        parser.parse_args([*argv, "--help"])
-        return 2
     try:
-        return int(func(args) or 0)
+        return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as exc:
-        # Our errors are ValueError subclasses with messages that name the file
-        # and what to do; show them without a traceback.
-        print(f"patrol {args.stage}: error: {exc}", file=sys.stderr)
+        # Our errors subclass ValueError and name the file, the element and what
+        # to do: show them without a traceback.
+        print(f"patrol {args.stage} {args.verb}: error: {exc}", file=sys.stderr)
         return 2
 
 

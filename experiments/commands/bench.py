@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-# bench name -> module exposing run(runs_dir) -> Path
+# bench name -> module exposing run(*, runs_dir, data_dir) -> Path
 BENCHES: dict[str, str] = {
     "env": "experiments.bench.env_bench",
     "ingest": "experiments.bench.ingest_bench",
@@ -14,9 +14,7 @@ BENCHES: dict[str, str] = {
 }
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks (writes runs/bench/<name>.json)")
-    verbs = p.add_subparsers(dest="verb", required=True)
+def register(verbs: argparse._SubParsersAction) -> None:
     run = verbs.add_parser("run", help="run benchmarks")
     run.add_argument("--runs-dir", default="runs")
     run.add_argument("--only", nargs="*", choices=sorted(BENCHES), help="subset of benches")
@@ -25,8 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    names = args.only or list(BENCHES)
-    for name in names:
+    for name in args.only or list(BENCHES):
         try:
             module = importlib.import_module(BENCHES[name])
         except ModuleNotFoundError as exc:
