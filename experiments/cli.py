@@ -14,7 +14,10 @@ import sys
 from collections.abc import Sequence
 
 STAGES: dict[str, tuple[str, list[str]]] = {
-    "nets": ("build and inspect SUMO scenarios", ["experiments.commands.nets"]),
+    "nets": (
+        "build and inspect SUMO scenarios",
+        ["experiments.commands.nets", "experiments.commands.nets_real"],
+    ),
     "sim": ("run the patrol environment with a policy", ["experiments.commands.sim"]),
     "data": (
         "crime data: download, ingest, zones, snapping, explore",

@@ -1,0 +1,180 @@
+"""Writing the files every built scenario has (docs/scenario.md).
+
+Builders (synthetic, OSM, DC GIS) make a net and background routes; this
+module adds the patrol vehicle type, the stations, the ``.sumocfg``,
+``scenario.yaml`` and the scenario README, so every scenario looks alike.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+import yaml
+
+SCHEMA_VERSION = 1
+PATROL_VTYPE = "patrol_av"
+DEFAULT_EMISSION_CLASS = "HBEFA4/PC_petrol_Euro-6ab"
+# Demand covers a day plus the next morning, so the MIDNIGHT shift (23-07) fits.
+DEMAND_END_S = 32 * 3600
+
+
+@dataclass(frozen=True)
+class Station:
+    """A fuel station (parkingArea tagged patrol.station=fuel) or charging station."""
+
+    id: str
+    lane: str
+    start_pos: float
+    end_pos: float
+    kind: str = "fuel"  # fuel | charging
+    name: str = ""
+
+
+@dataclass
+class PatrolType:
+    """The patrol AV: a SUMO vType of vClass authority, with a tank the env keeps."""
+
+    tank_l: float = 45.0
+    emission_class: str = DEFAULT_EMISSION_CLASS
+    fuel_density_g_l: float = 745.0  # petrol
+    max_speed: float = 16.67  # m/s (60 km/h); lanes cap it further
+    electric: bool = False
+    battery_wh: float = 60000.0
+
+    def xml(self) -> str:
+        if self.electric:
+            return (
+                f'    <vType id="{PATROL_VTYPE}" vClass="authority" emissionClass="Energy/unknown"'
+                f' speedFactor="1" speedDev="0" maxSpeed="{self.max_speed}" color="0,0,255">\n'
+                f'        <param key="has.battery.device" value="true"/>\n'
+                f'        <param key="device.battery.capacity" value="{self.battery_wh}"/>\n'
+                f'        <param key="device.battery.chargeLevel" value="{self.battery_wh}"/>\n'
+                f'        <param key="patrol.energy" value="battery"/>\n'
+                "    </vType>\n"
+            )
+        return (
+            f'    <vType id="{PATROL_VTYPE}" vClass="authority" emissionClass="{self.emission_class}"'
+            f' speedFactor="1" speedDev="0" maxSpeed="{self.max_speed}" color="0,0,255">\n'
+            f'        <!-- tank capacity in litres: the env keeps the tank from SUMO\'s HBEFA fuel rate -->\n'
+            f'        <param key="patrol.tank_l" value="{self.tank_l}"/>\n'
+            f'        <param key="patrol.fuel_density_g_l" value="{self.fuel_density_g_l}"/>\n'
+            f'        <param key="patrol.energy" value="fuel"/>\n'
+            "    </vType>\n"
+        )
+
+
+@dataclass
+class ScenarioSpec:
+    """What a builder knows once net and routes exist."""
+
+    name: str
+    city: str
+    timezone: str
+    net_file: str  # relative to the scenario folder
+    route_files: list[str]
+    start_edges: list[str]
+    stations: list[Station]
+    date_window: tuple[dt.date, dt.date]
+    patrol: PatrolType = field(default_factory=PatrolType)
+    extra_additional: list[str] = field(default_factory=list)  # e.g. zones.poly.xml
+    risk: dict[str, str] | None = None
+    incidents: str | None = None
+    sim: dict[str, Any] = field(default_factory=lambda: {"step_length": 1.0, "time_to_teleport": 300})
+    extra: dict[str, Any] = field(default_factory=dict)  # free-form, kept in scenario.yaml
+    readme: str = ""
+
+
+def patrol_additional_xml(patrol: PatrolType, stations: Sequence[Station]) -> str:
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<!-- Patrol vehicle type and stations. Edit by hand: the env re-reads it on load. -->",
+        '<additional xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
+        'xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/additional_file.xsd">',
+        patrol.xml().rstrip("\n"),
+    ]
+    for st in stations:
+        name = f" name={quoteattr(st.name)}" if st.name else ""
+        if st.kind == "charging":
+            lines.append(
+                f'    <chargingStation id="{st.id}" lane="{st.lane}" startPos="{st.start_pos:.2f}"'
+                f' endPos="{st.end_pos:.2f}" power="50000" efficiency="0.95"{name}/>'
+            )
+        else:
+            lines.append(
+                f'    <parkingArea id="{st.id}" lane="{st.lane}" startPos="{st.start_pos:.2f}"'
+                f' endPos="{st.end_pos:.2f}" roadsideCapacity="2"{name}>\n'
+                '        <param key="patrol.station" value="fuel"/>\n'
+                "    </parkingArea>"
+            )
+    lines.append("</additional>")
+    return "\n".join(lines) + "\n"
+
+
+def sumocfg_xml(spec: ScenarioSpec) -> str:
+    adds = ",".join(["patrol.add.xml", *spec.extra_additional])
+    step = spec.sim.get("step_length", 1.0)
+    ttt = spec.sim.get("time_to_teleport", 300)
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        "<configuration>\n"
+        "    <input>\n"
+        f'        <net-file value="{spec.net_file}"/>\n'
+        f'        <route-files value="{",".join(spec.route_files)}"/>\n'
+        f'        <additional-files value="{adds}"/>\n'
+        "    </input>\n"
+        "    <time>\n"
+        '        <begin value="0"/>\n'
+        f'        <step-length value="{step}"/>\n'
+        "    </time>\n"
+        "    <processing>\n"
+        f'        <time-to-teleport value="{ttt}"/>\n'
+        "    </processing>\n"
+        "    <random_number>\n"
+        '        <seed value="42"/>\n'
+        "    </random_number>\n"
+        "</configuration>\n"
+    )
+
+
+def write_scenario(out_dir: str | Path, spec: ScenarioSpec) -> Path:
+    """Write patrol.add.xml, <name>.sumocfg, scenario.yaml and README.md; return scenario.yaml."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "patrol.add.xml").write_text(patrol_additional_xml(spec.patrol, spec.stations))
+    cfg_name = f"{spec.name}.sumocfg"
+    (out / cfg_name).write_text(sumocfg_xml(spec))
+    doc: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "name": spec.name,
+        "city": spec.city,
+        "timezone": spec.timezone,
+        "date_window": {
+            "start": spec.date_window[0].isoformat(),
+            "end": spec.date_window[1].isoformat(),
+        },
+        "sumocfg": cfg_name,
+        "net": spec.net_file,
+        "routes": list(spec.route_files),
+        "additional": ["patrol.add.xml", *spec.extra_additional],
+        "demand_end_s": DEMAND_END_S,
+        "patrol": {"vtype": PATROL_VTYPE, "start_edges": list(spec.start_edges)},
+        "risk": spec.risk
+        or {
+            "zone_risk": "risk/zone_risk.parquet",
+            "edge_zone": "risk/edge_zone.parquet",
+            "edge_risk": "risk/edge_risk.parquet",
+        },
+        "incidents": spec.incidents,
+        "sim": dict(spec.sim),
+        **spec.extra,
+    }
+    path = out / "scenario.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    if spec.readme:
+        (out / "README.md").write_text(spec.readme)
+    return path
