@@ -13,6 +13,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from patrol_sim.sumo_home import SumoNotFoundError, SumoToolError
+
 STAGES: dict[str, tuple[str, list[str]]] = {
     "nets": (
         "build and inspect SUMO scenarios",
@@ -63,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, SumoToolError, SumoNotFoundError) as exc:
         # Our errors subclass ValueError and name the file, the element and what
         # to do: show them without a traceback.
         print(f"patrol {args.stage} {args.verb}: error: {exc}", file=sys.stderr)

@@ -25,13 +25,12 @@ DEMAND_END_S = 32 * 3600
 
 @dataclass(frozen=True)
 class Station:
-    """A fuel station (parkingArea tagged patrol.station=fuel) or charging station."""
+    """A fuel station: a parkingArea tagged patrol.station=fuel (the env refuels there)."""
 
     id: str
     lane: str
     start_pos: float
     end_pos: float
-    kind: str = "fuel"  # fuel | charging
     name: str = ""
 
 
@@ -43,20 +42,8 @@ class PatrolType:
     emission_class: str = DEFAULT_EMISSION_CLASS
     fuel_density_g_l: float = 745.0  # petrol
     max_speed: float = 16.67  # m/s (60 km/h); lanes cap it further
-    electric: bool = False
-    battery_wh: float = 60000.0
 
     def xml(self) -> str:
-        if self.electric:
-            return (
-                f'    <vType id="{PATROL_VTYPE}" vClass="authority" emissionClass="Energy/unknown"'
-                f' speedFactor="1" speedDev="0" maxSpeed="{self.max_speed}" color="0,0,255">\n'
-                f'        <param key="has.battery.device" value="true"/>\n'
-                f'        <param key="device.battery.capacity" value="{self.battery_wh}"/>\n'
-                f'        <param key="device.battery.chargeLevel" value="{self.battery_wh}"/>\n'
-                f'        <param key="patrol.energy" value="battery"/>\n'
-                "    </vType>\n"
-            )
         return (
             f'    <vType id="{PATROL_VTYPE}" vClass="authority" emissionClass="{self.emission_class}"'
             f' speedFactor="1" speedDev="0" maxSpeed="{self.max_speed}" color="0,0,255">\n'
@@ -99,18 +86,12 @@ def patrol_additional_xml(patrol: PatrolType, stations: Sequence[Station]) -> st
     ]
     for st in stations:
         name = f" name={quoteattr(st.name)}" if st.name else ""
-        if st.kind == "charging":
-            lines.append(
-                f'    <chargingStation id="{st.id}" lane="{st.lane}" startPos="{st.start_pos:.2f}"'
-                f' endPos="{st.end_pos:.2f}" power="50000" efficiency="0.95"{name}/>'
-            )
-        else:
-            lines.append(
-                f'    <parkingArea id="{st.id}" lane="{st.lane}" startPos="{st.start_pos:.2f}"'
-                f' endPos="{st.end_pos:.2f}" roadsideCapacity="2"{name}>\n'
-                '        <param key="patrol.station" value="fuel"/>\n'
-                "    </parkingArea>"
-            )
+        lines.append(
+            f'    <parkingArea id="{st.id}" lane="{st.lane}" startPos="{st.start_pos:.2f}"'
+            f' endPos="{st.end_pos:.2f}" roadsideCapacity="2"{name}>\n'
+            '        <param key="patrol.station" value="fuel"/>\n'
+            "    </parkingArea>"
+        )
     lines.append("</additional>")
     return "\n".join(lines) + "\n"
 

@@ -1,0 +1,148 @@
+"""Planted risk for the synthetic city, in the risk-table contract of DESIGN.md.
+
+Until the forecasting stage replaces them, the synthetic city's risk comes from
+a few Gaussian hotspots, each with its own hour-of-day profile (day, evening,
+night), a weekly profile and a uniform background. Zones are H3 cells;
+shares are static (time-averaged hotspot mass on each edge), so that
+``edge_risk = zone_risk · share`` holds exactly.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+from typing import Any
+
+import h3
+import numpy as np
+import pandas as pd
+
+# Hour-of-day shapes (0..23), normalised to mean 1 below.
+PROFILES = {
+    "day": [0.2, 0.1, 0.1, 0.1, 0.1, 0.2, 0.4, 0.8, 1.2, 1.5, 1.8, 2.0,
+            2.0, 2.0, 1.8, 1.6, 1.4, 1.2, 1.0, 0.8, 0.6, 0.5, 0.4, 0.3],
+    "evening": [0.5, 0.4, 0.3, 0.2, 0.1, 0.1, 0.2, 0.3, 0.5, 0.6, 0.7, 0.8,
+                0.9, 1.0, 1.1, 1.3, 1.6, 1.9, 2.2, 2.4, 2.3, 2.0, 1.5, 0.9],
+    "night": [2.2, 2.3, 2.0, 1.5, 0.8, 0.4, 0.2, 0.2, 0.2, 0.2, 0.3, 0.3,
+              0.4, 0.4, 0.5, 0.6, 0.8, 1.0, 1.3, 1.6, 1.9, 2.1, 2.3, 2.3],
+    "flat": [1.0] * 24,
+}  # fmt: skip
+WEEKDAY = [0.95, 0.97, 0.98, 1.00, 1.08, 1.10, 0.92]  # Monday..Sunday
+
+
+def _profile(name: str) -> np.ndarray:
+    p = np.asarray(PROFILES[name], dtype=float)
+    return p / p.mean()
+
+
+def hour_index(start: dt.date, end: dt.date, tz: str) -> pd.DatetimeIndex:
+    """Hourly starts from local midnight of ``start`` to the morning after ``end`` (+2 days)."""
+    first = pd.Timestamp(start).tz_localize(tz)
+    last = pd.Timestamp(end + dt.timedelta(days=2)).tz_localize(tz)
+    return pd.date_range(first, last, freq="h", inclusive="left")
+
+
+def write_planted_risk(
+    recipe: dict[str, Any], net_path: Path, risk_dir: Path, *, start: dt.date, end: dt.date
+) -> dict[str, Path]:
+    import sumolib
+
+    net = sumolib.net.readNet(str(net_path))
+    edges = [e for e in net.getEdges() if e.allows("authority")]
+    ids = [e.getID() for e in edges]
+    mid = np.array(
+        [np.mean(np.asarray(e.getShape()), axis=0) for e in edges], dtype=float
+    )  # net XY
+    length = np.array([e.getLength() for e in edges])
+    # sumolib converts in place: pass copies
+    lon, lat = (np.asarray(v) for v in net.convertXY2LonLat(mid[:, 0].copy(), mid[:, 1].copy()))
+    res = int(recipe.get("h3_resolution", 9))
+    zone_of_edge = np.array([h3.latlng_to_cell(a, o, res) for a, o in zip(lat, lon, strict=True)])
+
+    (xmin, ymin), (xmax, ymax) = net.getBBoxXY()
+    cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+    spots = recipe["hotspots"]
+    # phi[k, e]: hotspot k's mass on edge e (density at midpoint x length), sums to 1 over e
+    phi = np.empty((len(spots), len(edges)))
+    for k, s in enumerate(spots):
+        d2 = (mid[:, 0] - cx - s["dx_m"]) ** 2 + (mid[:, 1] - cy - s["dy_m"]) ** 2
+        phi[k] = np.exp(-d2 / (2 * s["sigma_m"] ** 2)) * length
+        phi[k] /= phi[k].sum()
+    psi = length / length.sum()
+    weights = np.array([s["weight"] for s in spots], dtype=float)
+    weights /= weights.sum()
+    bg = float(recipe.get("background_rate", 0.1))
+
+    zones, zinv = np.unique(zone_of_edge, return_inverse=True)
+    nz = len(zones)
+
+    def per_zone(v: np.ndarray) -> np.ndarray:
+        return np.bincount(zinv, weights=v, minlength=nz)
+
+    big_phi = np.stack([per_zone(phi[k]) for k in range(len(spots))])  # [K, Z]
+    big_psi = per_zone(psi)  # [Z]
+
+    hours = hour_index(start, end, recipe["timezone"])
+    hod = hours.hour.to_numpy()
+    dow = hours.dayofweek.to_numpy()
+    per_hour = float(recipe.get("incidents_per_day", 40)) / 24.0
+    week = np.asarray(WEEKDAY)[dow]
+    # A[k, t]: hotspot k's expected severity-weighted incidents in hour t (whole city)
+    amp = np.stack([_profile(s.get("profile", "flat"))[hod] for s in spots]) * weights[:, None]
+    amp *= (1 - bg) * per_hour * week[None, :]
+    bgt = bg * per_hour * week
+    zone_risk = amp.T @ big_phi + bgt[:, None] * big_psi[None, :]  # [T, Z]
+
+    # static shares: time-averaged composition of each edge inside its zone
+    mean_amp = amp.mean(axis=1)
+    edge_mass = mean_amp @ phi + bgt.mean() * psi
+    share = edge_mass / per_zone(edge_mass)[zinv]
+
+    risk_dir.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "zone_risk": risk_dir / "zone_risk.parquet",
+        "edge_zone": risk_dir / "edge_zone.parquet",
+        "edge_risk": risk_dir / "edge_risk.parquet",
+    }
+    pd.DataFrame({"edge_id": ids, "zone_id": zones[zinv], "share": share}).to_parquet(
+        paths["edge_zone"], index=False
+    )
+    t, z = zone_risk.shape
+    pd.DataFrame(
+        {
+            "zone_id": np.tile(zones, t),
+            "hour_start": np.repeat(hours, z),
+            "risk": zone_risk.reshape(-1),
+        }
+    ).to_parquet(paths["zone_risk"], index=False)
+    edge_risk = zone_risk[:, zinv] * share[None, :]  # [T, E]
+    pd.DataFrame(
+        {
+            "edge_id": np.tile(np.asarray(ids), t),
+            "hour_start": np.repeat(hours, len(ids)),
+            "risk": edge_risk.reshape(-1).astype(np.float32),
+        }
+    ).to_parquet(paths["edge_risk"], index=False)
+    return paths
+
+
+def write_zone_polygons(net_path: Path, edge_zone_path: Path, out: Path) -> Path:
+    """H3 zone outlines as SUMO polygons, for display in sumo-gui."""
+    import sumolib
+
+    net = sumolib.net.readNet(str(net_path))
+    zones = sorted(pd.read_parquet(edge_zone_path)["zone_id"].unique())
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<additional>"]
+    for zid in zones:
+        boundary = h3.cell_to_boundary(zid)  # (lat, lon) pairs
+        xs, ys = net.convertLonLat2XY(
+            np.array([p[1] for p in boundary]), np.array([p[0] for p in boundary])
+        )
+        shape = " ".join(f"{x:.2f},{y:.2f}" for x, y in zip(xs, ys, strict=True))
+        lines.append(
+            f'    <poly id="zone_{zid}" type="zone" color="255,140,0,60" fill="0" '
+            f'lineWidth="2" layer="-1" shape="{shape}"/>'
+        )
+    lines.append("</additional>")
+    out.write_text("\n".join(lines) + "\n")
+    return out
