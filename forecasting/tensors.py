@@ -25,6 +25,7 @@ class HourlyTensor:
     zone_area_km2: np.ndarray | None = None  # [Z]
     zone_lat: np.ndarray | None = None  # [Z] centroid
     zone_lon: np.ndarray | None = None  # [Z]
+    calendar: pd.DataFrame | None = None  # [T, F] calendar features (see calendar_features)
 
     def __post_init__(self) -> None:
         t, z = len(self.hours), len(self.zone_ids)
@@ -54,6 +55,9 @@ class HourlyTensor:
             zone_area_km2=self.zone_area_km2,
             zone_lat=self.zone_lat,
             zone_lon=self.zone_lon,
+            calendar=None
+            if self.calendar is None
+            else self.calendar.iloc[idx].reset_index(drop=True),
         )
 
     def save(self, path: str | Path) -> Path:
@@ -70,6 +74,8 @@ class HourlyTensor:
             }.items()
             if v is not None
         }
+        if self.calendar is not None:
+            extra.update({f"cal__{k}": self.calendar[k].to_numpy() for k in self.calendar.columns})
         np.savez_compressed(
             path,
             zone_ids=np.array(self.zone_ids, dtype=str),
@@ -89,14 +95,18 @@ class HourlyTensor:
         with np.load(path, allow_pickle=False) as d:
             zone_ids = [str(z) for z in d["zone_ids"]]
             z = len(zone_ids)
-            hours = pd.DatetimeIndex(d["hours_utc_ns"].astype("datetime64[ns]")).tz_localize(
-                "UTC"
-            ).tz_convert(str(d["tz"]))
+            hours = (
+                pd.DatetimeIndex(d["hours_utc_ns"].astype("datetime64[ns]"))
+                .tz_localize("UTC")
+                .tz_convert(str(d["tz"]))
+            )
             adj = sp.coo_matrix(
                 (np.ones(len(d["adj_row"]), dtype=np.float32), (d["adj_row"], d["adj_col"])),
                 shape=(z, z),
             ).tocsr()
             cats = {k[5:]: d[k] for k in d.files if k.startswith("cat__")}
+            cal_keys = [k for k in d.files if k.startswith("cal__")]
+            calendar = pd.DataFrame({k[5:]: d[k] for k in cal_keys}) if cal_keys else None
             return cls(
                 zone_ids=zone_ids,
                 hours=hours,
@@ -107,4 +117,33 @@ class HourlyTensor:
                 zone_area_km2=d["zone_area_km2"] if "zone_area_km2" in d.files else None,
                 zone_lat=d["zone_lat"] if "zone_lat" in d.files else None,
                 zone_lon=d["zone_lon"] if "zone_lon" in d.files else None,
+                calendar=calendar,
             )
+
+
+def calendar_features(hours: pd.DatetimeIndex) -> pd.DataFrame:
+    """Calendar encodings of local hour starts: cyclic hour/weekday/year, weekend, US holidays.
+
+    Deterministic functions of the date alone, so nothing is fitted (no leakage).
+    """
+    from pandas.tseries.holiday import USFederalHolidayCalendar
+
+    h = hours.hour.to_numpy()
+    dow = hours.day_of_week.to_numpy()
+    doy = hours.day_of_year.to_numpy() - 1
+    days = pd.DatetimeIndex(hours.tz_localize(None).normalize())
+    hol = USFederalHolidayCalendar().holidays(start=days.min(), end=days.max()) if len(days) else []
+    two_pi = 2 * np.pi
+    feats = {
+        "hour_sin": np.sin(two_pi * h / 24),
+        "hour_cos": np.cos(two_pi * h / 24),
+        "dow_sin": np.sin(two_pi * dow / 7),
+        "dow_cos": np.cos(two_pi * dow / 7),
+        "doy_sin": np.sin(two_pi * doy / 365.25),
+        "doy_cos": np.cos(two_pi * doy / 365.25),
+        "is_weekend": (dow >= 5).astype(float),
+        "is_holiday": days.isin(hol).astype(float),
+        "hour": h.astype(float),
+        "weekday": dow.astype(float),
+    }
+    return pd.DataFrame({k: np.asarray(v, dtype=np.float32) for k, v in feats.items()})

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 import shapely
+import shapely.geometry
 
 DEFAULT_H3_RES = 9  # ≈ 0.105 km² cells, edge ≈ 200 m: a few blocks each
 
@@ -230,3 +231,36 @@ def admin_zones(city: str, level: str, *, data_dir: str | Path) -> Zones:
     gdf = gdf.dissolve(by="zone_id", as_index=False)  # multi-part units become one zone
     gdf["geometry"] = shapely.make_valid(gdf.geometry.to_numpy())
     return Zones(kind=level, gdf=_finish(gdf.sort_values("zone_id").reset_index(drop=True)))
+
+
+def h3_zones_for_polygon(polygon: Any, *, res: int = DEFAULT_H3_RES) -> Zones:
+    """H3 cells whose centre lies in a WGS84 (multi)polygon, e.g. a city outline."""
+    cells = sorted(h3.geo_to_cells(shapely.geometry.mapping(polygon), res))
+    if not cells:
+        msg = f"the polygon holds no H3 cell centre at resolution {res}: use a finer one"
+        raise ZoneError(msg)
+    geoms = [shapely.Polygon([(lo, la) for la, lo in h3.cell_to_boundary(c)]) for c in cells]
+    gdf = gpd.GeoDataFrame({"zone_id": cells}, geometry=geoms, crs="EPSG:4326")
+    return Zones(kind="h3", gdf=_finish(gdf), h3_res=res)
+
+
+CITY_OUTLINES = {
+    "dc": "dc/boundaries/dc_boundary.geojson",
+    "seattle": "seattle/boundaries/seattle_police_beats_2018-present.geojson",
+}
+
+
+def city_outline(city: str, *, data_dir: str | Path) -> Any:
+    """The city's outline (WGS84 polygon): DC's boundary; Seattle's beats dissolved (no 99)."""
+    rel = CITY_OUTLINES.get(city)
+    if rel is None:
+        msg = f"no outline for city {city!r}; known: {sorted(CITY_OUTLINES)}"
+        raise ZoneError(msg)
+    path = Path(data_dir) / rel
+    if not path.is_file():
+        msg = f"{path}: outline file for {city} not found (pass --data-dir)"
+        raise ZoneError(msg)
+    gdf = gpd.read_file(path).to_crs("EPSG:4326")
+    if city == "seattle":
+        gdf = gdf[gdf["beat"].astype(str) != "99"]
+    return shapely.make_valid(shapely.union_all(gdf.geometry.to_numpy()))
