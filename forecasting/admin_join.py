@@ -1,0 +1,269 @@
+"""Administrative units by spatial join: which ward / PSA / beat / MCPP a point lies in.
+
+Incident coordinates are block centroids placed on street centrelines, and
+streets are where ward and beat boundaries run, so many points sit within a
+metre of two units. The join is therefore: the unit that contains the point;
+where the point lies within ``tie_m`` of more than one unit the join is
+ambiguous and the row's own field breaks the tie when it names one of the
+candidates (else the containing unit); a point outside every unit but within
+``snap_m`` of one takes the nearest. Points are joined once per distinct
+coordinate (crime repeats at exactly the same block centroids), against
+polygons cut into tiles so that each point-in-polygon test is cheap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyproj
+import shapely
+
+
+class BoundaryFileError(ValueError):
+    """A boundary file is missing, unreadable or lacks the label field."""
+
+
+@dataclass
+class JoinStats:
+    """How a layer's join went, for the ingest summary."""
+
+    rows: int = 0
+    contained: int = 0
+    ambiguous: int = 0  # near several units (tie broken by the row's field or containment)
+    tie_by_source: int = 0  # of those, decided by the row's own field
+    snapped: int = 0  # outside every unit, nearest within snap_m
+    unassigned: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class PolygonLayer:
+    """Labelled polygons in a metric CRS, tiled and indexed for fast point joins."""
+
+    name: str
+    labels: np.ndarray  # object array of str, one per polygon
+    geoms: np.ndarray  # shapely polygons in ``crs``
+    crs: str
+    tie_m: float = 5.0
+    snap_m: float = 50.0
+    tile_m: float = 500.0
+    attrs: dict[str, np.ndarray] = field(default_factory=dict)  # other properties per polygon
+    _tiles: shapely.STRtree | None = field(default=None, repr=False)
+    _tile_owner: np.ndarray | None = field(default=None, repr=False)
+    _segs: shapely.STRtree | None = field(default=None, repr=False)
+    _seg_owner: np.ndarray | None = field(default=None, repr=False)
+    _poly_tree: shapely.STRtree | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_file(
+        cls,
+        path: str | Path,
+        label_field: str,
+        *,
+        crs: str,
+        name: str | None = None,
+        exclude: tuple[str, ...] = (),
+        keep: tuple[str, ...] = (),
+        tie_m: float = 5.0,
+        snap_m: float = 50.0,
+    ) -> PolygonLayer:
+        """Read a polygon GeoJSON/GPKG; ``label_field`` names each unit; ``exclude`` drops labels."""
+        path = Path(path)
+        try:
+            gdf = read_polygons(path)
+        except (OSError, ValueError) as exc:
+            msg = f"{path}: cannot read boundary file ({exc}); check the path or re-download it"
+            raise BoundaryFileError(msg) from exc
+        missing = [c for c in (label_field, *keep) if c not in gdf.columns]
+        if missing:
+            msg = (
+                f"{path}: boundary file has no field(s) {missing} "
+                f"(fields: {sorted(c for c in gdf.columns if c != 'geometry')})"
+            )
+            raise BoundaryFileError(msg)
+        labels = gdf[label_field].map(_label_str)
+        ok = labels.notna() & ~labels.isin(list(exclude)) & gdf.geometry.notna()
+        gdf, labels = gdf[ok], labels[ok]
+        geoms = gdf.geometry.to_crs(crs).make_valid().values
+        attrs = {k: gdf[k].map(_label_str).to_numpy(dtype=object) for k in keep}
+        layer = cls(
+            name or path.stem,
+            labels.to_numpy(dtype=object),
+            np.asarray(geoms, dtype=object),
+            crs,
+            tie_m=tie_m,
+            snap_m=snap_m,
+            attrs=attrs,
+        )
+        layer._build()
+        return layer
+
+    @classmethod
+    def from_geoms(
+        cls, name: str, labels: list[str], geoms: list[shapely.Geometry], *, crs: str, **kw: float
+    ) -> PolygonLayer:
+        layer = cls(name, np.asarray(labels, dtype=object), np.asarray(geoms, dtype=object), crs)
+        for k, v in kw.items():
+            setattr(layer, k, v)
+        layer._build()
+        return layer
+
+    def _build(self) -> None:
+        tiles, owners = [], []
+        for i, g in enumerate(self.geoms):
+            x0, y0, x1, y1 = shapely.bounds(g)
+            xs = np.arange(x0, x1 + self.tile_m, self.tile_m)
+            ys = np.arange(y0, y1 + self.tile_m, self.tile_m)
+            gx, gy = np.meshgrid(xs[:-1], ys[:-1]) if len(xs) > 1 and len(ys) > 1 else ([x0], [y0])
+            boxes = shapely.box(
+                np.ravel(gx), np.ravel(gy), np.ravel(gx) + self.tile_m, np.ravel(gy) + self.tile_m
+            )
+            shapely.prepare(g)
+            parts = shapely.intersection(g, boxes[shapely.intersects(g, boxes)])
+            parts = parts[~shapely.is_empty(parts)]
+            tiles.extend(parts)
+            owners.extend([i] * len(parts))
+        self._tiles = shapely.STRtree(np.asarray(tiles, dtype=object))
+        self._tile_owner = np.asarray(owners, dtype=np.int64)
+        # Boundary segments: a point near a segment is near the unit that owns it.
+        rings, ring_owner = shapely.get_parts(shapely.boundary(self.geoms), return_index=True)
+        coords, cidx = shapely.get_coordinates(rings, return_index=True)
+        same = cidx[1:] == cidx[:-1]
+        segs = shapely.linestrings(np.stack([coords[:-1][same], coords[1:][same]], axis=1))
+        self._segs = shapely.STRtree(segs)
+        self._seg_owner = ring_owner[cidx[:-1][same]]
+        self._poly_tree = shapely.STRtree(self.geoms)
+
+    def assign(
+        self, x: np.ndarray, y: np.ndarray, *, hint: np.ndarray | None = None
+    ) -> tuple[np.ndarray, JoinStats]:
+        """Polygon index per point (-1 where none) and the join statistics.
+
+        ``x``/``y`` are in the layer's CRS; ``hint`` is the row's own label (str or None).
+        """
+        n = len(x)
+        stats = JoinStats(rows=n)
+        out = np.full(n, -1, dtype=np.int64)
+        if n == 0:
+            return out, stats
+        xy = np.column_stack([x, y])
+        uniq, inverse = np.unique(xy, axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        pts = shapely.points(uniq)
+        assert self._tiles is not None and self._segs is not None and self._poly_tree is not None
+        ip, it = self._tiles.query(pts, predicate="intersects")
+        contain = np.full(len(uniq), -1, dtype=np.int64)
+        contain[ip] = self._tile_owner[it]  # last wins where units overlap; ties handled below
+        sp, sg = self._segs.query(pts, predicate="dwithin", distance=self.tie_m)
+        pairs = np.unique(
+            np.concatenate(
+                [
+                    np.column_stack([ip, self._tile_owner[it]]),
+                    np.column_stack([sp, self._seg_owner[sg]]),
+                ]
+            ),
+            axis=0,
+        )
+        n_cand = np.bincount(pairs[:, 0], minlength=len(uniq))
+        # Unambiguous: one candidate unit.
+        single = n_cand == 1
+        first = np.full(len(uniq), -1, dtype=np.int64)
+        first[pairs[::-1, 0]] = pairs[::-1, 1]
+        u_choice = np.where(single, first, -1)
+        # Ambiguous points: decided per row (the row's own field may break the tie).
+        row_choice = u_choice[inverse]
+        amb_u = np.flatnonzero(n_cand > 1)
+        if len(amb_u):
+            amb_pairs = pairs[np.isin(pairs[:, 0], amb_u)]
+            fallback = contain.copy()
+            for u in amb_u[contain[amb_u] < 0]:  # near units but inside none: rare
+                fallback[u] = self._nearest(pts[u], list(amb_pairs[amb_pairs[:, 0] == u, 1]))
+            amb_rows = np.flatnonzero(np.isin(inverse, amb_u))
+            row_choice[amb_rows] = fallback[inverse[amb_rows]]
+            if hint is not None:
+                rows = pd.DataFrame({"r": amb_rows, "u": inverse[amb_rows], "lab": hint[amb_rows]})
+                cands = pd.DataFrame(
+                    {
+                        "u": amb_pairs[:, 0],
+                        "g": amb_pairs[:, 1],
+                        "lab": self.labels[amb_pairs[:, 1]],
+                    }
+                )
+                hit = rows.dropna(subset=["lab"]).merge(cands, on=["u", "lab"])
+                hit = hit.drop_duplicates("r")
+                r, g = hit["r"].to_numpy(), hit["g"].to_numpy()
+                stats.tie_by_source = int((row_choice[r] != g).sum())
+                row_choice[r] = g
+            stats.ambiguous = len(amb_rows)
+        # Outside every unit: nearest within snap_m.
+        none_u = np.flatnonzero(n_cand == 0)
+        if len(none_u) and self.snap_m > 0:
+            qi, qg = self._poly_tree.query_nearest(
+                pts[none_u], max_distance=self.snap_m, all_matches=False
+            )
+            snapped = np.full(len(uniq), -1, dtype=np.int64)
+            snapped[none_u[qi]] = qg
+            snap_rows = snapped[inverse] >= 0
+            row_choice = np.where(snap_rows, snapped[inverse], row_choice)
+            stats.snapped = int(snap_rows.sum())
+        out[:] = row_choice
+        stats.contained = int((contain[inverse] >= 0).sum())
+        stats.unassigned = int((out < 0).sum())
+        return out, stats
+
+    def _nearest(self, pt: shapely.Point, cands: list[int]) -> int:
+        d = shapely.distance(pt, self.geoms[cands])
+        return cands[int(np.argmin(d))]
+
+    def label_of(self, idx: np.ndarray, attr: str | None = None) -> np.ndarray:
+        """Label (or another kept property) per index; None where idx is -1."""
+        values = self.labels if attr is None else self.attrs[attr]
+        table = np.append(values, None)
+        return table[np.where(idx >= 0, idx, len(values))]
+
+
+def read_polygons(path: Path):  # -> geopandas.GeoDataFrame
+    """Read a polygon file with geopandas (pyogrio); WGS84 assumed when it names no CRS."""
+    import geopandas as gpd
+
+    if not path.is_file():
+        msg = "no such file"
+        raise OSError(msg)
+    gdf = gpd.read_file(path)
+    if gdf.crs is None:
+        gdf = gdf.set_crs("EPSG:4326")
+    return gdf
+
+
+def _label_str(v: object) -> str | None:
+    """Polygon labels as strings: 6.0 -> '6', '  A ' -> 'A'."""
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return None
+    if isinstance(v, float) and v.is_integer():
+        return str(int(v))
+    s = str(v).strip()
+    return s or None
+
+
+def utm_crs(lon: float, lat: float) -> str:
+    """The UTM zone (metres) around a point, for joins where no local CRS is configured."""
+    zone = int((lon + 180) // 6) + 1
+    return f"EPSG:{(32600 if lat >= 0 else 32700) + zone}"
+
+
+def project(lon: np.ndarray, lat: np.ndarray, crs: str) -> tuple[np.ndarray, np.ndarray]:
+    tr = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    x, y = tr.transform(lon, lat)
+    return np.asarray(x), np.asarray(y)
+
+
+def unproject(x: np.ndarray, y: np.ndarray, crs: str) -> tuple[np.ndarray, np.ndarray]:
+    """Metric coordinates in ``crs`` -> lon, lat (WGS84)."""
+    tr = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    lon, lat = tr.transform(x, y)
+    return np.asarray(lon), np.asarray(lat)

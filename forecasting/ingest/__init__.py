@@ -1,0 +1,235 @@
+"""Crime-data ingest: raw DC MPD / Seattle SPD / synthetic files -> ``incidents.parquet``.
+
+Why pyarrow: it is already the project's Parquet engine, its CSV reader
+decompresses and parses multi-threaded straight into columns, and its compute
+kernels parse timestamps column-wise; pandas is used only for what it does
+best here (time-zone localisation with DST rules, group-bys). No row is
+dropped silently: every rejected row goes to the quarantine with a reason.
+
+Python API::
+
+    from forecasting.ingest import ingest, write_outputs
+    result = ingest("dc", ["Crime_Incidents_in_2024.csv"], data_dir=None)
+    write_outputs(result, "runs/data/dc/incidents.parquet")
+
+See ``docs/incidents.md`` for the output schema and the rules.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from functools import lru_cache
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import shapely
+
+from experiments.paths import data_dir as resolve_data_dir
+from forecasting.admin_join import PolygonLayer, read_polygons, utm_crs
+from forecasting.ingest._errors import (
+    IngestError,
+    MalformedFileError,
+    SchemaMismatchError,
+    StrictQuarantineError,
+)
+from forecasting.ingest._pipeline import (
+    AREA_TOLERANCE_M,
+    CITIES,
+    DEFAULT_MAX_REPORT_LAG_DAYS,
+    REASONS,
+    IngestResult,
+    ingest_frames,
+)
+
+__all__ = [
+    "CITIES",
+    "REASONS",
+    "IngestError",
+    "IngestResult",
+    "MalformedFileError",
+    "SchemaMismatchError",
+    "StrictQuarantineError",
+    "expand_inputs",
+    "ingest",
+    "output_paths",
+    "write_outputs",
+]
+
+DC_CRS = "EPSG:26985"
+SEATTLE_CRS = "EPSG:32610"
+
+# Boundary files under the data directory (shared/data layout, MANIFEST.md).
+DC_BOUNDARIES = {
+    "area": ("dc/boundaries/dc_boundary.geojson", None),
+    "ward_2012": ("dc/boundaries/dc_wards_2012.geojson", "WARD"),
+    "ward_2022": ("dc/boundaries/dc_wards_2022.geojson", "WARD"),
+    "psa": ("dc/boundaries/dc_police_service_areas.geojson", "PSA"),
+    "district": ("dc/boundaries/dc_police_districts.geojson", "DISTRICT"),
+    "neighborhood_cluster": ("dc/boundaries/dc_neighborhood_clusters.geojson", "NAME"),
+    "block_group": ("dc/boundaries/dc_census_block_groups_2010.geojson", "GEOID"),
+}
+SEATTLE_BOUNDARIES = {
+    "beat": ("seattle/boundaries/seattle_police_beats_2018-present.geojson", "beat"),
+    "mcpp": ("seattle/boundaries/seattle_mcpp_boundaries.geojson", "NEIGHBORHOOD"),
+}
+SEATTLE_OUTSIDE_BEAT = "99"  # SPD's beat for water / outside the city
+
+
+def expand_inputs(inputs: Iterable[str | Path]) -> list[Path]:
+    """Files as given; a directory stands for its *.csv, *.tsv, *.csv.gz, *.tsv.gz files."""
+    out: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(
+                q
+                for q in p.iterdir()
+                if q.is_file() and q.name.endswith((".csv", ".tsv", ".csv.gz", ".tsv.gz", ".txt"))
+            )
+            if not found:
+                msg = f"{p}: directory has no .csv/.tsv(.gz) files to ingest"
+                raise IngestError(msg)
+            out.extend(found)
+        else:
+            out.append(p)
+    if not out:
+        msg = "no input files: pass one or more raw crime files or directories with --input"
+        raise IngestError(msg)
+    return out
+
+
+@lru_cache(maxsize=32)
+def _layer(
+    path: str, label: str, crs: str, exclude: tuple[str, ...], keep: tuple[str, ...]
+) -> PolygonLayer:
+    return PolygonLayer.from_file(
+        path, label, crs=crs, exclude=exclude, keep=keep, name=label.lower()
+    )
+
+
+@lru_cache(maxsize=8)
+def _area(path: str, crs: str, exclude_field: str | None, exclude: tuple[str, ...]) -> PolygonLayer:
+    gdf = read_polygons(Path(path))
+    if exclude_field is not None:
+        gdf = gdf[~gdf[exclude_field].astype(str).isin(exclude)]
+    geom = shapely.union_all(gdf.geometry.to_crs(crs).make_valid().values)
+    return PolygonLayer.from_geoms(
+        f"the area of {Path(path).name}",
+        ["inside"],
+        [geom],
+        crs=crs,
+        tie_m=0.0,
+        snap_m=AREA_TOLERANCE_M,
+    )
+
+
+def _need(root: Path | None, rel: str, city: str) -> str:
+    if root is None:
+        msg = (
+            f"--city {city} needs the boundary files under the data directory ({rel}): pass "
+            "--data-dir, set PATROL_DATA_DIR, or use --city synthetic"
+        )
+        raise FileNotFoundError(msg)
+    path = root / rel
+    if not path.is_file():
+        msg = f"{path}: boundary file not found (needed for --city {city}); check --data-dir"
+        raise FileNotFoundError(msg)
+    return str(path)
+
+
+def ingest(
+    city: str,
+    inputs: Iterable[str | Path],
+    *,
+    data_dir: str | Path | None = None,
+    boundary: str | Path | None = None,
+    strict: bool = False,
+    max_report_lag_days: float = DEFAULT_MAX_REPORT_LAG_DAYS,
+) -> IngestResult:
+    """Ingest raw files of one city; see ``docs/incidents.md``.
+
+    ``boundary``: a polygon file for the out-of-area check (default: the city's
+    own boundary from the data directory; for ``synthetic`` none unless given).
+    ``strict``: raise ``StrictQuarantineError`` (carrying ``.result``) when any
+    row is quarantined.
+    """
+    files = expand_inputs(inputs)
+    layers: dict[str, PolygonLayer] = {}
+    area: PolygonLayer | None = None
+    if city == "dc":
+        root = resolve_data_dir(data_dir)
+        crs = DC_CRS
+        for name, (rel, label) in DC_BOUNDARIES.items():
+            path = _need(root, rel, city)
+            if name == "area":
+                area = _area(str(boundary or path), crs, None, ())
+            else:
+                layers[name] = _layer(path, label, crs, (), ())
+    elif city == "seattle":
+        root = resolve_data_dir(data_dir)
+        crs = SEATTLE_CRS
+        beats = _need(root, SEATTLE_BOUNDARIES["beat"][0], city)
+        layers["beat"] = _layer(beats, "beat", crs, (SEATTLE_OUTSIDE_BEAT,), ("first_precinct",))
+        layers["mcpp"] = _layer(
+            _need(root, SEATTLE_BOUNDARIES["mcpp"][0], city), "NEIGHBORHOOD", crs, (), ("PRECINCT",)
+        )
+        if boundary:
+            area = _area(str(boundary), crs, None, ())
+        else:
+            area = _area(beats, crs, "beat", (SEATTLE_OUTSIDE_BEAT,))
+    elif city == "synthetic":
+        crs = "EPSG:32618"
+        if boundary:
+            gdf = read_polygons(Path(boundary))
+            c = gdf.geometry.to_crs(4326).union_all().centroid
+            crs = utm_crs(c.x, c.y)
+            area = _area(str(boundary), crs, None, ())
+    else:
+        msg = f"unknown city {city!r}: choose one of {', '.join(CITIES)}"
+        raise IngestError(msg)
+    result = ingest_frames(
+        city, files, layers=layers, area=area, crs=crs, max_report_lag_days=max_report_lag_days
+    )
+    if strict and result.quarantine.num_rows:
+        q = result.summary["quarantined_by_reason"]
+        msg = (
+            f"--strict: {result.quarantine.num_rows} of {result.summary['rows_read']} rows were "
+            f"quarantined ({', '.join(f'{k}: {v}' for k, v in q.items())}); inspect the "
+            "quarantine file, fix the inputs or drop --strict"
+        )
+        err = StrictQuarantineError(msg)
+        err.result = result  # type: ignore[attr-defined]
+        raise err
+    return result
+
+
+def output_paths(out_path: str | Path) -> dict[str, Path]:
+    """incidents.parquet -> its quarantine and summary files beside it."""
+    out = Path(out_path)
+    stem = out.name[: -len(".parquet")] if out.name.endswith(".parquet") else out.name
+    return {
+        "incidents": out,
+        "quarantine": out.with_name(f"{stem}.quarantine.parquet"),
+        "summary": out.with_name(f"{stem}.summary.json"),
+    }
+
+
+def write_outputs(
+    result: IngestResult, out_path: str | Path, *, incidents: bool = True
+) -> dict[str, Path]:
+    """Write incidents.parquet, <stem>.quarantine.parquet and <stem>.summary.json."""
+    paths = output_paths(out_path)
+    paths["incidents"].parent.mkdir(parents=True, exist_ok=True)
+    if incidents:
+        meta = {b"patrol.schema_version": b"1", b"patrol.city": result.summary["city"].encode()}
+        table = result.incidents.replace_schema_metadata(meta)
+        pq.write_table(table, paths["incidents"], compression="zstd")
+    pq.write_table(result.quarantine, paths["quarantine"], compression="zstd")
+    paths["summary"].write_text(json.dumps(result.summary, indent=2))
+    return paths
+
+
+def read_incidents(path: str | Path) -> pa.Table:
+    return pq.read_table(path)
