@@ -8,7 +8,9 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
-def data_dir(explicit: str | os.PathLike[str] | None = None, *, required: bool = False) -> Path | None:
+def data_dir(
+    explicit: str | os.PathLike[str] | None = None, *, required: bool = False
+) -> Path | None:
     """Real data: ``--data-dir``, else ``$PATROL_DATA_DIR``, else ``../shared/data`` if present."""
     if explicit:
         path = Path(explicit)

@@ -29,7 +29,9 @@ CORE_FIELDS: list[pa.Field] = [
     pa.field("timezone", pa.string()),  # IANA zone for local hours, e.g. America/New_York
     pa.field("offense", pa.string()),  # raw label as in the file
     pa.field("offense_code", pa.string()),  # NIBRS code (Seattle) / normalised label (DC)
-    pa.field("offense_group", pa.string()),  # homicide, sex_offense, robbery, assault, burglary, theft, motor_vehicle_theft, arson, ...
+    pa.field(
+        "offense_group", pa.string()
+    ),  # homicide, sex_offense, robbery, assault, burglary, theft, motor_vehicle_theft, arson, ...
     pa.field("severity", pa.float64(), nullable=False),  # forecasting/severity.py index
     pa.field("is_violent", pa.bool_()),
     pa.field("is_property", pa.bool_()),

@@ -47,7 +47,7 @@ class PatrolType:
         return (
             f'    <vType id="{PATROL_VTYPE}" vClass="authority" emissionClass="{self.emission_class}"'
             f' speedFactor="1" speedDev="0" maxSpeed="{self.max_speed}" color="0,0,255">\n'
-            f'        <!-- tank capacity in litres: the env keeps the tank from SUMO\'s HBEFA fuel rate -->\n'
+            f"        <!-- tank capacity in litres: the env keeps the tank from SUMO's HBEFA fuel rate -->\n"
             f'        <param key="patrol.tank_l" value="{self.tank_l}"/>\n'
             f'        <param key="patrol.fuel_density_g_l" value="{self.fuel_density_g_l}"/>\n'
             f'        <param key="patrol.energy" value="fuel"/>\n'
@@ -71,7 +71,9 @@ class ScenarioSpec:
     extra_additional: list[str] = field(default_factory=list)  # e.g. zones.poly.xml
     risk: dict[str, str] | None = None
     incidents: str | None = None
-    sim: dict[str, Any] = field(default_factory=lambda: {"step_length": 1.0, "time_to_teleport": 300})
+    sim: dict[str, Any] = field(
+        default_factory=lambda: {"step_length": 1.0, "time_to_teleport": 300}
+    )
     extra: dict[str, Any] = field(default_factory=dict)  # free-form, kept in scenario.yaml
     readme: str = ""
 

@@ -60,16 +60,18 @@ def write_plain_xml(recipe: dict[str, Any], out_dir: Path, seed: int) -> tuple[P
     half = (n - 1) * s / 2
     jitter = float(grid.get("jitter_m", 0.0))
 
-    node_lines = ['<nodes>']
+    node_lines = ["<nodes>"]
     for i in range(n):
         for j in range(n):
-            jx, jy = (rng.uniform(-jitter, jitter, 2) if 0 < i < n - 1 and 0 < j < n - 1 else (0, 0))
+            jx, jy = rng.uniform(-jitter, jitter, 2) if 0 < i < n - 1 and 0 < j < n - 1 else (0, 0)
             x, y = cx - half + i * s + jx, cy - half + j * s + jy
             lon, lat = to_geo.transform(x, y)
             ki = _street_kind(i, arterial_every=every, n=n)
             kj = _street_kind(j, arterial_every=every, n=n)
             ntype = "traffic_light" if ki == kj == "arterial" else "priority"
-            node_lines.append(f'    <node id="n{i}_{j}" x="{lon:.7f}" y="{lat:.7f}" type="{ntype}"/>')
+            node_lines.append(
+                f'    <node id="n{i}_{j}" x="{lon:.7f}" y="{lat:.7f}" type="{ntype}"/>'
+            )
     node_lines.append("</nodes>")
 
     speeds = recipe["speeds_kmh"]
@@ -89,7 +91,9 @@ def write_plain_xml(recipe: dict[str, Any], out_dir: Path, seed: int) -> tuple[P
     edge_lines = ["<edges>"]
 
     def add(a: str, b: str, kind: str, name: str) -> None:
-        edge_lines.append(f'    <edge id="{a}-{b}" from="{a}" to="{b}" type="{kind}" name="{name}"/>')
+        edge_lines.append(
+            f'    <edge id="{a}-{b}" from="{a}" to="{b}" type="{kind}" name="{name}"/>'
+        )
 
     for j in range(n):  # horizontal streets (row j), west-east
         kind = _street_kind(j, arterial_every=every, n=n)

@@ -13,7 +13,11 @@ import yaml
 from experiments.paths import data_dir, scenario_dir
 
 RECIPES_DIR = Path(__file__).resolve().parents[2] / "sumo_nets"
-KIND_MODULES = {"synthetic": "sumo_nets.synthetic", "osm": "sumo_nets.osm", "dc_gis": "sumo_nets.dc_gis"}
+KIND_MODULES = {
+    "synthetic": "sumo_nets.synthetic",
+    "osm": "sumo_nets.osm",
+    "dc_gis": "sumo_nets.dc_gis",
+}
 
 
 class RecipeError(ValueError):
@@ -27,7 +31,9 @@ def available_recipes() -> list[str]:
 def load_recipe(name: str) -> dict[str, Any]:
     path = RECIPES_DIR / name / "recipe.yaml"
     if not path.exists():
-        msg = f"no scenario recipe {name!r} ({path} missing); known: {', '.join(available_recipes())}"
+        msg = (
+            f"no scenario recipe {name!r} ({path} missing); known: {', '.join(available_recipes())}"
+        )
         raise RecipeError(msg)
     recipe = yaml.safe_load(path.read_text())
     if not isinstance(recipe, dict) or recipe.get("kind") not in KIND_MODULES:
@@ -80,6 +86,8 @@ def _build(args: argparse.Namespace) -> int:
     else:
         if not args.scenario:
             raise RecipeError("give --scenario NAME or --osm FILE --name NAME")
-        path = build_scenario(args.scenario, build=args.build_dir, data=args.data_dir, seed=args.seed)
+        path = build_scenario(
+            args.scenario, build=args.build_dir, data=args.data_dir, seed=args.seed
+        )
     print(f"built {path.parent} in {time.perf_counter() - t0:.1f} s")
     return 0

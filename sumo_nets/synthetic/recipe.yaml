@@ -17,7 +17,7 @@ speeds_kmh: {arterial: 50, collector: 40, local: 30}
 demand:
   # background vehicles inserted per hour at the daily peak; the hourly profile
   # (HOURLY_DEMAND in synthetic.py) scales it; covers 32 h (day + next morning).
-  peak_veh_per_hour: 2400
+  peak_veh_per_hour: 1800
   min_trip_m: 400
 stations: 2
 date_window: {start: 2024-10-01, end: 2024-10-28}

@@ -1,0 +1,768 @@
+"""PatrolEnv: one patrol AV in SUMO traffic, choosing the next block to drive.
+
+Semantics (DESIGN.md "The environment"; formulas in docs/environment.md):
+
+- A *decision* is due when the patrol enters an edge whose end junction has
+  more than one exit (or when a dwell or a refuelling stop is about to end).
+  ``step`` runs SUMO until the next decision — a variable-length macro step;
+  ``info["elapsed_s"]`` is the simulated time it took, so agents can discount
+  by γ^(Δt/τ) (semi-MDP) instead of per decision.
+- Actions: ``Discrete(2·(K+1))``; ``a // 2`` is the slot (K exits of the coming
+  junction sorted by clockwise turning angle, then the dwell slot K) and
+  ``a % 2`` the scan flag. ``info["action_mask"]`` / the ``action_mask``
+  observation key mark valid actions; an invalid action is mapped to the
+  nearest valid slot and counted, never an error.
+- ``terminated``: the tank ran dry (or the patrol was lost by SUMO and could
+  not be re-inserted). ``truncated``: the shift ended. These differ for
+  bootstrapping: a truncated shift still has value beyond its end.
+- ``reset(seed=…)`` reloads the running SUMO (``load``) with that seed: same
+  seed, same episode, bit for bit.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+from gymnasium import spaces
+
+from patrol_sim.idleness import IdlenessTracker
+from patrol_sim.incidents import (
+    EpisodeIncidents,
+    InterceptionTracker,
+    replay_from_file,
+    sample_from_risk,
+)
+from patrol_sim.network import RoadNetwork
+from patrol_sim.reward import RewardWeights, StepAccount
+from patrol_sim.risk import HourlyRisk, RiskTableError
+from patrol_sim.scenario import Scenario, load_scenario
+from patrol_sim.sumo_backend import SumoBackend
+from patrol_sim.telemetry import N_TELEMETRY, GnssZone, Telemetry, TelemetryConfig
+
+PATROL_ID = "patrol_0"
+SHIFTS = {"DAY": (7, 15), "EVENING": (15, 23), "MIDNIGHT": (23, 31)}
+
+# traci.constants values (identical for libsumo), inlined to avoid importing traci
+VAR_ROAD_ID = 0x50
+VAR_POSITION = 0x42
+VAR_SPEED = 0x40
+VAR_FUELCONSUMPTION = 0x65
+VAR_DISTANCE = 0x84
+VAR_STOPSTATE = 0xB5
+VAR_TELEPORT_STARTING_VEHICLES_IDS = 0x76
+VAR_ARRIVED_VEHICLES_IDS = 0x7A
+STOP_PARKING = 1
+STOPSTATE_STOPPED = 1
+STOPSTATE_PARKING_AREA = 128
+
+MODE_DRIVE, MODE_DWELL_TRIP, MODE_DWELLING, MODE_REFUEL_TRIP, MODE_REFUELING = range(5)
+
+
+@dataclass
+class EnvConfig:
+    """Everything an experiment may set; defaults give the study's setting."""
+
+    shift: str = "EVENING"
+    dates: list[str] | None = None  # YYYY-MM-DD; default: the scenario's date window
+    obs_mode: str = "local"  # local | paper
+    k_slots: int = 6  # direction slots; must cover the widest junction
+    dwell_s: float = 300.0  # Koper stop length
+    scan_speed: float = 8.33  # m/s cap while scanning
+    intercept_radius_m: float = 40.0
+    scan_radius_m: float = 80.0
+    intercept_window_s: float = 900.0
+    incidents: str = "auto"  # auto (replay if the scenario names a file) | replay | sample | none
+    refuel_threshold: float = 0.15  # tank share that sends the patrol to a station
+    refuel_time_s: float = 300.0
+    background_traffic: bool = True
+    backend: str = "libsumo"  # libsumo | traci
+    gui: bool = False
+    top_risk_share: float = 0.1  # edges whose idleness is reported
+    record_every_s: float = 5.0  # trajectory sampling for maps
+    tank_l: float | None = None  # override the vType's patrol.tank_l
+    max_reinsert_wait_s: float = 300.0
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EnvConfig:
+        d = dict(d)
+        reward = RewardWeights(**d.pop("reward", {}))
+        tel = dict(d.pop("telemetry", {}))
+        zones = [GnssZone(**z) for z in tel.pop("gnss_zones", [])]
+        telemetry = TelemetryConfig(gnss_zones=zones, **tel)
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown env settings: {sorted(unknown)}")
+        return cls(reward=reward, telemetry=telemetry, **d)
+
+
+class PatrolEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        scenario: str | Path | Scenario,
+        config: EnvConfig | None = None,
+        *,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        super().__init__()
+        cfg = config or EnvConfig()
+        if overrides:
+            cfg = replace(cfg, **overrides)
+        if cfg.shift not in SHIFTS:
+            raise ValueError(f"shift must be one of {list(SHIFTS)}, not {cfg.shift!r}")
+        if cfg.obs_mode not in ("local", "paper"):
+            raise ValueError(f"obs_mode must be 'local' or 'paper', not {cfg.obs_mode!r}")
+        self.cfg = cfg
+        self.render_mode = render_mode
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        sc = self.scenario
+        self.road = RoadNetwork.load(sc.net)
+        if self.road.max_exits > cfg.k_slots:
+            msg = (
+                f"{sc.net}: a junction has {self.road.max_exits} exits but k_slots={cfg.k_slots}; "
+                f"set k_slots >= {self.road.max_exits} for this experiment"
+            )
+            raise ValueError(msg)
+        self.K = cfg.k_slots
+        self.n_actions = 2 * (self.K + 1)
+        self.edge_risk = HourlyRisk.from_parquet(
+            sc.risk["edge_risk"], "edge_id", known=self.road.index
+        )
+        nz = self.edge_risk.risk[self.edge_risk.risk > 0]
+        self.risk_scale = float(np.quantile(nz, 0.99)) if nz.size else 1.0
+        self.zone_risk: HourlyRisk | None = None
+        if cfg.obs_mode == "paper":
+            if "zone_risk" not in sc.risk:
+                raise RiskTableError(
+                    f"{sc.root / 'scenario.yaml'}: obs_mode 'paper' needs risk.zone_risk"
+                )
+            self.zone_risk = HourlyRisk.from_parquet(sc.risk["zone_risk"], "zone_id")
+            znz = self.zone_risk.risk[self.zone_risk.risk > 0]
+            self.zone_scale = float(np.quantile(znz, 0.99)) if znz.size else 1.0
+        self.dates = [dt.date.fromisoformat(d) for d in cfg.dates] if cfg.dates else sc.dates()
+        self.tank_l = float(cfg.tank_l if cfg.tank_l is not None else sc.patrol.tank_l)
+        self.telemetry = Telemetry(cfg.telemetry, self._gnss_ceiling(cfg.telemetry.gnss_zones))
+        self.action_space = spaces.Discrete(self.n_actions)
+        dim = self._obs_dim()
+        self.observation_space = spaces.Dict(
+            {
+                "observation": spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32),
+                "action_mask": spaces.MultiBinary(self.n_actions),
+            }
+        )
+        self.backend = SumoBackend(cfg.backend, gui=cfg.gui)
+        self._empty_routes: Path | None = None
+        self._station_edges = {st.id: self.road.index[st.edge] for st in sc.stations}
+        self._episode_open = False
+
+    # ------------------------------------------------------------------ spaces
+    def _obs_dim(self) -> int:
+        if self.cfg.obs_mode == "local":
+            return (self.K + 1) * 4 + N_TELEMETRY + 3
+        assert self.zone_risk is not None
+        return len(self.road.node_ids) + len(self.zone_risk.keys) + N_TELEMETRY
+
+    def _gnss_ceiling(self, zones: list[GnssZone]) -> np.ndarray:
+        ceiling = np.ones(self.road.n_edges, dtype=float)
+        for z in zones:
+            zx, zy = self.road.lonlat_to_xy(np.array([z.lon]), np.array([z.lat]))
+            d = np.hypot(self.road.mid_xy[:, 0] - zx[0], self.road.mid_xy[:, 1] - zy[0])
+            ceiling = np.where(d <= z.radius_m, np.minimum(ceiling, z.confidence), ceiling)
+        return ceiling
+
+    # ------------------------------------------------------------------- reset
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        opts = options or {}
+        rng = self.np_random
+        sc = self.scenario
+        date = (
+            dt.date.fromisoformat(str(opts["date"]))
+            if "date" in opts
+            else self.dates[int(rng.integers(len(self.dates)))]
+        )
+        shift = str(opts.get("shift", self.cfg.shift))
+        if shift not in SHIFTS:
+            raise ValueError(f"shift must be one of {list(SHIFTS)}, not {shift!r}")
+        starts = sc.patrol.start_edges
+        start_edge = (
+            str(opts["start_edge"])
+            if "start_edge" in opts
+            else starts[int(rng.integers(len(starts)))]
+        )
+        if start_edge not in self.road.index:
+            raise ValueError(f"start edge {start_edge!r} is not a drivable edge of {sc.net}")
+        sumo_seed = int(rng.integers(0, 2**31 - 1))
+
+        midnight = pd.Timestamp(date).tz_localize(sc.timezone)
+        h0, h1 = SHIFTS[shift]
+        # wall-clock shift hours; SUMO time is seconds since local midnight (DST-correct)
+        start_local = midnight.replace(hour=h0)
+        if h1 >= 24:
+            nxt = pd.Timestamp(date + dt.timedelta(days=1)).tz_localize(sc.timezone)
+            end_local = nxt.replace(hour=h1 - 24)
+        else:
+            end_local = midnight.replace(hour=h1)
+        self.t0 = float((start_local - midnight).total_seconds())
+        self.t_end = float((end_local - midnight).total_seconds())
+        if self.t_end > sc.demand_end_s and self.cfg.background_traffic:
+            raise ValueError(
+                f"{sc.root}: demand ends at {sc.demand_end_s} s, before the shift's end"
+            )
+        n_hours = int(np.ceil((self.t_end - self.t0) / 3600))
+        epoch0 = int(start_local.tz_convert("UTC").timestamp())
+        what = f"the {shift} shift of {date.isoformat()}"
+        rows = self.edge_risk.hour_rows(epoch0, n_hours, what=what)
+        self.risk_hours = self.edge_risk.risk[rows]  # [H, E]
+        if self.zone_risk is not None:
+            self.zone_hours = self.zone_risk.risk[
+                self.zone_risk.hour_rows(epoch0, n_hours, what=what)
+            ]
+        mean_risk = self.risk_hours.mean(axis=0)
+        n_top = max(1, int(round(self.cfg.top_risk_share * self.road.n_edges)))
+        self.top_edges = np.argsort(-mean_risk, kind="stable")[:n_top]
+        self._is_top = np.zeros(self.road.n_edges, dtype=bool)
+        self._is_top[self.top_edges] = True
+
+        self.backend.start_or_load(self._sumo_args(sumo_seed))
+        conn = self.backend.conn
+        self._conn = conn
+        self.date, self.shift, self.start_edge, self.sumo_seed = date, shift, start_edge, sumo_seed
+        self.midnight = midnight
+
+        # episode state
+        self.t = self.t0
+        self.step_len = float(sc.sim.get("step_length", 1.0))
+        self.fuel_l = self.tank_l
+        self.mode = MODE_DRIVE
+        self.stop_until = 0.0
+        self.scan = False
+        self.cur = self.road.index[start_edge]
+        self.cur_entry_idle = 0.0
+        self.idle = IdlenessTracker(self.road.n_edges, self.t0)
+        self.incidents = self._episode_incidents(rng, epoch0)
+        self.tracker = InterceptionTracker(self.incidents, self.cfg.intercept_window_s)
+        self.stats = {
+            "km": 0.0,
+            "fuel_l": 0.0,
+            "refuels": 0,
+            "risk_covered": 0.0,
+            "intercepted": 0,
+            "intercepted_severity": 0.0,
+            "invalid_actions": 0,
+            "teleports": 0,
+            "reinsertions": 0,
+            "stuck_events": 0,
+            "decisions": 0,
+            "dwells": 0,
+            "scans": 0,
+            "reward": 0.0,
+            "first_hotspot_s": None,
+        }
+        self._odo_base = 0.0
+        self._last_odo = 0.0
+        self._x = self._y = 0.0
+        self._traj: list[tuple[float, float, float]] = []
+        self._next_record = self.t0
+        self.visits: list[tuple[float, int]] = []
+        self._stopped_since: float | None = None
+
+        self._insert_patrol(start_edge)
+        acct = StepAccount()
+        self._enter_edge(self.cur, acct)
+        due = self._decision_due_on_entry()
+        terminated, truncated = (True, False) if due is None else (False, False)
+        if due is False:
+            terminated, truncated = self._advance(acct)
+        self._episode_open = True
+        obs = self._observe()
+        info = self._info(acct, 0.0, invalid=False)
+        if terminated or truncated:
+            info["episode"] = self.episode_metrics()
+        return obs, info
+
+    def _sumo_args(self, seed: int) -> list[str]:
+        sc = self.scenario
+        args = [
+            "-c", str(sc.sumocfg),
+            "--begin", str(int(self.t0)),
+            "--end", str(int(self.t_end) + 60),
+            "--seed", str(seed),
+            "--no-step-log", "true",
+            "--no-warnings", "true",
+            "--duration-log.disable", "true",
+            "--time-to-teleport", str(sc.sim.get("time_to_teleport", 300)),
+            "--step-length", str(sc.sim.get("step_length", 1.0)),
+            "--ignore-route-errors", "true",
+        ]  # fmt: skip
+        if not self.cfg.background_traffic:
+            if self._empty_routes is None:
+                import tempfile
+
+                with tempfile.NamedTemporaryFile("w", suffix=".rou.xml", delete=False) as fd:
+                    fd.write("<routes/>\n")
+                self._empty_routes = Path(fd.name)
+            args += ["--route-files", str(self._empty_routes)]
+        return args
+
+    def _episode_incidents(self, rng: np.random.Generator, epoch0: int) -> EpisodeIncidents:
+        mode = self.cfg.incidents
+        if mode == "auto":
+            mode = "replay" if self.scenario.incidents is not None else "sample"
+        if mode == "none":
+            return EpisodeIncidents(*(np.zeros(0) for _ in range(4)), np.zeros(0, dtype=np.int64))
+        if mode == "replay":
+            if self.scenario.incidents is None:
+                raise ValueError(
+                    f"{self.scenario.root / 'scenario.yaml'}: incidents: replay needs an incidents file"
+                )
+            return replay_from_file(
+                self.scenario.incidents,
+                start_utc=self.midnight.tz_convert("UTC"),
+                t_from=self.t0,
+                t_to=self.t_end,
+                lonlat_to_xy=self.road.lonlat_to_xy,
+            )
+        if mode == "sample":
+            return sample_from_risk(rng, self.risk_hours, self.t0, self.road.shapes)
+        raise ValueError(f"incidents must be auto, replay, sample or none, not {mode!r}")
+
+    def _insert_patrol(self, edge_id: str) -> None:
+        c = self._conn
+        rid = f"patrol_route_{self.stats['reinsertions']}"
+        c.route.add(rid, [edge_id])
+        c.vehicle.add(
+            PATROL_ID, rid, typeID=self.scenario.patrol.vtype, depart="now", departLane="best",
+            departPos="base", departSpeed="0",
+        )  # fmt: skip
+        c.vehicle.subscribe(
+            PATROL_ID,
+            [
+                VAR_ROAD_ID,
+                VAR_POSITION,
+                VAR_SPEED,
+                VAR_FUELCONSUMPTION,
+                VAR_DISTANCE,
+                VAR_STOPSTATE,
+            ],
+        )
+        c.simulation.subscribe([VAR_TELEPORT_STARTING_VEHICLES_IDS, VAR_ARRIVED_VEHICLES_IDS])
+        self._vmax = self.scenario.patrol.max_speed
+        self._last_odo = 0.0
+        # run until SUMO has inserted it (a blocked lane can delay departure)
+        waited = 0.0
+        while True:
+            self._sim_step()
+            res = c.vehicle.getSubscriptionResults(PATROL_ID)
+            if res and res[VAR_ROAD_ID] == edge_id:
+                self._x, self._y = res[VAR_POSITION]
+                return
+            waited += self.step_len
+            if waited > self.cfg.max_reinsert_wait_s:
+                msg = f"patrol could not be inserted on {edge_id!r} within {waited:.0f} s"
+                raise RuntimeError(msg)
+
+    def _sim_step(self) -> None:
+        self._conn.simulationStep()
+        self.t += self.step_len
+
+    # -------------------------------------------------------------------- step
+    def action_masks(self) -> np.ndarray:
+        """Valid actions as booleans (sb3-contrib / TorchRL ActionMask convention)."""
+        n_exits = len(self.road.succ[self.cur])
+        mask = np.zeros(self.n_actions, dtype=bool)
+        mask[: 2 * n_exits] = True
+        mask[2 * self.K : 2 * self.K + 2] = True  # dwell
+        return mask
+
+    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        if not self._episode_open:
+            raise RuntimeError("call reset() before step() (the episode has ended)")
+        a = int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action)
+        slot, scan = divmod(a, 2) if 0 <= a < self.n_actions else (-1, 0)
+        n_exits = len(self.road.succ[self.cur])
+        invalid = not (0 <= slot < n_exits or slot == self.K)
+        if invalid:
+            self.stats["invalid_actions"] += 1
+            slot = min(max(slot, 0), n_exits - 1) if n_exits else self.K
+            scan = int(scan) & 1
+        self.stats["decisions"] += 1
+        t_start = self.t
+        acct = StepAccount()
+        self._set_scan(bool(scan))
+        if slot == self.K and not self._start_dwell():
+            self.stats["invalid_actions"] += 1  # too close to the junction to stop: drive on
+            invalid = True
+            slot = 0
+        if slot != self.K:
+            self._drive_to(self.road.succ[self.cur][slot])
+        terminated, truncated = self._advance(acct)
+        reward = acct.reward(self.cfg.reward)
+        self.stats["reward"] += float(reward)
+        obs = self._observe()
+        info = self._info(acct, self.t - t_start, invalid=invalid)
+        info["mapped_action"] = 2 * slot + int(scan)
+        if terminated or truncated:
+            self._episode_open = False
+            info["episode"] = self.episode_metrics()
+        return obs, float(reward), terminated, truncated, info
+
+    def _set_scan(self, scan: bool) -> None:
+        if scan != self.scan:
+            self._conn.vehicle.setMaxSpeed(PATROL_ID, self.cfg.scan_speed if scan else self._vmax)
+            self.scan = scan
+        if scan:
+            self.stats["scans"] += 1
+
+    def _drive_to(self, nxt: int) -> None:
+        c = self._conn
+        c.vehicle.setRoute(PATROL_ID, [self.road.ids[self.cur], self.road.ids[nxt]])
+        if self.mode in (MODE_DWELLING, MODE_REFUELING):
+            c.vehicle.resume(PATROL_ID)
+        self.mode = MODE_DRIVE
+
+    def _start_dwell(self) -> bool:
+        """Stop at the end of the current block for dwell_s (parked off the lane)."""
+        self.stats["dwells"] += 1
+        if self.mode in (MODE_DWELLING, MODE_REFUELING):
+            self.mode = MODE_DWELLING
+            self.stop_until = self.t + self.cfg.dwell_s
+            return True
+        c = self._conn
+        edge = self.road.ids[self.cur]
+        length = float(self.road.length[self.cur])
+        try:
+            c.vehicle.setStop(
+                PATROL_ID, edge, pos=max(length - 1.0, 0.1), laneIndex=0, duration=1e7,
+                flags=STOP_PARKING,
+            )  # fmt: skip
+        except self.backend.exception:
+            return False  # too close to the stop to brake: not possible here
+        self.mode = MODE_DWELL_TRIP
+        return True
+
+    # ------------------------------------------------------------- simulation
+    def _advance(self, acct: StepAccount) -> tuple[bool, bool]:
+        """Run SUMO until a decision is due; return (terminated, truncated)."""
+        c = self._conn
+        vehicle, simulation = c.vehicle, c.simulation
+        road_ids, index = self.road.ids, self.road.index
+        density = self.scenario.patrol.fuel_density_g_l
+        dt_s = self.step_len
+        cur_id = road_ids[self.cur]
+        while True:
+            if self.t >= self.t_end:
+                self._finish_dwell(acct)
+                return False, True
+            c.simulationStep()
+            self.t += dt_s
+            res = vehicle.getSubscriptionResults(PATROL_ID)
+            sim_res = simulation.getSubscriptionResults()
+            if PATROL_ID in sim_res.get(VAR_TELEPORT_STARTING_VEHICLES_IDS, ()):
+                self.stats["teleports"] += 1
+            if not res or PATROL_ID in sim_res.get(VAR_ARRIVED_VEHICLES_IDS, ()):
+                due = self._reinsert(acct)
+                if due is None:
+                    return True, False
+                if due:
+                    return False, False
+                cur_id = road_ids[self.cur]
+                continue
+            road = res[VAR_ROAD_ID]
+            if not road:  # teleporting: not on the network this step
+                continue
+            fuel = res[VAR_FUELCONSUMPTION] * dt_s / 1000.0 / density  # mg/s -> l
+            self.fuel_l -= fuel
+            acct.fuel_l += fuel
+            self.stats["fuel_l"] += fuel
+            odo = res[VAR_DISTANCE]
+            if odo >= self._last_odo:
+                self.stats["km"] += (odo - self._last_odo) / 1000.0
+            self._last_odo = odo
+            self._x, self._y = res[VAR_POSITION]
+            if self.t >= self._next_record:
+                self._traj.append((self.t, self._x, self._y))
+                self._next_record = self.t + self.cfg.record_every_s
+            radius = self.cfg.scan_radius_m if self.scan else self.cfg.intercept_radius_m
+            if self.tracker.open or (
+                self.tracker.next < self.incidents.n
+                and self.incidents.t[self.tracker.next] <= self.t
+            ):
+                gained = self.tracker.update(self.t, self._x, self._y, radius)
+                if gained:
+                    acct.intercepted += gained
+                    self.stats["intercepted_severity"] += gained
+                    self.stats["intercepted"] = int(self.tracker.caught.sum())
+            if self.fuel_l <= 0.0:
+                self.fuel_l = 0.0
+                acct.ran_dry = True
+                return True, False
+            speed = res[VAR_SPEED]
+            if speed < 0.1 and self.mode == MODE_DRIVE:
+                if self._stopped_since is None:
+                    self._stopped_since = self.t
+                elif self.t - self._stopped_since == 240.0:
+                    self.stats["stuck_events"] += 1
+            else:
+                self._stopped_since = None
+            mode = self.mode
+            if mode != MODE_DRIVE:
+                stopped = res[VAR_STOPSTATE] & STOPSTATE_STOPPED
+                if mode == MODE_DWELL_TRIP and stopped:
+                    self.mode = MODE_DWELLING
+                    self.stop_until = self.t + self.cfg.dwell_s
+                    self._dwell_started = self.t
+                elif mode == MODE_REFUEL_TRIP and res[VAR_STOPSTATE] & STOPSTATE_PARKING_AREA:
+                    self.mode = MODE_REFUELING
+                    self.stop_until = self.t + self.cfg.refuel_time_s
+                elif mode == MODE_DWELLING and self.t >= self.stop_until:
+                    self._finish_dwell(acct)
+                    self.cur_entry_idle = 0.0
+                    return False, False
+                elif mode == MODE_REFUELING and self.t >= self.stop_until:
+                    self.fuel_l = self.tank_l
+                    self.stats["refuels"] += 1
+                    self.cur = index[road]
+                    return False, False
+            if road != cur_id and road[0] != ":":
+                j = index.get(road)
+                if j is None:  # pushed onto a non-drivable edge: re-insert
+                    due = self._reinsert(acct)
+                    if due is None:
+                        return True, False
+                    if due:
+                        return False, False
+                    cur_id = road_ids[self.cur]
+                    continue
+                self.cur = j
+                cur_id = road
+                self._enter_edge(j, acct)
+                due = self._decision_due_on_entry()
+                if due is None:
+                    return True, False
+                if due:
+                    return False, False
+
+    def _decision_due_on_entry(self) -> bool | None:
+        """The patrol just entered ``self.cur``: is a decision due? None: it is stranded."""
+        if self.mode == MODE_REFUEL_TRIP:
+            return False  # the route to the station is fixed
+        road = self.road.ids[self.cur]
+        exits = self.road.succ[self.cur]
+        if len(exits) == 1:  # no choice at this junction
+            self._conn.vehicle.setRoute(PATROL_ID, [road, self.road.ids[exits[0]]])
+            return False
+        if self._need_fuel():
+            self._go_refuel(road)
+            if self.mode == MODE_REFUEL_TRIP:
+                return False
+        if not exits:  # dead end without turnaround: take the quickest way back
+            return False if self._reroute_from_dead_end(road) else None
+        return True
+
+    def _enter_edge(self, j: int, acct: StepAccount) -> None:
+        idle = self.idle.visit(j, self.t)
+        self.cur_entry_idle = idle
+        h = min(int((self.t - self.t0) // 3600), len(self.risk_hours) - 1)
+        risk = float(self.risk_hours[h, j])
+        before = acct.covered
+        acct.traversal(self.cfg.reward, risk, idle)
+        self.stats["risk_covered"] += float(acct.covered - before)
+        self.visits.append((self.t, j))
+        if self.stats["first_hotspot_s"] is None and self._is_top[j]:
+            self.stats["first_hotspot_s"] = self.t - self.t0
+
+    def _finish_dwell(self, acct: StepAccount) -> None:
+        """Credit the risk watched while dwelling; the block counts as patrolled."""
+        if self.mode != MODE_DWELLING:
+            return
+        started = getattr(self, "_dwell_started", self.t)
+        h = min(int((self.t - self.t0) // 3600), len(self.risk_hours) - 1)
+        watched = float(self.risk_hours[h, self.cur]) * (self.t - started) / 3600.0
+        acct.covered += watched
+        self.stats["risk_covered"] += float(watched)
+        self.idle.visit(self.cur, self.t)
+        self._dwell_started = self.t
+
+    def _need_fuel(self) -> bool:
+        return self.fuel_l < self.cfg.refuel_threshold * self.tank_l
+
+    def _go_refuel(self, road: str) -> None:
+        c = self._conn
+        best = None
+        for st in self.scenario.stations:
+            r = c.simulation.findRoute(road, st.edge, vType=self.scenario.patrol.vtype)
+            if r.edges and (best is None or r.travelTime < best[0]):
+                best = (r.travelTime, st, list(r.edges))
+        if best is None:
+            return  # no station reachable from here: keep patrolling, try at the next junction
+        _, st, edges = best
+        c.vehicle.setRoute(PATROL_ID, edges)
+        c.vehicle.setParkingAreaStop(PATROL_ID, st.id, duration=1e7)
+        self.mode = MODE_REFUEL_TRIP
+
+    def _reroute_from_dead_end(self, road: str) -> bool:
+        c = self._conn
+        for target in self.scenario.patrol.start_edges:
+            r = c.simulation.findRoute(road, target, vType=self.scenario.patrol.vtype)
+            if r.edges:
+                c.vehicle.setRoute(PATROL_ID, list(r.edges))
+                return True
+        return False
+
+    def _reinsert(self, acct: StepAccount) -> bool | None:
+        """SUMO removed the patrol (teleport to route end, collision): put it back.
+
+        Returns whether a decision is due, or None when it could not be re-inserted.
+        """
+        self.stats["reinsertions"] += 1
+        edge = self.road.ids[self.cur]
+        candidates = [edge] + [self.road.ids[j] for j in self.road.succ[self.cur]]
+        self.mode = MODE_DRIVE
+        for cand in candidates:
+            try:
+                if PATROL_ID in self._conn.vehicle.getIDList():
+                    self._conn.vehicle.remove(PATROL_ID)
+                self._insert_patrol(cand)
+            except (RuntimeError, self.backend.exception):
+                continue
+            self.cur = self.road.index[cand]
+            self._enter_edge(self.cur, acct)
+            self.scan = False
+            return self._decision_due_on_entry()
+        self.stats["lost"] = True
+        return None
+
+    # ----------------------------------------------------------- observation
+    def _hour(self) -> int:
+        return min(int((self.t - self.t0) // 3600), len(self.risk_hours) - 1)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        rng = self.np_random
+        hod = (self.t / 3600.0) % 24.0
+        res = self._conn.vehicle.getSubscriptionResults(PATROL_ID) if self._episode_alive() else {}
+        speed = float(res.get(VAR_SPEED, 0.0)) if res else 0.0
+        tel = self.telemetry.read(
+            rng, edge=self.cur, hour_of_day=hod, fuel_frac=self.fuel_l / self.tank_l,
+            speed=speed, scan=self.scan,
+        )  # fmt: skip
+        gamma = float(tel[0])
+        mask = self.action_masks()
+        if self.cfg.obs_mode == "local":
+            vec = self._local_features(gamma, rng)
+            tod = 2 * np.pi * hod / 24.0
+            progress = (self.t - self.t0) / max(self.t_end - self.t0, 1.0)
+            obs = np.concatenate([vec, tel, [np.sin(tod), np.cos(tod), progress]])
+        else:
+            obs = self._paper_features(gamma, rng, tel)
+        return {"observation": obs.astype(np.float32), "action_mask": mask.astype(np.int8)}
+
+    def _episode_alive(self) -> bool:
+        return self.backend.conn is not None
+
+    def _local_features(self, gamma: float, rng: np.random.Generator) -> np.ndarray:
+        """Per slot: valid, risk ahead, idleness, expected travel time (all ~[0, 1])."""
+        h = self._hour()
+        risk_h = self.risk_hours[h]
+        scale = self.risk_scale
+        cap = self.cfg.reward.idle_cap_s
+        feats = np.zeros((self.K + 1, 4), dtype=np.float32)
+        noise_sd = self.cfg.telemetry.gnss_risk_noise * (1.0 - gamma)
+        edge_api = self._conn.edge
+        for s, j in enumerate(self.road.succ[self.cur]):
+            beyond = self.road.succ[j]
+            ahead = risk_h[j] + (0.5 * float(risk_h[beyond].max()) if beyond else 0.0)
+            tt = edge_api.getTraveltime(self.road.ids[j])
+            feats[s] = (
+                1.0,
+                ahead / scale,
+                min(self.idle.idle(j, self.t) / cap, 1.0),
+                min(tt / 120.0, 5.0),
+            )
+        feats[self.K] = (
+            1.0,
+            risk_h[self.cur] / scale,
+            min(self.cur_entry_idle / cap, 1.0),
+            self.cfg.dwell_s / 120.0,
+        )
+        if noise_sd > 0:
+            feats[:, 1] = np.maximum(
+                feats[:, 1] + rng.normal(0, noise_sd, self.K + 1) * feats[:, 0], 0
+            )
+        return feats.reshape(-1)
+
+    def _paper_features(
+        self, gamma: float, rng: np.random.Generator, tel: np.ndarray
+    ) -> np.ndarray:
+        """One-hot coming junction, zone risk vector ρ_t, telemetry η_t (the study's state)."""
+        node = int(self.road.to_node[self.cur])
+        if rng.random() > gamma:  # GNSS error: the agent believes it is at a neighbouring junction
+            nbrs = self.road.succ[self.cur]
+            if nbrs:
+                node = int(self.road.to_node[nbrs[int(rng.integers(len(nbrs)))]])
+        onehot = np.zeros(len(self.road.node_ids), dtype=np.float32)
+        onehot[node] = 1.0
+        zr = self.zone_hours[self._hour()] / self.zone_scale
+        noise_sd = self.cfg.telemetry.gnss_risk_noise * (1.0 - gamma)
+        if noise_sd > 0:
+            zr = np.maximum(zr + rng.normal(0, noise_sd, zr.shape), 0)
+        return np.concatenate([onehot, zr.astype(np.float32), tel])
+
+    def _info(self, acct: StepAccount, elapsed: float, *, invalid: bool) -> dict[str, Any]:
+        return {
+            "elapsed_s": elapsed,
+            "sim_time": self.t,
+            "edge": self.road.ids[self.cur],
+            "action_mask": self.action_masks(),
+            "invalid_action": invalid,
+            "fuel_l": self.fuel_l,
+            "covered": acct.covered,
+            "intercepted": acct.intercepted,
+            "ran_dry": acct.ran_dry,
+        }
+
+    # ---------------------------------------------------------------- results
+    def episode_metrics(self) -> dict[str, Any]:
+        """Operational metrics of the episode so far (DESIGN.md "Evaluation")."""
+        avg_idle, worst_idle = self.idle.summary(self.top_edges, self.t)
+        s = dict(self.stats)
+        km = s["km"]
+        s.update(
+            date=self.date.isoformat(),
+            shift=self.shift,
+            start_edge=self.start_edge,
+            sumo_seed=self.sumo_seed,
+            sim_hours=(self.t - self.t0) / 3600.0,
+            risk_covered_per_km=s["risk_covered"] / km if km > 0 else 0.0,
+            idleness_top_avg_min=avg_idle / 60.0,
+            idleness_top_worst_min=worst_idle / 60.0,
+            incidents=int(self.incidents.n),
+            intercepted=int(self.tracker.caught.sum()),
+            first_hotspot_min=None if s["first_hotspot_s"] is None else s["first_hotspot_s"] / 60.0,
+            ran_dry=bool(self.fuel_l <= 0.0),
+        )
+        del s["first_hotspot_s"]
+        return s
+
+    def trajectory(self) -> np.ndarray:
+        """[N, 3] (sim time, x, y) in net coordinates, sampled every record_every_s."""
+        return np.asarray(self._traj, dtype=float).reshape(-1, 3)
+
+    def close(self) -> None:
+        self.backend.close()
+        if self._empty_routes is not None:
+            self._empty_routes.unlink(missing_ok=True)
+            self._empty_routes = None
+        super().close()

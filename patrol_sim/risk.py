@@ -1,0 +1,99 @@
+"""Risk tables (DESIGN.md contract) as dense arrays the environment indexes fast.
+
+``edge_risk`` (edge_id, hour_start tz-aware local, risk) is the expected
+severity-weighted incidents on an edge in that hour; ``zone_risk`` the same per
+zone (for the `paper` observation). Tables that name unknown edges, or don't
+cover an episode's hours, are refused with a message that says what to do.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+class RiskTableError(ValueError):
+    """A risk table does not fit the scenario or the episode."""
+
+
+def _read(path: Path, columns: list[str]) -> pd.DataFrame:
+    if not path.exists():
+        raise RiskTableError(f"{path}: risk table missing")
+    try:
+        df = pd.read_parquet(path)
+    except Exception as exc:  # pyarrow raises several types for broken files
+        raise RiskTableError(f"{path}: not a readable Parquet file ({exc})") from exc
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise RiskTableError(f"{path}: missing columns {missing}; expected {columns}")
+    if not isinstance(df["hour_start"].dtype, pd.DatetimeTZDtype):
+        raise RiskTableError(
+            f"{path}: hour_start must be a tz-aware local timestamp (got {df['hour_start'].dtype})"
+        )
+    if df["risk"].isna().any() or (df["risk"] < 0).any():
+        bad = int(df["risk"].isna().sum() + (df["risk"] < 0).sum())
+        raise RiskTableError(f"{path}: {bad} rows have missing or negative risk")
+    return df
+
+
+@dataclass
+class HourlyRisk:
+    """risk[h, k] for hour h (sorted, hourly, UTC epoch seconds in ``hours``) and key k."""
+
+    keys: list[str]
+    hours: np.ndarray  # int64 epoch seconds of hour starts, sorted, unique
+    risk: np.ndarray  # [H, K] float32
+    path: Path
+
+    @classmethod
+    def from_parquet(
+        cls, path: Path, key: str, *, known: dict[str, int] | None = None
+    ) -> HourlyRisk:
+        df = _read(path, [key, "hour_start", "risk"])
+        # whatever the stored unit (ns, us, ms), as epoch seconds
+        epoch = pd.DatetimeIndex(df["hour_start"]).tz_convert("UTC").as_unit("s").asi8
+        if known is not None:
+            ids = df[key].astype(str).to_numpy()
+            uniq = pd.unique(ids)
+            unknown = [u for u in uniq if u not in known]
+            if unknown:
+                msg = (
+                    f"{path}: {len(unknown)} {key}s are not drivable edges of the scenario's net "
+                    f"(e.g. {', '.join(map(str, unknown[:5]))}); rebuild the risk tables for this network"
+                )
+                raise RiskTableError(msg)
+            keys = list(known)
+            col = pd.Series(ids).map(known).to_numpy(dtype=np.int64)
+        else:
+            cat = pd.Categorical(df[key].astype(str))
+            keys = [str(c) for c in cat.categories]
+            col = cat.codes.astype(np.int64)
+        hours, row = np.unique(epoch, return_inverse=True)
+        risk = np.zeros((len(hours), len(keys)), dtype=np.float32)
+        np.add.at(risk, (row, col), df["risk"].to_numpy(dtype=np.float32))
+        return cls(keys=keys, hours=hours, risk=risk, path=path)
+
+    def hour_rows(self, start_epoch: int, n_hours: int, *, what: str) -> np.ndarray:
+        """Row index of each of ``n_hours`` consecutive hours from ``start_epoch``; refuse gaps."""
+        want = start_epoch + 3600 * np.arange(n_hours, dtype=np.int64)
+        pos = np.searchsorted(self.hours, want)
+        pos_c = np.clip(pos, 0, len(self.hours) - 1)
+        ok = self.hours[pos_c] == want
+        if not ok.all():
+            first, last = _fmt(self.hours[0]), _fmt(self.hours[-1])
+            miss = _fmt(int(want[~ok][0]))
+            msg = (
+                f"{self.path}: no risk for {what} (first missing hour {miss} UTC); the table covers "
+                f"{first} … {last} UTC. Export risk for these dates (`patrol forecast export`) or "
+                "pick episode dates inside the table"
+            )
+            raise RiskTableError(msg)
+        return pos_c
+
+
+def _fmt(epoch: int) -> str:
+    return dt.datetime.fromtimestamp(int(epoch), dt.UTC).strftime("%Y-%m-%d %H:%M")
