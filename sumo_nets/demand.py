@@ -121,9 +121,7 @@ class EdgeCount:
 def hourly_targets(counts: Sequence[EdgeCount], *, scale: float = 1.0) -> list[dict[str, int]]:
     """Per demand hour, edge id -> target vehicles entering (rounded)."""
     shares = hourly_shares()
-    return [
-        {c.edge_id: round(c.daily * scale * shares[h]) for c in counts} for h in range(N_HOURS)
-    ]
+    return [{c.edge_id: round(c.daily * scale * shares[h]) for c in counts} for h in range(N_HOURS)]
 
 
 def write_edgedata(targets: Sequence[Mapping[str, int]], path: str | Path) -> None:
