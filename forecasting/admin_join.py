@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyproj
 import shapely
 
@@ -140,21 +141,27 @@ class PolygonLayer:
         self._poly_tree = shapely.STRtree(self.geoms)
 
     def assign(
-        self, x: np.ndarray, y: np.ndarray, *, hint: np.ndarray | None = None
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        *,
+        hint: np.ndarray | pd.Series | None = None,
+        points: UniquePoints | None = None,
     ) -> tuple[np.ndarray, JoinStats]:
         """Polygon index per point (-1 where none) and the join statistics.
 
-        ``x``/``y`` are in the layer's CRS; ``hint`` is the row's own label (str or None).
+        ``x``/``y`` are in the layer's CRS; ``hint`` is the row's own label (str or
+        None); ``points`` the distinct points of x/y when the caller has them already.
         """
-        n = len(x)
+        n = len(x) if points is None else len(points.inverse)
         stats = JoinStats(rows=n)
         out = np.full(n, -1, dtype=np.int64)
         if n == 0:
             return out, stats
-        xy = np.column_stack([x, y])
-        uniq, inverse = np.unique(xy, axis=0, return_inverse=True)
-        inverse = inverse.ravel()
-        pts = shapely.points(uniq)
+        if points is None:
+            points = unique_points(x, y)
+        pts, inverse = points.geoms, points.inverse
+        uniq = pts
         assert self._tiles is not None and self._segs is not None and self._poly_tree is not None
         ip, it = self._tiles.query(pts, predicate="intersects")
         contain = np.full(len(uniq), -1, dtype=np.int64)
@@ -186,7 +193,9 @@ class PolygonLayer:
             amb_rows = np.flatnonzero(np.isin(inverse, amb_u))
             row_choice[amb_rows] = fallback[inverse[amb_rows]]
             if hint is not None:
-                rows = pd.DataFrame({"r": amb_rows, "u": inverse[amb_rows], "lab": hint[amb_rows]})
+                h = hint.iloc[amb_rows] if isinstance(hint, pd.Series) else hint[amb_rows]
+                h = np.asarray(h, dtype=object)
+                rows = pd.DataFrame({"r": amb_rows, "u": inverse[amb_rows], "lab": h})
                 cands = pd.DataFrame(
                     {
                         "u": amb_pairs[:, 0],
@@ -220,11 +229,36 @@ class PolygonLayer:
         d = shapely.distance(pt, self.geoms[cands])
         return cands[int(np.argmin(d))]
 
-    def label_of(self, idx: np.ndarray, attr: str | None = None) -> np.ndarray:
-        """Label (or another kept property) per index; None where idx is -1."""
+    def label_of(self, idx: np.ndarray, attr: str | None = None) -> pa.Array:
+        """Label (or another kept property) per index, as an arrow string array; null for -1."""
         values = self.labels if attr is None else self.attrs[attr]
-        table = np.append(values, None)
-        return table[np.where(idx >= 0, idx, len(values))]
+        table = pa.array(list(values), pa.string(), from_pandas=True)
+        return table.take(pa.array(idx, mask=idx < 0))
+
+
+@dataclass
+class UniquePoints:
+    """The distinct points of a coordinate array (joins run once per distinct point)."""
+
+    geoms: np.ndarray  # shapely points
+    inverse: np.ndarray  # row -> index into geoms
+
+
+def unique_points(x: np.ndarray, y: np.ndarray) -> UniquePoints:
+    """Distinct points to 1 cm; hashing, not sorting (crime repeats at block centroids)."""
+    lim = 2.0**31 - 1
+    ix = np.clip(np.round(np.nan_to_num(x) * 100), -lim, lim).astype(np.int64) + (1 << 31)
+    iy = np.clip(np.round(np.nan_to_num(y) * 100), -lim, lim).astype(np.int64) + (1 << 31)
+    key = (ix.astype(np.uint64) << np.uint64(32)) | iy.astype(np.uint64)
+    codes, first = _first_index(key)
+    return UniquePoints(shapely.points(x[first], y[first]), codes)
+
+
+def _first_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    codes, uniques = pd.factorize(key)
+    first = np.full(len(uniques), -1, dtype=np.int64)
+    first[codes[::-1]] = np.arange(len(codes) - 1, -1, -1)
+    return codes.astype(np.int64), first
 
 
 def read_polygons(path: Path):  # -> geopandas.GeoDataFrame

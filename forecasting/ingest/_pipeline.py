@@ -17,7 +17,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from forecasting import severity as sev
-from forecasting.admin_join import PolygonLayer, project
+from forecasting.admin_join import PolygonLayer, project, unique_points, unproject
 from forecasting.ingest import dc as dc_src
 from forecasting.ingest import seattle as sea_src
 from forecasting.ingest._errors import IngestError
@@ -59,42 +59,52 @@ class IngestResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _col(raw: RawFile, mapping: dict[str, str], name: str) -> pa.ChunkedArray | None:
-    return raw.table.column(mapping[name]) if name in mapping else None
-
-
 def _stage(city: str, raw: RawFile, file_no: int) -> pd.DataFrame:
-    """The file's columns under canonical names (strings), one row per parsed row."""
+    """The file's columns under canonical names (arrow-backed strings), one row per parsed row."""
     schema = sea_src.SCHEMA if city == "seattle" else dc_src.SCHEMA
     mapping = schema.resolve(raw.path, raw.columns)
     n = raw.table.num_rows
     data: dict[str, Any] = {}
+    empty = pa.nulls(n, pa.string())
     for name in schema.aliases:
-        col = _col(raw, mapping, name)
-        data[name] = (
-            pd.Series(pd.array(col.combine_chunks(), dtype="str")) if col is not None else None
-        )
-    df = pd.DataFrame({k: v for k, v in data.items() if v is not None})
-    for k, v in data.items():
-        if v is None:
-            df[k] = pd.Series([None] * n, dtype="str")
+        col = raw.table.column(mapping[name]).combine_chunks() if name in mapping else empty
+        data[name] = pd.Series(pd.array(col, dtype="str"))
+    df = pd.DataFrame(data)
     df["_file"] = np.int32(file_no)
     df["_pos"] = np.arange(n, dtype=np.int64)
     df["_has_object_id"] = "object_id" in mapping
     return df
 
 
-def _strip_float(s: pd.Series) -> pd.Series:
+def _arrow(s: pd.Series) -> pa.Array:
+    """An arrow-backed string Series as an arrow array (no Python objects)."""
+    arr = pa.array(s, pa.string(), from_pandas=True)
+    return arr.combine_chunks() if isinstance(arr, pa.ChunkedArray) else arr
+
+
+def _strip_float(arr: pa.Array) -> pa.Array:
     """'8.0' -> '8', ' 705 ' -> '705'; other text unchanged."""
-    s = s.str.strip()
-    return s.str.replace(r"^(\d+)\.0+$", r"\1", regex=True)
+    return pc.replace_substring_regex(pc.utf8_trim_whitespace(arr), r"^(\d+)\.0+$", r"\1")
 
 
-def _lookup(values: pd.Series, fn: Any) -> np.ndarray:
-    """Apply ``fn`` once per distinct value (labels repeat a lot)."""
+def _factor(values: pd.Series, fn: Any) -> tuple[np.ndarray, list[Any]]:
+    """Distinct values and ``fn`` of each: (codes per row, -1 for null; mapped uniques)."""
     codes, uniques = pd.factorize(values, use_na_sentinel=True)
-    mapped = np.array([fn(u) for u in uniques] + [None], dtype=object)
-    return mapped[codes]
+    return codes, [fn(u) for u in uniques]
+
+
+def _const(value: str, n: int) -> pa.Array:
+    return pa.array([value], pa.string()).take(pa.array(np.zeros(n, dtype=np.int32)))
+
+
+def _read_all(inputs: list[Path]) -> list[RawFile]:
+    """Read the files concurrently (gzip inflation is single-threaded per file)."""
+    if len(inputs) == 1:
+        return [read_raw(inputs[0])]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=min(4, len(inputs))) as pool:
+        return list(pool.map(read_raw, inputs))
 
 
 def ingest_frames(
@@ -112,45 +122,44 @@ def ingest_frames(
         msg = f"unknown city {city!r}: choose one of {CITIES}"
         raise IngestError(msg)
     tz = sea_src.TIMEZONE if city == "seattle" else dc_src.TIMEZONE
-    raws: list[RawFile] = []
-    frames = []
-    for i, path in enumerate(inputs):
-        raw = read_raw(path)
-        raws.append(raw)
-        frames.append(_stage(city, raw, i))
+    raws = _read_all(inputs)
+    frames = [_stage(city, raw, i) for i, raw in enumerate(raws)]
     df = pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
     n = len(df)
     reason = np.full(n, None, dtype=object)
     detail = np.full(n, None, dtype=object)
 
-    def flag(mask: np.ndarray, why: str, what: np.ndarray | str | None = None) -> None:
+    def flag(mask: np.ndarray, why: str, what: Any = None) -> None:
         m = mask & (reason == None)  # noqa: E711 - elementwise on an object array
         reason[m] = why
-        if what is not None:
-            detail[m] = what[m] if isinstance(what, np.ndarray) else what
+        if what is not None and m.any():
+            idx = np.flatnonzero(m)
+            detail[idx] = what(idx) if callable(what) else what
 
     # Times (UTC instants).
-    occ = parse_times(pa.array(df["occurred"]), local_tz=None if city != "seattle" else tz)
-    rep = parse_times(pa.array(df["reported"]), local_tz=None if city != "seattle" else tz)
-    # Offenses -> NIBRS.
+    local_tz = tz if city == "seattle" else None
+    occ = parse_times(_arrow(df["occurred"]), local_tz=local_tz)
+    rep = parse_times(_arrow(df["reported"]), local_tz=local_tz)
+    # Offenses -> NIBRS -> severity table entries, computed once per distinct label.
+    raw_off = df["offense_code"] if city == "seattle" else df["offense"]
     if city == "seattle":
-        code = _lookup(df["offense_code"], lambda v: sev.normalise_nibrs_code(v))
-        nibrs = code
-        offense_label = df["offense"].to_numpy(dtype=object)
+        codes, norm = _factor(raw_off, sev.normalise_nibrs_code)
+        nibrs = norm
     else:
-        code = _lookup(df["offense"], sev.normalise_dc_label)
-        nibrs = _lookup(df["offense"], sev.dc_nibrs_code)
-        offense_label = df["offense"].to_numpy(dtype=object)
-    entries = _lookup(pd.Series(nibrs, dtype="str"), lambda v: sev.NIBRS.get(v))
+        codes, norm = _factor(raw_off, sev.normalise_dc_label)
+        nibrs = [sev.DC_OFFENSE_TO_NIBRS.get(v) for v in norm]
+    entries = [sev.NIBRS.get(c) if c else None for c in nibrs] + [None]
+    known_u = np.array([e is not None for e in entries])
+    known = known_u[codes]
     # Coordinates.
     lat, lon, coord_src, coord_present, coord_bad = _coordinates(city, df)
 
-    ids = df["id"].str.strip()
-    flag(_duplicates(city, df, ids, occ.utc, rep.utc), "duplicate")
-    flag(ids.isna().to_numpy(), "missing_id")
-    unknown = np.array([e is None for e in entries])
-    raw_off = (df["offense_code"] if city == "seattle" else df["offense"]).to_numpy(dtype=object)
-    flag(unknown, "unknown_offense", np.array([f"offense {v!r}" for v in raw_off], dtype=object))
+    ids = pc.utf8_trim_whitespace(_arrow(df["id"]))
+    ids_s = pd.Series(pd.array(ids, dtype="str"))
+    flag(_duplicates(city, df, ids_s, occ.utc, rep.utc), "duplicate")
+    flag(ids_s.isna().to_numpy() | (ids_s == "").fillna(True).to_numpy(), "missing_id")
+    raw_off_np = raw_off
+    flag(~known, "unknown_offense", lambda i: [f"offense {v!r}" for v in raw_off_np.iloc[i]])
     # The time of the incident (DESIGN.md): occurred when present and plausible, else reported.
     now = now if now is not None else np.datetime64(pd.Timestamp.now("UTC").tz_localize(None), "us")
     latest = now + np.timedelta64(1, "D")
@@ -166,104 +175,105 @@ def ingest_frames(
     lag = np.where(both, rep.utc - occ.utc, np.timedelta64(0, "us"))
     occ_after_rep = both & (lag < -tol)
     occ_too_early = both & (lag > max_lag)
-    occ_ok = occ_in & ~occ_after_rep & ~occ_too_early
-    use_occ = occ_ok
+    use_occ = occ_in & ~occ_after_rep & ~occ_too_early
     chosen = np.where(use_occ, occ.utc, np.where(rep_ok, rep.utc, NAT))
+
+    def raw_times(i: np.ndarray) -> list[str]:
+        o, r = df["occurred"].iloc[i], df["reported"].iloc[i]
+        return [f"occurred {a!r}, reported {b!r}" for a, b in zip(o, r, strict=True)]
+
     flag(~occ.present & ~rep.present, "missing_time")
-    unparse = (occ.unparseable | rep.unparseable) & np.isnat(chosen)
-    raw_t = (
-        np.array(
-            [f"occurred {o!r}, reported {r!r}" for o, r in zip(df["occurred"], df["reported"])],
-            dtype=object,
-        )
-        if unparse.any() or np.isnat(chosen).any()
-        else None
-    )
-    flag(unparse, "unparseable_time", raw_t)
-    flag(np.isnat(chosen), "implausible_time", raw_t)
-    # Coordinates.
+    flag((occ.unparseable | rep.unparseable) & np.isnat(chosen), "unparseable_time", raw_times)
+    flag(np.isnat(chosen), "implausible_time", raw_times)
     flag(~coord_present, "missing_coordinates")
     flag(coord_bad, "bad_coordinates")
     flag((lat == 0) | (lon == 0), "zero_coordinates")
-    x, y = project(np.nan_to_num(lon), np.nan_to_num(lat), crs)
+    cand = np.flatnonzero(reason == None)  # noqa: E711
+    x = np.zeros(n)
+    y = np.zeros(n)
+    x[cand], y[cand] = project(lon[cand], lat[cand], crs)
     if area is not None:
-        cand = np.flatnonzero(reason == None)  # noqa: E711
         inside = np.zeros(n, dtype=bool)
         idx, _ = area.assign(x[cand], y[cand])
         inside[cand] = idx >= 0
-        flag(~inside, "out_of_area", "outside " + area.name)
+        flag(~inside, "out_of_area", f"more than {area.snap_m:g} m outside {area.name}")
     keep = np.flatnonzero(reason == None)  # noqa: E711
+    keep_pa = pa.array(keep)
+    nk = len(keep)
 
     # Assemble kept rows.
     k_utc = chosen[keep]
     local = pd.DatetimeIndex(k_utc).tz_localize("UTC").tz_convert(tz)
     hours = np.asarray(local.hour)
-    shift = np.where(
-        (hours >= 7) & (hours < 15),
-        "DAY",
-        np.where((hours >= 15) & (hours < 23), "EVENING", "MIDNIGHT"),
-    ).astype(object)
-    ent = entries[keep]
-    source_id = ids.to_numpy(dtype=object)[keep]
+    shift_code = np.where(
+        (hours >= 7) & (hours < 15), 0, np.where((hours >= 15) & (hours < 23), 1, 2)
+    )
+    shift = pa.array(["DAY", "EVENING", "MIDNIGHT"]).take(pa.array(shift_code))
+    k_codes = codes[keep]
+    u_entry = [e for e in entries[:-1]]
+
+    def per_offense(attr: str, typ: pa.DataType) -> pa.Array:
+        table = pa.array([getattr(e, attr) if e is not None else None for e in u_entry], typ)
+        return table.take(pa.array(k_codes))
+
+    source_id = ids.take(keep_pa)
     incident_id = _incident_ids(city, source_id)
-    file_names = np.array([str(r.path) for r in raws], dtype=object)
+    file_names = pa.array([str(r.path) for r in raws], pa.string())
     src_rows = np.concatenate([r.source_row.to_numpy() for r in raws])
     offsets = np.cumsum([0] + [r.table.num_rows for r in raws])
     gpos = offsets[df["_file"].to_numpy()] + df["_pos"].to_numpy()
     lag_h = np.where(both, lag / np.timedelta64(1, "h"), np.nan)[keep]
-    weapon = (
-        df["method"].str.strip().str.upper().to_numpy(dtype=object)[keep]
-        if city != "seattle"
-        else np.full(len(keep), None, dtype=object)
-    )
     if city == "seattle":
-        weapon_involved = np.array([True if e.implies_weapon else None for e in ent], dtype=object)
+        weapon = pa.nulls(nk, pa.string())
+        implies = per_offense("implies_weapon", pa.bool_()).to_numpy(zero_copy_only=False)
+        weapon_involved = pa.array(np.where(implies, True, None), pa.bool_(), from_pandas=True)
     else:
-        weapon_involved = np.array(
-            [(w in ("GUN", "KNIFE")) or e.implies_weapon for w, e in zip(weapon, ent)], dtype=object
-        )
+        weapon = pc.utf8_upper(pc.utf8_trim_whitespace(_arrow(df["method"]).take(keep_pa)))
+        armed = pc.fill_null(pc.is_in(weapon, pa.array(["GUN", "KNIFE"])), False)
+        weapon_involved = pc.or_(armed, per_offense("implies_weapon", pa.bool_()))
     core = {
-        "incident_id": pa.array(incident_id, pa.string(), from_pandas=True),
-        "city": pa.array(np.full(len(keep), city, dtype=object), pa.string(), from_pandas=True),
-        "source_id": pa.array(source_id, pa.string(), from_pandas=True),
-        "source_file": pa.array(
-            file_names[df["_file"].to_numpy()[keep]], pa.string(), from_pandas=True
-        ),
+        "incident_id": incident_id,
+        "city": _const(city, nk),
+        "source_id": source_id,
+        "source_file": file_names.take(pa.array(df["_file"].to_numpy()[keep])),
         "source_row": pa.array(src_rows[gpos[keep]], pa.int64()),
         "time": _ts(k_utc),
-        "time_source": pa.array(
-            np.where(use_occ[keep], "occurred", "reported"), pa.string(), from_pandas=True
+        "time_source": pa.array(["reported", "occurred"]).take(
+            pa.array(use_occ[keep].astype(np.int8))
         ),
         "occurred": _ts(occ.utc[keep]),
         "reported": _ts(rep.utc[keep]),
         "report_lag_h": pa.array(lag_h, pa.float64(), from_pandas=True),
-        "timezone": pa.array(np.full(len(keep), tz, dtype=object), pa.string(), from_pandas=True),
-        "offense": pa.array(offense_label[keep], pa.string(), from_pandas=True),
-        "offense_code": pa.array(code[keep], pa.string(), from_pandas=True),
-        "offense_group": pa.array([e.group for e in ent], pa.string(), from_pandas=True),
-        "severity": pa.array([e.severity for e in ent], pa.float64()),
-        "is_violent": pa.array([e.is_violent for e in ent], pa.bool_()),
-        "is_property": pa.array([e.is_property for e in ent], pa.bool_()),
-        "weapon_involved": pa.array(weapon_involved, pa.bool_()),
-        "weapon": pa.array(weapon, pa.string(), from_pandas=True),
-        "shift": pa.array(shift, pa.string(), from_pandas=True),
+        "timezone": _const(tz, nk),
+        "offense": _arrow(df["offense"]).take(keep_pa),
+        "offense_code": pa.array(norm, pa.string()).take(pa.array(k_codes)),
+        "offense_group": per_offense("group", pa.string()),
+        "severity": per_offense("severity", pa.float64()),
+        "is_violent": per_offense("is_violent", pa.bool_()),
+        "is_property": per_offense("is_property", pa.bool_()),
+        "weapon_involved": weapon_involved,
+        "weapon": weapon,
+        "shift": shift,
         "lat": pa.array(lat[keep], pa.float64()),
         "lon": pa.array(lon[keep], pa.float64()),
     }
     schema_fields = list(CORE_FIELDS)
     arrays = [core[f.name] for f in schema_fields]
-    admin, admin_stats = _admin_columns(city, df.iloc[keep], x[keep], y[keep], local, layers)
+    kept = df.iloc[keep].reset_index(drop=True)
+    admin, admin_stats = _admin_columns(city, kept, x[keep], y[keep], local, layers)
     for name, values in admin.items():
         schema_fields.append(pa.field(name, pa.string()))
-        arrays.append(pa.array(values, pa.string(), from_pandas=True))
+        arrays.append(values)
     incidents = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields))
 
     quarantine = _quarantine_table(raws, df, reason, detail)
     rows_read = sum(r.n_rows for r in raws)
     by_reason = {r: 0 for r in REASONS}
-    for r, c in zip(*np.unique(reason[reason != None].astype(str), return_counts=True)):  # noqa: E711
+    rej = reason[reason != None].astype(str)  # noqa: E711
+    for r, c in zip(*np.unique(rej, return_counts=True), strict=True):
         by_reason[str(r)] = int(c)
     by_reason["malformed_row"] = sum(len(r.bad_rows) for r in raws)
+    src_names, src_counts = np.unique(coord_src[keep].astype(str), return_counts=True)
     summary = {
         "city": city,
         "timezone": tz,
@@ -282,7 +292,7 @@ def ingest_frames(
         "quarantined_by_reason": {k: v for k, v in by_reason.items() if v},
         "time_source": {
             "occurred": int(use_occ[keep].sum()),
-            "reported": int(len(keep) - use_occ[keep].sum()),
+            "reported": int(nk - use_occ[keep].sum()),
         },
         "occurred_rejected": {
             "after_reported": int(occ_after_rep[keep].sum()),
@@ -297,16 +307,16 @@ def ingest_frames(
             "nonexistent_reported": int(rep.nonexistent[keep].sum()),
             "rule": "repeated hour -> earlier (daylight) instant; skipped hour -> +1 h",
         },
-        "coordinate_source": {
-            str(k): int(v)
-            for k, v in zip(*np.unique(coord_src[keep].astype(str), return_counts=True))
-        },
+        "coordinate_source": {str(k): int(v) for k, v in zip(src_names, src_counts, strict=True)},
         "admin_join": admin_stats,
         "max_report_lag_days": max_report_lag_days,
         "seconds": round(_time.perf_counter() - t0, 3),
     }
     if rows_read != summary["rows_kept"] + summary["rows_quarantined"]:  # pragma: no cover
-        msg = f"internal error: {rows_read} rows read but {summary['rows_kept']} kept + {summary['rows_quarantined']} quarantined"
+        msg = (
+            f"internal error: {rows_read} rows read but {summary['rows_kept']} kept + "
+            f"{summary['rows_quarantined']} quarantined"
+        )
         raise IngestError(msg)
     return IngestResult(incidents, quarantine, summary)
 
@@ -321,9 +331,14 @@ def _coordinates(
     """lat, lon (WGS84), where they came from, whether any were given, whether they are bad."""
 
     def num(name: str) -> tuple[np.ndarray, np.ndarray]:
-        s = df[name]
-        present = s.notna().to_numpy() & (s.str.strip() != "").fillna(False).to_numpy()
-        return pd.to_numeric(s, errors="coerce").to_numpy(dtype=float), present
+        arr = pc.utf8_trim_whitespace(_arrow(df[name]))
+        present = pc.fill_null(pc.greater(pc.utf8_length(arr), 0), False)
+        present_np = present.to_numpy(zero_copy_only=False)
+        try:
+            vals = pc.cast(arr, pa.float64()).to_numpy(zero_copy_only=False)
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+            vals = pd.to_numeric(pd.Series(arr.to_pandas()), errors="coerce").to_numpy(dtype=float)
+        return np.where(present_np, vals, np.nan), present_np
 
     lat, plat = num("lat")
     lon, plon = num("lon")
@@ -334,8 +349,6 @@ def _coordinates(
         # Fall back to XBLOCK/YBLOCK (state plane), then X/Y (lon/lat or state plane).
         need = ~present | bad | (lat == 0) | (lon == 0)
         if need.any():
-            from forecasting.admin_join import unproject
-
             for xs, ys in (("xblock", "yblock"), ("x", "y")):
                 xv, px = num(xs)
                 yv, py = num(ys)
@@ -392,12 +405,15 @@ def _duplicates(
     return dup & ids.notna().to_numpy()
 
 
-def _incident_ids(city: str, source_id: np.ndarray) -> np.ndarray:
+def _incident_ids(city: str, source_id: pa.Array) -> pa.Array:
     """``<city>:<source id>``, with ``#2``, ``#3``… for further rows of the same id."""
-    s = pd.Series(source_id, dtype="str")
+    base = pc.binary_join_element_wise(city, source_id, ":")
+    s = pd.Series(pd.array(source_id, dtype="str"))
+    if s.is_unique:
+        return base
     k = s.groupby(s).cumcount().to_numpy()
-    base = (city + ":" + s).to_numpy(dtype=object)
-    return np.where(k == 0, base, base + "#" + (k + 1).astype(str)).astype(object)
+    suffix = pa.array(np.where(k == 0, "", "#" + (k + 1).astype(str)).astype(object), pa.string())
+    return pc.binary_join_element_wise(base, suffix, "")
 
 
 def _admin_columns(
@@ -407,68 +423,72 @@ def _admin_columns(
     y: np.ndarray,
     local: pd.DatetimeIndex,
     layers: dict[str, Any],
-) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+) -> tuple[dict[str, pa.Array], dict[str, Any]]:
+    """Joined units (``ward``, ``beat``…) then the row's own fields (``src_…``)."""
     n = len(kept)
-    cols: dict[str, np.ndarray] = {}
+    cols: dict[str, pa.Array] = {}
     stats: dict[str, Any] = {}
-    none = np.full(n, None, dtype=object)
+    none = pa.nulls(n, pa.string())
+    points = unique_points(x, y) if layers and n else None
     if city == "seattle":
+        upper = ("beat", "mcpp", "precinct", "sector")
         src = {
-            k: kept[k].str.strip().str.upper().to_numpy(dtype=object) for k in sea_src.SOURCE_ADMIN
+            k: pc.utf8_upper(pc.utf8_trim_whitespace(_arrow(kept[k])))
+            if k in upper
+            else _arrow(kept[k])
+            for k in sea_src.SOURCE_ADMIN
         }
-        for name in ("beat", "mcpp"):
+        precincts = []
+        for name, prec_attr in (("beat", "first_precinct"), ("mcpp", "PRECINCT")):
             layer = layers.get(name)
             if layer is None:
                 cols[name] = none
                 continue
-            idx, st = layer.assign(x, y, hint=src[name])
+            hint = pd.Series(pd.array(src[name], dtype="str"))
+            idx, st = layer.assign(x, y, hint=hint, points=points)
             cols[name] = layer.label_of(idx)
+            precincts.append(layer.label_of(idx, prec_attr))
             stats[name] = st.as_dict()
-            if name == "beat":
-                beat_prec = layer.label_of(idx, "first_precinct")
-            else:
-                mcpp_prec = layer.label_of(idx, "PRECINCT")
-        beat_prec = locals().get("beat_prec", none)
-        mcpp_prec = locals().get("mcpp_prec", none)
-        cols["precinct"] = np.where(pd.isna(beat_prec), mcpp_prec, beat_prec).astype(object)
+        cols["precinct"] = pc.coalesce(*precincts) if precincts else none
         for k in sea_src.SOURCE_ADMIN:
-            cols[f"src_{k}"] = (
-                src[k]
-                if k in ("beat", "mcpp", "precinct", "sector")
-                else kept[k].to_numpy(dtype=object)
-            )
+            cols[f"src_{k}"] = src[k]
         return cols, stats
     src = {}
     for k in dc_src.SOURCE_ADMIN:
-        s = kept[k]
-        src[k] = (_strip_float(s) if k in dc_src.INTEGER_LIKE else s.str.strip()).to_numpy(
-            dtype=object
-        )
-    bg_hint = (
-        pd.Series(src["block_group"], dtype="str")
-        .str.replace(r"^(\d{6}) (\d)$", r"11001\1\2", regex=True)
-        .to_numpy(dtype=object)
-    )
+        arr = _arrow(kept[k])
+        src[k] = _strip_float(arr) if k in dc_src.INTEGER_LIKE else pc.utf8_trim_whitespace(arr)
+    bg_hint = pc.replace_substring_regex(src["block_group"], r"^(\d{6}) (\d)$", r"11001\1\2")
     if city == "dc" and layers:
         new = np.asarray(local >= DC_WARDS_2022_FROM)
-        ward = np.full(n, None, dtype=object)
-        version = np.where(new, "2022", "2012").astype(object)
+        ward = np.full(n, -1, dtype=np.int64)
+        ward_hint = pd.Series(pd.array(src["ward"], dtype="str"))
+        labels = {}
         for ver, mask in (("2022", new), ("2012", ~new)):
+            layer = layers[f"ward_{ver}"]
             if mask.any():
-                layer = layers[f"ward_{ver}"]
-                idx, st = layer.assign(x[mask], y[mask], hint=src["ward"][mask])
-                ward[mask] = layer.label_of(idx)
+                sel = np.flatnonzero(mask)
+                idx, st = layer.assign(
+                    x[sel], y[sel], hint=ward_hint.iloc[sel].reset_index(drop=True)
+                )
+                labels[ver] = layer.label_of(idx).to_numpy(zero_copy_only=False)
                 stats[f"ward_{ver}"] = st.as_dict()
-        cols["ward"] = ward
-        cols["ward_version"] = version
-        for name, hint in (
-            ("psa", src["psa"]),
-            ("district", src["district"]),
-            ("neighborhood_cluster", src["neighborhood_cluster"]),
-            ("block_group", bg_hint),
-        ):
+        ward_lab = np.full(n, None, dtype=object)
+        for ver, mask in (("2022", new), ("2012", ~new)):
+            if ver in labels:
+                ward_lab[mask] = labels[ver]
+        del ward
+        cols["ward"] = pa.array(ward_lab, pa.string())
+        cols["ward_version"] = pa.array(["2012", "2022"]).take(pa.array(new.astype(np.int8)))
+        hints = {
+            "psa": src["psa"],
+            "district": src["district"],
+            "neighborhood_cluster": src["neighborhood_cluster"],
+            "block_group": bg_hint,
+        }
+        for name, hint_arr in hints.items():
             layer = layers[name]
-            idx, st = layer.assign(x, y, hint=hint)
+            hint = pd.Series(pd.array(hint_arr, dtype="str"))
+            idx, st = layer.assign(x, y, hint=hint, points=points)
             cols[name] = layer.label_of(idx)
             stats[name] = st.as_dict()
     else:
