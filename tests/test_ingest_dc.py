@@ -39,7 +39,8 @@ def data() -> Path:
 
 def read_rows(path: Path) -> tuple[list[str], list[list[str]], str]:
     """Header, data rows and delimiter of a real file, via the csv module (independent of pyarrow)."""
-    text = gzip.open(path, "rt", encoding="utf-8-sig").read()
+    with gzip.open(path, "rt", encoding="utf-8-sig") as fh:
+        text = fh.read()
     delim = "\t" if text.split("\n", 1)[0].count("\t") > 1 else ","
     rows = list(csv.reader(io.StringIO(text), delimiter=delim))
     return rows[0], rows[1:], delim

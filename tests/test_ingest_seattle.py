@@ -29,7 +29,8 @@ def data() -> Path:
 
 
 def read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
-    rows = list(csv.reader(io.StringIO(gzip.open(path, "rt", encoding="utf-8").read())))
+    with gzip.open(path, "rt", encoding="utf-8") as fh:
+        rows = list(csv.reader(io.StringIO(fh.read())))
     return rows[0], rows[1:]
 
 
