@@ -1,0 +1,447 @@
+"""Training the ST-GCN: features, the loop, early stopping, checkpoints.
+
+Features at each hour use only that hour and earlier (the target scaled,
+its trailing 7- and 28-day means per zone, hour-of-day and weekday on the
+unit circle); static zone features (log historical daily rates by category),
+the scales and the log baseline (zone rate × hour-of-week profile) are
+fitted on the training months only and frozen into the checkpoint.
+
+Early stopping: the last ``validation_days`` of the training months are
+held out; samples are drawn from the months before them; the epoch with the
+lowest validation loss is kept (``patience`` epochs without improvement
+stop it). Seeded: same data + config + seed ⇒ same weights.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from forecasting.baselines import (
+    Forecaster,
+    ForecastInputError,
+    future_hours,
+    hour_of_week,
+    hour_of_week_profile,
+    target_array,
+)
+from forecasting.stgcn import STGCN, STGCNConfig, graph_operator
+from forecasting.tensors import HourlyTensor
+
+LOSSES = ("poisson", "negbin")
+CHECKPOINT_FORMAT = 1
+
+
+@dataclass
+class TrainConfig:
+    epochs: int = 80  # the study's default
+    lr: float = 1e-3  # the study's default
+    batch_size: int = 32
+    samples_per_epoch: int | None = None  # random training origins per epoch (None: all)
+    origin_hour: int | None = 0  # train on origins at this local hour, as evaluated (None: all)
+    patience: int | None = 15  # epochs without validation improvement; None: run all epochs
+    validation_days: int = 30
+    warmup_days: int = 28  # first origins need this much history for the trailing features
+    loss: str = "poisson"  # "poisson" | "negbin"
+    weight_decay: float = 1e-5
+    seed: int = 0
+    threads: int = 1  # 2 threads on a shared 2-core box ran 20x slower (OpenMP spinning)
+    target: str = "severity"
+
+    def __post_init__(self) -> None:
+        if self.loss not in LOSSES:
+            msg = f"TrainConfig: loss {self.loss!r} not in {LOSSES}"
+            raise ValueError(msg)
+
+
+@dataclass
+class TrainHistory:
+    train_loss: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    epoch_seconds: list[float] = field(default_factory=list)
+    best_epoch: int = 0
+    stopped_early: bool = False
+
+    @property
+    def seconds(self) -> float:
+        return float(sum(self.epoch_seconds))
+
+
+# --------------------------------------------------------------------------- features
+
+BLOCKS_PER_DAY = 4  # six-hour blocks: the hour-of-day pattern kept at a cost a CPU affords
+HOURS_PER_BLOCK = 24 // BLOCKS_PER_DAY
+TRAILING_DAYS = 28
+N_DYNAMIC = BLOCKS_PER_DAY + 3  # blocks, trailing 28-day rate, weekday sin/cos
+
+
+@dataclass
+class FeatureScaler:
+    """Everything fitted on the training months that features need (frozen)."""
+
+    scale_block: float
+    scale_28d: float
+    static: np.ndarray  # [Z, S] z-scored
+    base_rate: np.ndarray  # [Z] target per hour
+    profile: np.ndarray  # [168]
+    static_names: list[str]
+
+    def to_arrays(self) -> dict[str, Any]:
+        return {
+            "scale_block": self.scale_block,
+            "scale_28d": self.scale_28d,
+            "static": self.static,
+            "base_rate": self.base_rate,
+            "profile": self.profile,
+            "static_names": list(self.static_names),
+        }
+
+    @classmethod
+    def from_arrays(cls, d: dict[str, Any]) -> FeatureScaler:
+        return cls(
+            scale_block=float(d["scale_block"]),
+            scale_28d=float(d["scale_28d"]),
+            static=np.asarray(d["static"], np.float32),
+            base_rate=np.asarray(d["base_rate"], np.float64),
+            profile=np.asarray(d["profile"], np.float64),
+            static_names=list(d["static_names"]),
+        )
+
+
+def _std(x: np.ndarray) -> float:
+    s = float(np.std(x))
+    return s if s > 1e-9 else 1.0
+
+
+def cumulative(values: np.ndarray) -> np.ndarray:
+    """``cs[i]`` = sum of ``values[:i]`` (float64, ``[T + 1, Z]``)."""
+    cs = np.zeros((len(values) + 1, values.shape[1]), np.float64)
+    np.cumsum(values, axis=0, dtype=np.float64, out=cs[1:])
+    return cs
+
+
+def step_features(
+    cs: np.ndarray,
+    weekday_of_hour: np.ndarray,
+    origins: np.ndarray,
+    n_steps: int,
+    sc: FeatureScaler | None,
+) -> np.ndarray:
+    """``[B, C, n_steps, Z]`` inputs for forecasts starting at hour indices ``origins``.
+
+    Step d covers the 24 hours ending ``24·(n_steps − 1 − d)`` hours before
+    the origin; its channels are the target summed over its four six-hour
+    blocks, the trailing 28-day daily rate at its end, and its weekday. Only
+    hours before the origin are read. Hours before the data start count as 0.
+    With ``sc`` None the raw (unscaled) blocks and rates are returned.
+    """
+    origins = np.asarray(origins, np.int64)
+    k = np.arange(n_steps * BLOCKS_PER_DAY, -1, -1) * HOURS_PER_BLOCK  # offsets back in time
+    idx = np.maximum(origins[:, None] - k[None, :], 0)  # [B, 4D + 1]
+    at = cs[idx]  # [B, 4D+1, Z]
+    blocks = np.diff(at, axis=1)  # [B, 4D, Z], oldest first
+    b, _, z = blocks.shape
+    blocks = blocks.reshape(b, n_steps, BLOCKS_PER_DAY, z)
+    ends = origins[:, None] - 24 * np.arange(n_steps - 1, -1, -1)[None, :]  # [B, D]
+    trailing = (cs[np.maximum(ends, 0)] - cs[np.maximum(ends - 24 * TRAILING_DAYS, 0)]) / float(
+        TRAILING_DAYS
+    )  # [B, D, Z] daily rate
+    wd = weekday_of_hour[np.clip(ends - 1, 0, len(weekday_of_hour) - 1)]  # [B, D]
+    out = np.empty((b, N_DYNAMIC, n_steps, z), np.float32)
+    if sc is None:
+        out[:, :BLOCKS_PER_DAY] = blocks.transpose(0, 2, 1, 3)
+        out[:, BLOCKS_PER_DAY] = trailing
+    else:
+        out[:, :BLOCKS_PER_DAY] = np.log1p(blocks.transpose(0, 2, 1, 3)) / sc.scale_block
+        out[:, BLOCKS_PER_DAY] = np.log1p(trailing) / sc.scale_28d
+    ang = 2 * np.pi * wd / 7.0
+    out[:, BLOCKS_PER_DAY + 1] = np.sin(ang)[:, :, None]
+    out[:, BLOCKS_PER_DAY + 2] = np.cos(ang)[:, :, None]
+    return out
+
+
+def fit_scaler(train: HourlyTensor, target: str) -> FeatureScaler:
+    values = target_array(train, target).astype(np.float64)
+    cs = cumulative(values)
+    probe = np.arange(TRAILING_DAYS * 24, len(values) + 1, 24)
+    if len(probe) == 0:
+        probe = np.array([len(values)])
+    raw = step_features(cs, np.asarray(train.hours.dayofweek), probe, 1, None)
+    cols = {"target": values, "counts": train.counts.astype(np.float64)}
+    cols.update(
+        {f"cat:{k}": np.asarray(v, np.float64) for k, v in sorted(train.by_category.items())}
+    )
+    names, feats = [], []
+    for name, arr in cols.items():
+        f = np.log1p(24 * arr.mean(axis=0))  # log daily rate
+        feats.append((f - f.mean()) / _std(f))
+        names.append(name)
+    rate = values.mean(axis=0)
+    floor = 0.01 * float(rate.mean()) if rate.mean() > 0 else 1e-6
+    return FeatureScaler(
+        scale_block=_std(np.log1p(raw[:, :BLOCKS_PER_DAY])),
+        scale_28d=_std(np.log1p(raw[:, BLOCKS_PER_DAY])),
+        static=np.stack(feats, axis=1).astype(np.float32),
+        base_rate=np.maximum(rate, floor),
+        profile=hour_of_week_profile(values, train.hours),
+        static_names=names,
+    )
+
+
+def log_base(sc: FeatureScaler, target_hours: pd.DatetimeIndex) -> np.ndarray:
+    """``[H, Z]`` log of zone rate × hour-of-week profile for the target hours."""
+    prof = np.maximum(sc.profile[hour_of_week(target_hours)], 1e-3)
+    return (np.log(prof)[:, None] + np.log(sc.base_rate)[None, :]).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- losses
+
+
+def poisson_nll(log_rate: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    return (torch.exp(log_rate) - y * log_rate).mean()
+
+
+def negbin_nll(log_rate: torch.Tensor, y: torch.Tensor, log_r: torch.Tensor) -> torch.Tensor:
+    """NB2 NLL with dispersion r = exp(log_r) (terms constant in μ and r kept for r)."""
+    r = torch.exp(log_r)
+    mu = torch.exp(log_rate)
+    ll = (
+        torch.lgamma(y + r)
+        - torch.lgamma(r)
+        + r * (log_r - torch.logaddexp(log_r, log_rate))
+        + y * (log_rate - torch.logaddexp(log_r, log_rate))
+    )
+    del mu
+    return -ll.mean()
+
+
+# --------------------------------------------------------------------------- forecaster
+
+
+class STGCNForecaster(Forecaster):
+    """The ST-GCN behind the same ``Forecaster`` interface as the baselines."""
+
+    name = "stgcn"
+
+    def __init__(
+        self,
+        *,
+        target: str = "severity",
+        model: dict[str, Any] | None = None,
+        train: TrainConfig | None = None,
+    ) -> None:
+        super().__init__(target=target)
+        self.model_overrides = dict(model or {})
+        self.train_config = train or TrainConfig(target=target)
+        self.train_config.target = target
+        self.model: STGCN | None = None
+        self.scaler: FeatureScaler | None = None
+        self.zone_ids: list[str] = []
+        self.history = TrainHistory()
+        self.log_r: torch.Tensor | None = None
+        self._op_cache: tuple[int, torch.Tensor] | None = None
+
+    # -- training
+    def fit(self, train: HourlyTensor, *, incidents: pd.DataFrame | None = None) -> STGCNForecaster:
+        tc = self.train_config
+        torch.set_num_threads(max(1, tc.threads))
+        torch.manual_seed(tc.seed)
+        rng = np.random.default_rng(tc.seed)
+        cfg = STGCNConfig(
+            in_channels=N_DYNAMIC, static_features=0, **self.model_overrides
+        )  # static count filled below
+        values = target_array(train, self.target)
+        hours = train.hours
+        t_end = hours[-1] + pd.Timedelta(hours=1)
+        split = int(np.searchsorted(hours, t_end - pd.Timedelta(days=tc.validation_days)))
+        sc = fit_scaler(train, self.target)
+        cfg = STGCNConfig(**{**cfg.to_dict(), "static_features": sc.static.shape[1]})
+        self.scaler, self.zone_ids = sc, list(train.zone_ids)
+        cs = cumulative(values)
+        weekday = np.asarray(hours.dayofweek)
+        y_all = torch.from_numpy(np.asarray(values, np.float32))
+        base_all = torch.from_numpy(log_base(sc, hours))  # base of each hour as a target
+        static = torch.from_numpy(sc.static)
+        op = graph_operator(train.adjacency, cfg.graph_conv)
+        lo = max(cfg.input_steps * 24, tc.warmup_days * 24)
+        train_origins = np.arange(lo, split - cfg.horizon + 1)
+        if tc.origin_hour is not None:
+            train_origins = train_origins[np.asarray(hours.hour)[train_origins] == tc.origin_hour]
+        val_origins = np.array(
+            [i for i in range(max(split, lo), len(hours) - cfg.horizon + 1) if hours[i].hour == 0],
+            dtype=np.int64,
+        )
+        if len(train_origins) == 0:
+            msg = (
+                f"training months too short: {len(hours)} hours leave no origins after "
+                f"{tc.warmup_days} warm-up days and {tc.validation_days} validation days"
+            )
+            raise ForecastInputError(msg)
+        model = STGCN(cfg)
+        params = list(model.parameters())
+        log_r = None
+        if tc.loss == "negbin":
+            log_r = torch.nn.Parameter(torch.tensor(0.0))
+            params.append(log_r)
+        opt = torch.optim.Adam(params, lr=tc.lr, weight_decay=tc.weight_decay)
+        ahead = torch.arange(cfg.horizon)
+
+        def batch(origins: np.ndarray) -> tuple[torch.Tensor, ...]:
+            x = torch.from_numpy(step_features(cs, weekday, origins, cfg.input_steps, sc))
+            tgt = torch.from_numpy(origins)[:, None] + ahead
+            return x, y_all[tgt], base_all[tgt]
+
+        def loss_of(out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+            if log_r is not None:
+                return negbin_nll(out, y, log_r)
+            return poisson_nll(out, y)
+
+        def validation_loss() -> float:
+            if len(val_origins) == 0:
+                return float("nan")
+            model.eval()
+            with torch.no_grad():
+                total = 0.0
+                for i in range(0, len(val_origins), tc.batch_size):
+                    x, y, b = batch(val_origins[i : i + tc.batch_size])
+                    total += loss_of(model(x, static, b, op), y).item() * len(y)
+            return total / len(val_origins)
+
+        hist = TrainHistory()
+        best = validation_loss()
+        best_state = {k: v.clone() for k, v in model.state_dict().items()}
+        best_log_r = None if log_r is None else log_r.detach().clone()
+        since_best = 0
+        for _epoch in range(tc.epochs):
+            t0 = time.perf_counter()
+            model.train()
+            n = tc.samples_per_epoch or len(train_origins)
+            chosen = rng.choice(train_origins, size=min(n, len(train_origins)), replace=False)
+            run = 0.0
+            for i in range(0, len(chosen), tc.batch_size):
+                x, y, b = batch(np.sort(chosen[i : i + tc.batch_size]))
+                opt.zero_grad()
+                loss = loss_of(model(x, static, b, op), y)
+                loss.backward()
+                opt.step()
+                run += loss.item() * len(y)
+            hist.train_loss.append(run / len(chosen))
+            v = validation_loss()
+            hist.val_loss.append(v)
+            hist.epoch_seconds.append(time.perf_counter() - t0)
+            if not math.isnan(v) and v < best:
+                best, since_best = v, 0
+                hist.best_epoch = len(hist.val_loss)
+                best_state = {k: vv.clone() for k, vv in model.state_dict().items()}
+                best_log_r = None if log_r is None else log_r.detach().clone()
+            else:
+                since_best += 1
+                if tc.patience is not None and since_best >= tc.patience:
+                    hist.stopped_early = True
+                    break
+        model.load_state_dict(best_state)
+        model.eval()
+        self.model, self.history, self.log_r = model, hist, best_log_r
+        return self
+
+    # -- prediction
+    def _operator(self, history: HourlyTensor) -> torch.Tensor:
+        assert self.model is not None
+        key = id(history.adjacency)
+        if self._op_cache is None or self._op_cache[0] != key:
+            self._op_cache = (key, graph_operator(history.adjacency, self.model.cfg.graph_conv))
+        return self._op_cache[1]
+
+    def predict(self, history: HourlyTensor, *, horizon: int = 24) -> np.ndarray:
+        if self.model is None or self.scaler is None:
+            msg = "STGCNForecaster.predict called before fit or load"
+            raise ForecastInputError(msg)
+        if list(history.zone_ids) != self.zone_ids:
+            msg = (
+                "the history's zones differ from the checkpoint's "
+                f"({history.n_zones} vs {len(self.zone_ids)}): use the tensor it was trained on"
+            )
+            raise ForecastInputError(msg)
+        cfg = self.model.cfg
+        need = (TRAILING_DAYS + cfg.input_steps) * 24
+        values = target_array(history, self.target)[-need:]
+        hours = history.hours[-need:]
+        feats = step_features(
+            cumulative(values),
+            np.asarray(hours.dayofweek),
+            np.array([len(values)]),
+            cfg.input_steps,
+            self.scaler,
+        )
+        x = torch.from_numpy(feats)
+        target_hours = future_hours(history, cfg.horizon)
+        base = torch.from_numpy(log_base(self.scaler, target_hours)).unsqueeze(0)
+        with torch.no_grad():
+            out = self.model(x, torch.from_numpy(self.scaler.static), base, self._operator(history))
+        rate = torch.exp(out[0]).numpy().astype(np.float64)
+        if horizon <= cfg.horizon:
+            return rate[:horizon]
+        pad = np.repeat(rate[-1:], horizon - cfg.horizon, axis=0)  # e.g. a 25-hour DST day
+        return np.concatenate([rate, pad], axis=0)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            **super().describe(),
+            "model": None if self.model is None else self.model.cfg.to_dict(),
+            "train": asdict(self.train_config),
+            "best_epoch": self.history.best_epoch,
+            "epochs_run": len(self.history.val_loss),
+            "train_seconds": self.history.seconds,
+        }
+
+    # -- checkpoints
+    def save(self, path: str | Path) -> Path:
+        if self.model is None or self.scaler is None:
+            msg = "nothing to save: fit the model first"
+            raise ForecastInputError(msg)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "target": self.target,
+                "model_config": self.model.cfg.to_dict(),
+                "train_config": asdict(self.train_config),
+                "state_dict": self.model.state_dict(),
+                "log_r": None if self.log_r is None else float(self.log_r),
+                "scaler": self.scaler.to_arrays(),
+                "zone_ids": self.zone_ids,
+                "history": asdict(self.history),
+            },
+            path,
+        )
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> STGCNForecaster:
+        path = Path(path)
+        if not path.is_file():
+            msg = f"checkpoint {path} not found: train one with `patrol forecast train`"
+            raise FileNotFoundError(msg)
+        ck = torch.load(path, map_location="cpu", weights_only=False)
+        if ck.get("format") != CHECKPOINT_FORMAT:
+            msg = f"{path}: checkpoint format {ck.get('format')} is not {CHECKPOINT_FORMAT}"
+            raise ForecastInputError(msg)
+        tc = TrainConfig(**ck["train_config"])
+        self = cls(target=ck["target"], train=tc)
+        cfg = STGCNConfig(**ck["model_config"])
+        self.model = STGCN(cfg)
+        self.model.load_state_dict(ck["state_dict"])
+        self.model.eval()
+        self.scaler = FeatureScaler.from_arrays(ck["scaler"])
+        self.zone_ids = list(ck["zone_ids"])
+        self.history = TrainHistory(**ck["history"])
+        self.log_r = None if ck["log_r"] is None else torch.tensor(ck["log_r"])
+        return self

@@ -1,0 +1,132 @@
+"""Baselines behind one interface; nothing they learn or use comes from after the origin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from forecasting.baselines import (
+    HourOfWeekAverage,
+    LongTermCounts,
+    ProspectiveHotspot,
+    RecentCounts,
+    StaticKDE,
+    history_view,
+)
+from forecasting.mohler import MohlerGrid, grid_tensor
+from forecasting.train import STGCNForecaster, TrainConfig
+
+
+def _tensor(days: int = 90, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    z = 16
+    rate = rng.gamma(0.5, 0.02, size=z)
+    counts = rng.poisson(rate, size=(24 * days, z)).astype(np.float32)
+    sev = counts * rng.uniform(1, 5, size=counts.shape).astype(np.float32)
+    return grid_tensor(counts, n_cols=4, severity=sev)
+
+
+def _models():
+    return [
+        LongTermCounts(),
+        RecentCounts(),
+        HourOfWeekAverage(),
+        StaticKDE(bandwidths_m=(100.0, 400.0), validation_days=14),
+        ProspectiveHotspot(),
+        MohlerGrid(),
+        STGCNForecaster(
+            model={"temporal_channels": 4, "spatial_channels": 2, "input_steps": 7, "blocks": 1},
+            train=TrainConfig(epochs=2, validation_days=10),
+        ),
+    ]
+
+
+@pytest.mark.parametrize("model", _models(), ids=lambda m: m.name)
+def test_no_leak_from_after_the_origin(model) -> None:
+    """Fit on the training months, predict at an origin; then make the test months absurd.
+
+    If fitting or predicting read anything after the origin, the forecast would move.
+    """
+    tensor = _tensor()
+    midnights = np.flatnonzero(tensor.hours.hour == 0)
+    train_end, origin = midnights[60], midnights[75]
+    model.fit(history_view(tensor, train_end))
+    before = model.predict(history_view(tensor, origin))
+    assert before.shape == (24, tensor.n_zones) and np.all(before >= 0)
+
+    poisoned = _tensor()
+    poisoned.counts[train_end:] = 0
+    poisoned.counts[origin:] = 1000.0
+    poisoned.severity[origin:] = 1000.0
+    poisoned.severity[train_end:origin] = tensor.severity[train_end:origin]
+    poisoned.counts[train_end:origin] = tensor.counts[train_end:origin]
+    again = type(model).__new__(type(model))
+    again.__dict__.update(model.__dict__)
+    after = again.predict(history_view(poisoned, origin))
+    np.testing.assert_array_equal(before, after)
+    # and fitting on the same training months of the poisoned tensor changes nothing
+    refit = _models()[[m.name for m in _models()].index(model.name)]
+    refit.fit(history_view(poisoned, train_end))
+    np.testing.assert_allclose(refit.predict(history_view(tensor, origin)), before, rtol=1e-5)
+
+
+def test_kde_ignores_incidents_outside_the_training_months_and_prefers_small_bandwidths() -> None:
+    """Crime repeats at a few exact points (block centroids): a small bandwidth must win."""
+    rng = np.random.default_rng(2)
+    base = _tensor(days=120)
+    lat0, lon0 = float(base.zone_lat.mean()), float(base.zone_lon.mean())
+    spots = np.column_stack([lat0 + rng.normal(0, 0.004, 12), lon0 + rng.normal(0, 0.004, 12)])
+    n = 3000
+    times = base.hours[0] + pd.to_timedelta(rng.uniform(0, 120 * 24, n), unit="h")
+    pick = rng.integers(0, 12, n)
+    inc = pd.DataFrame(
+        {"time": times, "lat": spots[pick, 0], "lon": spots[pick, 1], "severity": 1.0}
+    )
+    # put the same incidents into the tensor's zones so validation scores them
+    from scipy.spatial import cKDTree
+
+    zone = cKDTree(np.column_stack([base.zone_lat, base.zone_lon])).query(spots[pick])[1]
+    hour = base.hours.get_indexer(times.floor("h"))
+    counts = np.zeros_like(base.counts)
+    np.add.at(counts, (hour, zone), 1.0)
+    tensor = grid_tensor(counts, n_cols=4)
+    midnights = np.flatnonzero(tensor.hours.hour == 0)
+    train = history_view(tensor, midnights[100])
+    kde = StaticKDE(bandwidths_m=(50.0, 200.0, 1600.0), validation_days=20).fit(
+        train, incidents=inc
+    )
+    assert kde.bandwidth_m in (50.0, 200.0)
+    assert kde.validation_pai5[kde.bandwidth_m] > kde.validation_pai5[1600.0]
+    assert kde.shares is not None and kde.shares.sum() == pytest.approx(1.0)
+    future = inc.copy()
+    future["time"] = future["time"] + pd.Timedelta(days=365)  # all after training: ignored
+    both = pd.concat([inc, future.assign(lat=lat0 + 0.02)], ignore_index=True)
+    kde2 = StaticKDE(bandwidths_m=(50.0, 200.0, 1600.0), validation_days=20).fit(
+        train, incidents=both
+    )
+    np.testing.assert_allclose(kde2.shares, kde.shares)
+
+
+def test_recent_counts_follow_a_shift_that_long_term_counts_miss() -> None:
+    tensor = _tensor(days=120)
+    tensor.counts[-24 * 28 :, 3] += 0.5
+    tensor.severity[-24 * 28 :, 3] += 0.5
+    recent = RecentCounts().fit(tensor).predict(tensor)
+    long = LongTermCounts().fit(tensor).predict(tensor)
+    assert recent.sum(axis=0).argmax() == 3
+    assert recent[:, 3].sum() > 2 * long[:, 3].sum()
+
+
+def test_prospective_hotspot_spreads_to_neighbours_and_fades_with_age() -> None:
+    tensor = _tensor(days=70)
+    tensor.counts[:] = 0
+    tensor.severity[:] = 0
+    tensor.severity[-5, 5] = 1.0  # an event a few hours ago in zone 5 (row 1, col 1)
+    model = ProspectiveHotspot(bandwidth_m=600.0).fit(tensor)
+    day = model.predict(tensor).sum(axis=0)
+    assert day.argmax() == 5
+    assert day[[1, 4, 6, 9]].min() > 0 and day[15] == 0  # neighbours yes, far corner no
+    tensor.severity[-24 * 20, 10] = 1.0  # one more, 20 days (2 whole weeks) ago, in zone 10
+    day2 = model.predict(tensor).sum(axis=0)
+    assert day2[5] / day2[10] == pytest.approx(3.0)  # weights 1/(1+0) vs 1/(1+2)
