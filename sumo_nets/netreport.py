@@ -125,3 +125,36 @@ def plot_network(
     fig.savefig(png)
     plt.close(fig)
     return png
+
+
+def station_points(additional: str | Path, net_file: str | Path) -> list[tuple[float, float]]:
+    """x, y of the fuel stations (parkingAreas tagged patrol.station=fuel) of a scenario."""
+    net = _net(net_file)
+    pts = []
+    for _, el in ET.iterparse(additional):
+        if el.tag != "parkingArea":
+            continue
+        lane = net.getLane(el.get("lane", ""))
+        pos = (float(el.get("startPos", "0")) + float(el.get("endPos", "0"))) / 2
+        import sumolib
+
+        pts.append(sumolib.geomhelper.positionAtShapeOffset(lane.getShape(), pos))
+    return pts
+
+
+def summary_line(name: str, report: dict[str, Any]) -> str:
+    """One line for logs and the report: size, connectivity and count fit."""
+    line = (
+        f"{name}: {report['junctions']} junctions, {report['edges']} edges, "
+        f"{report['km_centreline']} km of road ({report['km_lanes']} lane-km), "
+        f"one-way {report['one_way_share']:.0%}, largest SCC {report['largest_scc_share']:.1%}"
+    )
+    if "vehicles" in report:
+        line += f", {report['vehicles']} background vehicles"
+    fit = report.get("count_fit")
+    if fit:
+        line += (
+            f"; counts: GEH<5 in {fit['geh_lt5_share']:.0%} of {fit['edge_hours']} "
+            f"counted edge-hours (median GEH {fit['geh_median']})"
+        )
+    return line

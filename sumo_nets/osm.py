@@ -47,7 +47,9 @@ NETCONVERT_OSM_OPTIONS: tuple[str, ...] = (
 
 PATROL_VCLASS = "authority"
 DEFAULT_DATE_WINDOW = (dt.date(2024, 1, 1), dt.date(2024, 12, 31))
-ZONE_H3_RESOLUTION = 8  # display hexagons (~0.74 km²), the forecaster's default zones
+ZONE_H3_RESOLUTION = 8
+# A real fuel station farther than this from every drivable edge is left out.
+MAX_STATION_SNAP_M = 300.0  # display hexagons (~0.74 km²), the forecaster's default zones
 
 
 class OsmInputError(ValueError):
@@ -426,10 +428,15 @@ def place_stations(
         raise prune.NetworkConnectivityError(msg)
     lines = _edge_lines(net, edges)
     xmin, ymin, xmax, ymax = net.getBoundary()
+    from shapely import STRtree
+    from shapely.geometry import Point
+
+    tree = STRtree(lines)
     inside = []
     for lon, lat, name in fuel_points:
         x, y = net.convertLonLat2XY(lon, lat)
-        if xmin <= x <= xmax and ymin <= y <= ymax:
+        near = tree.query_nearest(Point(x, y), max_distance=MAX_STATION_SNAP_M)
+        if len(near):
             inside.append((x, y, name))
     if inside:
         picks = _nearest_edges(edges, lines, [(x, y) for x, y, _ in inside])
@@ -463,7 +470,8 @@ def zones_poly_xml(net: Any, *, resolution: int = ZONE_H3_RESOLUTION) -> str:
         for x, y in [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
     ]
     poly = h3.LatLngPoly([(lat, lon) for lon, lat in corners])
-    cells = sorted(h3.h3shape_to_cells(poly, resolution))
+    # Every hexagon that touches the box, not only those whose centre lies in it.
+    cells = sorted(h3.h3shape_to_cells_experimental(poly, resolution, contain="overlap"))
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f"<!-- H3 zones (resolution {resolution}) over the network, for display only -->",

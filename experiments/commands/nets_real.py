@@ -1,0 +1,133 @@
+"""`patrol nets download | report | build-osm`: real-city networks.
+
+- ``download --bbox W,S,E,N --out FILE``: OSM roads of a box from Overpass.
+- ``build-osm --osm FILE --name N [--bbox W,S,E,N]``: an ad-hoc scenario from
+  any OSM extract (the same as ``patrol nets build --osm``).
+- ``report --scenario N``: network report (junctions, edges, km, one-way
+  share, connectivity, traffic-count fit) and a PNG of the network with its
+  traffic, into a run folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from experiments.paths import data_dir, scenario_dir
+
+
+def register(verbs: argparse._SubParsersAction) -> None:
+    d = verbs.add_parser("download", help="download OSM roads of a bbox from the Overpass API")
+    d.add_argument("--bbox", required=True, help="W,S,E,N in degrees (lon/lat)")
+    d.add_argument("--out", required=True, help="output .osm or .osm.gz")
+    d.add_argument("--url", default=None, help="Overpass interpreter URL")
+    d.add_argument("--buildings", action="store_true", help="also fetch buildings")
+    d.add_argument("--timeout", type=float, default=300.0, help="seconds")
+    d.set_defaults(func=_download)
+
+    b = verbs.add_parser("build-osm", help="build a scenario from any OSM extract")
+    b.add_argument("--osm", required=True, help=".osm, .osm.gz, .osm.bz2 or .osm.pbf")
+    b.add_argument("--name", required=True, help="scenario name (folder under build/scenarios)")
+    b.add_argument("--bbox", default=None, help="W,S,E,N in degrees, to cut the extract")
+    b.add_argument("--build-dir", default=None, help="default: build/")
+    b.add_argument("--data-dir", default=None)
+    b.add_argument("--seed", type=int, default=0)
+    b.set_defaults(func=_build_osm)
+
+    r = verbs.add_parser("report", help="network report and PNG of a built scenario")
+    r.add_argument("--scenario", required=True, help="name under build/scenarios, or a folder")
+    r.add_argument("--build-dir", default=None, help="default: build/")
+    r.add_argument("--runs-dir", default="runs")
+    r.set_defaults(func=_report)
+
+
+def _download(args: argparse.Namespace) -> int:
+    from sumo_nets import overpass
+
+    t0 = time.perf_counter()
+    out = overpass.download(
+        args.bbox,
+        args.out,
+        url=args.url or overpass.OVERPASS_URL,
+        buildings=args.buildings,
+        timeout_s=args.timeout,
+    )
+    print(f"wrote {out} ({out.stat().st_size} bytes) in {time.perf_counter() - t0:.1f} s")
+    print("© OpenStreetMap contributors, ODbL 1.0 — credit it wherever the data is used")
+    return 0
+
+
+def _build_osm(args: argparse.Namespace) -> int:
+    from sumo_nets import osm
+
+    t0 = time.perf_counter()
+    path = osm.build_from_file(
+        Path(args.osm),
+        name=args.name,
+        bbox=args.bbox,
+        out_dir=scenario_dir(args.name, args.build_dir),
+        data_dir=data_dir(args.data_dir),
+        seed=args.seed,
+    )
+    print(f"built {path.parent} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _scenario_folder(name: str, build: str | None) -> Path:
+    p = Path(name)
+    folder = p if (p / "scenario.yaml").exists() else scenario_dir(name, build)
+    if not (folder / "scenario.yaml").exists():
+        msg = (
+            f"no built scenario at {folder} (scenario.yaml missing): run "
+            f"`patrol nets build --scenario {name}` first"
+        )
+        raise FileNotFoundError(msg)
+    return folder
+
+
+def _report(args: argparse.Namespace) -> int:
+    import yaml
+
+    from experiments.runinfo import write_run_info
+    from sumo_nets import netreport
+
+    folder = _scenario_folder(args.scenario, args.build_dir)
+    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
+    name = str(doc["name"])
+    net = folder / doc["net"]
+    routes = folder / doc["routes"][0]
+    out = Path(args.runs_dir) / "nets" / name
+    out.mkdir(parents=True, exist_ok=True)
+    report = netreport.network_report(net, routes=routes)
+    built = folder / "network_report.json"
+    if built.exists():
+        prior = json.loads(built.read_text())
+        for key in ("scc_before_pruning", "source_fixes", "count_fit", "aadt", "stations"):
+            if key in prior:
+                report[key] = prior[key]
+    report["build"] = doc.get("build", {})
+    (out / "network_report.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
+    stations = netreport.station_points(folder / "patrol.add.xml", net)
+    png = netreport.plot_network(
+        net, out / f"{name}.png", routes=routes, stations=stations, title=_title(name, report)
+    )
+    write_run_info(
+        out,
+        config={"scenario": name, "folder": str(folder)},
+        seed=(doc.get("build") or {}).get("seed"),
+        inputs=[net, routes, folder / "scenario.yaml"],
+    )
+    print(netreport.summary_line(name, report))
+    print(f"wrote {out / 'network_report.json'} and {png}")
+    return 0
+
+
+def _title(name: str, report: dict) -> str:
+    fit = report.get("count_fit")
+    extra = f", GEH<5 {fit['geh_lt5_share']:.0%} of counted edge-hours" if fit else ""
+    return (
+        f"{name}: {report['junctions']} junctions, {report['edges']} edges, "
+        f"{report['km_centreline']} km{extra}"
+    )
