@@ -77,7 +77,8 @@ class EnvConfig:
     intercept_radius_m: float = 40.0
     scan_radius_m: float = 80.0
     intercept_window_s: float = 900.0
-    incidents: str = "auto"  # auto (replay if the scenario names a file) | replay | sample | none
+    incidents: str = "auto"  # auto (replay if there is a file) | replay | sample | none
+    incidents_file: str | None = None  # overrides the scenario's incidents file (held-out data)
     refuel_threshold: float = 0.15  # tank share that sends the patrol to a station
     refuel_time_s: float = 300.0
     background_traffic: bool = True
@@ -319,17 +320,20 @@ class PatrolEnv(gym.Env):
 
     def _episode_incidents(self, rng: np.random.Generator, epoch0: int) -> EpisodeIncidents:
         mode = self.cfg.incidents
+        file = Path(self.cfg.incidents_file) if self.cfg.incidents_file else self.scenario.incidents
         if mode == "auto":
-            mode = "replay" if self.scenario.incidents is not None else "sample"
+            mode = "replay" if file is not None else "sample"
         if mode == "none":
             return EpisodeIncidents(*(np.zeros(0) for _ in range(4)), np.zeros(0, dtype=np.int64))
         if mode == "replay":
-            if self.scenario.incidents is None:
-                raise ValueError(
-                    f"{self.scenario.root / 'scenario.yaml'}: incidents: replay needs an incidents file"
+            if file is None or not file.exists():
+                msg = (
+                    "incident replay needs an incidents file (the scenario's 'incidents' or "
+                    f"EnvConfig.incidents_file); got {file}"
                 )
+                raise ValueError(msg)
             return replay_from_file(
-                self.scenario.incidents,
+                file,
                 start_utc=self.midnight.tz_convert("UTC"),
                 t_from=self.t0,
                 t_to=self.t_end,
@@ -732,6 +736,23 @@ class PatrolEnv(gym.Env):
             "intercepted": acct.intercepted,
             "ran_dry": acct.ran_dry,
         }
+
+    # ---------------------------------------------- queries (baseline policies)
+    def current_edge(self) -> int:
+        return self.cur
+
+    def exits(self) -> list[int]:
+        """Edge indices of the exits of the coming junction, in slot order."""
+        return self.road.succ[self.cur]
+
+    def edge_risk_now(self) -> np.ndarray:
+        return self.risk_hours[self._hour()]
+
+    def edge_risk_shift_mean(self) -> np.ndarray:
+        return self.risk_hours.mean(axis=0)
+
+    def idleness_now(self) -> np.ndarray:
+        return self.t - self.idle.last
 
     # ---------------------------------------------------------------- results
     def episode_metrics(self) -> dict[str, Any]:

@@ -1,0 +1,98 @@
+"""Pictures a person opens: the patrol path over the risk map, metric bars."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
+
+
+def plot_patrol_map(
+    env: Any, out: str | Path, *, title: str, trajectory: np.ndarray | None = None
+) -> Path:
+    """Edges coloured by the shift's mean risk, the patrol's path, stations and incidents."""
+    road = env.road
+    risk = env.edge_risk_shift_mean()
+    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    segs = [s for s in road.shapes]
+    pos = risk[risk > 0]
+    norm = LogNorm(vmin=max(float(pos.min()), 1e-6), vmax=float(pos.max())) if pos.size else None
+    lc = LineCollection(segs, cmap="inferno_r", norm=norm, linewidths=4.0, zorder=1)
+    lc.set_array(np.maximum(risk, norm.vmin if norm else 0))
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, shrink=0.7, label="risk: expected severity-weighted incidents / hour")
+    traj = env.trajectory() if trajectory is None else trajectory
+    if len(traj) > 1:
+        pts = traj[:, 1:3]
+        path = LineCollection(
+            np.stack([pts[:-1], pts[1:]], axis=1),
+            cmap="winter",
+            linewidths=1.0,
+            alpha=0.7,
+            zorder=3,
+        )
+        path.set_array((traj[:-1, 0] - traj[0, 0]) / 3600.0)
+        ax.add_collection(path)
+        fig.colorbar(path, ax=ax, shrink=0.7, label="patrol path: hours into the shift")
+        ax.scatter(pts[0, 0], pts[0, 1], marker="o", s=60, color="#1f77ff", zorder=4, label="start")
+    for st in env.scenario.stations:
+        j = road.index[st.edge]
+        ax.scatter(*road.mid_xy[j], marker="P", s=120, color="green", zorder=5)
+    ax.scatter([], [], marker="P", color="green", label="fuel station")
+    inc = env.incidents
+    if inc.n:
+        caught = env.tracker.caught
+        ax.scatter(
+            inc.x[~caught],
+            inc.y[~caught],
+            marker="x",
+            s=28,
+            color="red",
+            zorder=4,
+            label="incident (missed)",
+        )
+        ax.scatter(
+            inc.x[caught],
+            inc.y[caught],
+            marker="*",
+            s=90,
+            color="lime",
+            edgecolor="k",
+            zorder=6,
+            label="incident (intercepted)",
+        )
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.set_xlabel("x (m, SUMO net coordinates)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def plot_policy_bars(rows: list[dict[str, Any]], out: str | Path, *, keys: list[str]) -> Path:
+    """One panel per metric, one bar per policy."""
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.4), dpi=110)
+    names = [r["policy"] for r in rows]
+    for ax, key in zip(np.atleast_1d(axes), keys, strict=True):
+        vals = [float(r.get(key) or 0.0) for r in rows]
+        ax.bar(names, vals, color=plt.cm.tab10(np.arange(len(names))))
+        ax.set_title(key, fontsize=9)
+        ax.tick_params(axis="x", rotation=45, labelsize=8)
+    fig.tight_layout()
+    out = Path(out)
+    fig.savefig(out)
+    plt.close(fig)
+    return out

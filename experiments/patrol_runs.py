@@ -1,0 +1,72 @@
+"""Running policies through episodes and writing what happened (CSV, JSON, maps)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from agents.baselines import Policy
+from patrol_sim.env import PatrolEnv
+
+EPISODE_COLUMNS = [
+    "policy", "episode", "seed", "date", "shift", "reward", "risk_covered", "risk_covered_per_km",
+    "intercepted", "incidents", "idleness_top_avg_min", "idleness_top_worst_min", "km", "fuel_l",
+    "refuels", "first_hotspot_min", "decisions", "dwells", "scans", "invalid_actions", "teleports",
+    "reinsertions", "stuck_events", "ran_dry", "sim_hours", "wall_s",
+]  # fmt: skip
+
+
+def run_episode(
+    env: PatrolEnv, policy: Policy, *, seed: int | None, options: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    obs, info = env.reset(seed=seed, options=options)
+    policy.reset(env)
+    done = "episode" in info
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy.act(obs, env))
+        done = terminated or truncated
+    metrics = dict(info["episode"])
+    metrics["wall_s"] = time.perf_counter() - t0
+    return metrics
+
+
+def run_policies(
+    env: PatrolEnv,
+    policies: list[Policy],
+    *,
+    seeds: list[int],
+    options: dict[str, Any] | None = None,
+    on_episode: Callable[[str, int, PatrolEnv], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Every policy on the same seeded episodes (same dates, traffic and incidents)."""
+    rows = []
+    bar = tqdm(total=len(policies) * len(seeds), desc="episodes", unit="shift")
+    for policy in policies:
+        for k, seed in enumerate(seeds):
+            m = run_episode(env, policy, seed=seed, options=options)
+            rows.append({"policy": policy.name, "episode": k, "seed": seed, **m})
+            if on_episode is not None:
+                on_episode(policy.name, k, env)
+            bar.set_postfix(policy=policy.name, reward=f"{m['reward']:.1f}")
+            bar.update()
+    bar.close()
+    return rows
+
+
+def write_rows(rows: list[dict[str, Any]], out_dir: Path) -> tuple[Path, Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / "episodes.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=EPISODE_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    json_path = out_dir / "metrics.json"
+    json_path.write_text(json.dumps(rows, indent=2, default=float))
+    return csv_path, json_path
