@@ -112,7 +112,10 @@ def read_raw(path: str | Path) -> RawFile:
                 use_threads=use_threads, block_size=1 << 22, encoding="utf8"
             ),
             parse_options=pacsv.ParseOptions(
-                delimiter=delim, newlines_in_values=True, invalid_row_handler=on_bad
+                delimiter=delim,
+                newlines_in_values=True,
+                ignore_empty_lines=False,
+                invalid_row_handler=on_bad,
             ),
             convert_options=pacsv.ConvertOptions(
                 column_types={n: pa.string() for n in names},

@@ -94,6 +94,13 @@ def parse_times(values: pa.ChunkedArray | pa.Array, *, local_tz: str | None) -> 
     ambiguous = np.zeros(n, dtype=bool)
     nonexistent = np.zeros(n, dtype=bool)
     has_naive = ~np.isnat(naive)
+    if local_tz is not None:
+        # Far-off years cannot be localised (and are implausible anyway): kept as if UTC.
+        lo, hi = np.datetime64("1800-01-01", "us"), np.datetime64("2200-01-01", "us")
+        far = has_naive & ((naive < lo) | (naive > hi))
+        aware = np.where(far, naive, aware)
+        naive = np.where(far, NAT, naive)
+        has_naive &= ~far
     if local_tz is None or not has_naive.any():
         utc = np.where(has_naive, naive, aware)
     else:
