@@ -28,28 +28,10 @@ from forecasting.ingest import (
     ingest,
 )
 
-DC_HEADER = (
-    "X,Y,CCN,REPORT_DAT,SHIFT,METHOD,OFFENSE,BLOCK,XBLOCK,YBLOCK,WARD,ANC,DISTRICT,PSA,"
-    "NEIGHBORHOOD_CLUSTER,BLOCK_GROUP,CENSUS_TRACT,VOTING_PRECINCT,LATITUDE,LONGITUDE,BID,"
-    "START_DATE,END_DATE,OBJECTID,OCTO_RECORD_ID"
-).split(",")
-DC_ROW = (
-    "399581.51,129706.92,05094764,2024/09/30 04:00:00+00,MIDNIGHT,GUN,HOMICIDE,"
-    "100 - 146 BLOCK OF WAYNE PLACE SE,399581.51,129706.92,8,8D,7,707,Cluster 39,009803 3,"
-    "009803,Precinct 124,38.835153937,-77.0048200518,,2024/09/29 08:40:00+00,"
-    "2024/09/30 13:30:00+00,704765647,"
-).split(",")
-SEA_HEADER = (
-    "Report Number,Offense ID,Offense Start DateTime,Offense End DateTime,Report DateTime,"
-    "Group A B,Crime Against Category,Offense Parent Group,Offense,Offense Code,Precinct,"
-    "Sector,Beat,MCPP,100 Block Address,Longitude,Latitude"
-).split(",")
-SEA_ROW = (
-    "2018-000059,7640249989,2018-01-01T00:00:00.000,2018-01-01T00:30:00.000,"
-    "2018-01-01T00:36:00.000,A,PROPERTY,DESTRUCTION/DAMAGE/VANDALISM OF PROPERTY,"
-    "Destruction/Damage/Vandalism of Property,290,N,U,U1,UNIVERSITY,50XX BLOCK OF 17TH AVE NE,"
-    "-122.309660884,47.665644330"
-).split(",")
+DC_HEADER = ["X", "Y", "CCN", "REPORT_DAT", "SHIFT", "METHOD", "OFFENSE", "BLOCK", "XBLOCK", "YBLOCK", "WARD", "ANC", "DISTRICT", "PSA", "NEIGHBORHOOD_CLUSTER", "BLOCK_GROUP", "CENSUS_TRACT", "VOTING_PRECINCT", "LATITUDE", "LONGITUDE", "BID", "START_DATE", "END_DATE", "OBJECTID", "OCTO_RECORD_ID"]
+DC_ROW = ["399581.51", "129706.92", "05094764", "2024/09/30 04:00:00+00", "MIDNIGHT", "GUN", "HOMICIDE", "100 - 146 BLOCK OF WAYNE PLACE SE", "399581.51", "129706.92", "8", "8D", "7", "707", "Cluster 39", "009803 3", "009803", "Precinct 124", "38.835153937", "-77.0048200518", "", "2024/09/29 08:40:00+00", "2024/09/30 13:30:00+00", "704765647", ""]
+SEA_HEADER = ["Report Number", "Offense ID", "Offense Start DateTime", "Offense End DateTime", "Report DateTime", "Group A B", "Crime Against Category", "Offense Parent Group", "Offense", "Offense Code", "Precinct", "Sector", "Beat", "MCPP", "100 Block Address", "Longitude", "Latitude"]
+SEA_ROW = ["2018-000059", "7640249989", "2018-01-01T00:00:00.000", "2018-01-01T00:30:00.000", "2018-01-01T00:36:00.000", "A", "PROPERTY", "DESTRUCTION/DAMAGE/VANDALISM OF PROPERTY", "Destruction/Damage/Vandalism of Property", "290", "N", "U", "U1", "UNIVERSITY", "50XX BLOCK OF 17TH AVE NE", "-122.309660884", "47.665644330"]
 
 
 @pytest.fixture(scope="module")
