@@ -78,7 +78,7 @@ class NetGeometry:
 
     def area_polygon_xy(self, *, buffer_m: float = 0.0) -> shapely.Polygon:
         """The network's area: convex hull of its drivable edges, optionally buffered."""
-        hull = shapely.convex_hull(shapely.union_all(self.lines))
+        hull = shapely.convex_hull(shapely.multipoints(shapely.get_coordinates(self.lines)))
         return hull.buffer(buffer_m) if buffer_m else hull
 
     def edge_midpoints_xy(self) -> tuple[np.ndarray, np.ndarray]:
