@@ -449,6 +449,7 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
                 "--edge-files", str(edg),
                 "--type-files", str(typ),
                 *NETCONVERT_DC_OPTIONS,
+                *[str(v) for v in recipe.get("netconvert_extra", ())],
                 "--output-file", str(net_file),
                 "--no-warnings",
             ],
@@ -500,7 +501,8 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
             + "; ".join(
                 f"{k} {t['lanes']}/{t['lanes_oneway']}, {t['speed_mph']}" for k, t in types.items()
             ),
-            "netconvert " + " ".join(NETCONVERT_DC_OPTIONS),
+            "netconvert "
+            + " ".join([*NETCONVERT_DC_OPTIONS, *map(str, recipe.get("netconvert_extra", ()))]),
         ],
         build_command=f"patrol nets build --scenario {name}",
         counts=counts,

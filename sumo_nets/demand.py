@@ -6,9 +6,11 @@ gives identical routes.
 
 - :func:`random_trips`: SUMO's ``randomTrips.py`` at ``peak_density`` vehicles
   per hour per lane-km in the peak hour, scaled per hour by the profile.
-- :func:`calibrated_trips`: SUMO's ``routeSampler.py`` picks routes from a
-  seeded candidate set so that the number of vehicles entering each counted
-  edge in each hour matches the target (AADT × hourly share);
+- :func:`calibrated_trips`: routes from a seeded candidate set get flows
+  (weighted non-negative least squares, an equivalent of SUMO's
+  ``routeSampler.py`` that scales to a downtown's daily volume) so that the
+  vehicles entering each counted edge each hour match the target
+  (AADT × hourly share);
   :func:`count_fit` reports the achieved-vs-target fit with the GEH statistic.
 """
 
@@ -143,26 +145,30 @@ def calibrated_trips(
     counts: Sequence[EdgeCount],
     seed: int,
     scale: float = 1.0,
-    candidates_per_hour: int = 600,
+    candidates: int = 4000,
     counts_file: str | Path | None = None,
     prefix: str = "bg",
 ) -> dict[str, Any]:
-    """Sample background routes that match hourly edge counts; return :func:`count_fit`.
+    """Background routes whose hourly edge entries match the counts; return :func:`count_fit`.
 
-    Candidate routes come from ``randomTrips.py`` with a strong fringe factor
-    (most downtown traffic passes through); ``routeSampler.py`` then draws
-    from them per hour until each counted edge's target is met.
+    An equivalent of SUMO's ``routeSampler.py`` that scales to a downtown's
+    daily volume (routeSampler's greedy draw is quadratic in vehicles ×
+    routes): candidate routes come from ``randomTrips.py`` (fringe factor 10,
+    so most traffic passes through, as downtown); :func:`fit_route_flows`
+    gives each route a daily flow by GEH-weighted non-negative least squares
+    against the daily counts; each hour gets ``flow × share(h)`` vehicles
+    (seeded stochastic rounding) at seeded uniform times within the hour.
     """
     if not counts:
         msg = f"no edge counts given for {net_file}: nothing to calibrate against"
         raise ValueError(msg)
     targets = hourly_targets(counts, scale=scale)
+    if counts_file is not None:
+        write_edgedata(targets, counts_file)
     out_routes = Path(out_routes)
-    with tempfile.TemporaryDirectory(prefix="patrol-sampler-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="patrol-calib-") as tmp:
         cand_trips = Path(tmp) / "cand.trips.xml"
         cand_routes = Path(tmp) / "cand.rou.xml"
-        edgedata = Path(counts_file) if counts_file else Path(tmp) / "counts.edgedata.xml"
-        write_edgedata(targets, edgedata)
         run_tool(
             [
                 tool("randomTrips.py"),
@@ -171,44 +177,113 @@ def calibrated_trips(
                 "-r", str(cand_routes),
                 "-b", "0",
                 "-e", "3600",
-                "--insertion-rate", str(candidates_per_hour),
+                "--insertion-rate", str(candidates),
                 "--seed", str(seed),
                 "--vclass", "passenger",
-                "--min-distance", "300",
+                "--min-distance", "500",
                 "--fringe-factor", "10",
                 "--remove-loops",
                 "--validate",
             ],
-            what="randomTrips.py (candidate routes for routeSampler)",
+            what="randomTrips.py (candidate routes for the count fit)",
             cwd=tmp,
         )  # fmt: skip
-        run_tool(
-            [
-                tool("routeSampler.py"),
-                "-r", str(cand_routes),
-                "-d", str(edgedata),
-                "-o", str(out_routes),
-                "--seed", str(seed),
-                "--prefix", prefix,
-                "--attributes", TRIP_ATTRIBUTES,
-                "--begin", "0",
-                "--end", str(DEMAND_END_S),
-            ],
-            what="routeSampler.py (background traffic matched to counts)",
-            cwd=tmp,
-        )  # fmt: skip
-    return count_fit(out_routes, targets)
+        routes = _unique_routes(cand_routes)
+    daily = {c.edge_id: c.daily * scale for c in counts}
+    flows = fit_route_flows(routes, daily)
+    write_route_flows(routes, flows, out_routes, seed=seed, prefix=prefix)
+    fit = count_fit(out_routes, targets)
+    fit["candidate_routes"] = len(routes)
+    fit["routes_used"] = int((flows > 0).sum())
+    fit["scale"] = scale
+    return fit
+
+
+def _unique_routes(route_file: Path) -> list[list[str]]:
+    seen: dict[tuple[str, ...], None] = {}
+    for _, edges in _departures(route_file):
+        if edges:
+            seen.setdefault(tuple(edges), None)
+    return [list(r) for r in seen]
+
+
+def fit_route_flows(routes: Sequence[Sequence[str]], daily: Mapping[str, float]) -> Any:
+    """Daily vehicles per route so counted edges get their counts: weighted NNLS.
+
+    Rows are weighted by 1 / sqrt(count + 10), so the fit minimises about
+    the sum of squared GEH-like errors rather than absolute ones (big
+    arterials do not drown small streets). Uncounted edges are free.
+    """
+    import numpy as np
+    import scipy.sparse as sp
+    from scipy.optimize import lsq_linear
+
+    edge_ids = sorted(daily)
+    row_of = {e: i for i, e in enumerate(edge_ids)}
+    rows, cols = [], []
+    for j, r in enumerate(routes):
+        for e in set(r):
+            i = row_of.get(e)
+            if i is not None:
+                rows.append(i)
+                cols.append(j)
+    c = np.array([daily[e] for e in edge_ids], dtype=float)
+    w = 1.0 / np.sqrt(c + 10.0)
+    a = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(edge_ids), len(routes)))
+    aw = sp.diags(w) @ a
+    res = lsq_linear(aw, c * w, bounds=(0.0, np.inf), method="trf", lsmr_tol="auto", max_iter=200)
+    return np.maximum(res.x, 0.0)
+
+
+def write_route_flows(
+    routes: Sequence[Sequence[str]], flows: Any, out: Path, *, seed: int, prefix: str
+) -> int:
+    """Vehicles per hour = daily flow × share(h), stochastically rounded; seeded departures."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    shares = hourly_shares()
+    used = [j for j in range(len(routes)) if flows[j] > 0]
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<routes>"]
+    for j in used:
+        lines.append(f'    <route id="{prefix}_r{j}" edges="{" ".join(routes[j])}"/>')
+    n = 0
+    for h in range(N_HOURS):
+        expected = np.array([flows[j] * shares[h] for j in used])
+        whole = np.floor(expected)
+        k = (whole + (rng.random(len(used)) < expected - whole)).astype(int)
+        route_idx = np.repeat(np.array(used, dtype=int), k)
+        times = np.sort(h * 3600 + rng.random(len(route_idx)) * 3600)
+        rng.shuffle(route_idx)
+        for t, j in zip(times, route_idx, strict=True):
+            lines.append(
+                f'    <vehicle id="{prefix}{n}" depart="{t:.2f}" route="{prefix}_r{j}" '
+                f"{TRIP_ATTRIBUTES}/>"
+            )
+            n += 1
+    lines.append("</routes>")
+    out.write_text("\n".join(lines) + "\n")
+    return n
+
+
+def iter_vehicle_routes(routes: str | Path):  # type: ignore[no-untyped-def]
+    """(depart, edges) of every vehicle, whether its route is inline or a named <route>."""
+    named: dict[str, list[str]] = {}
+    for _, el in ET.iterparse(routes, events=("end",)):
+        if el.tag == "route" and el.get("id") and el.get("edges") is not None:
+            named[el.get("id", "")] = el.get("edges", "").split()
+        elif el.tag == "vehicle":
+            inline = el.find("route")
+            if inline is not None:
+                edges = inline.get("edges", "").split()
+            else:
+                edges = named.get(el.get("route", ""), [])
+            yield float(el.get("depart", "0")), edges
+            el.clear()
 
 
 def _departures(routes: str | Path) -> list[tuple[float, list[str]]]:
-    rows: list[tuple[float, list[str]]] = []
-    for _, el in ET.iterparse(routes, events=("end",)):
-        if el.tag == "vehicle":
-            route = el.find("route")
-            edges = (route.get("edges", "") if route is not None else "").split()
-            rows.append((float(el.get("depart", "0")), edges))
-            el.clear()
-    return rows
+    return list(iter_vehicle_routes(routes))
 
 
 def geh(model: float, count: float) -> float:
@@ -221,8 +296,8 @@ def geh(model: float, count: float) -> float:
 def count_fit(routes: str | Path, targets: Sequence[Mapping[str, int]]) -> dict[str, Any]:
     """Achieved vs target: GEH per counted edge-hour and daily totals per edge.
 
-    Achieved counts are the routes' edge entries binned by departure hour, as
-    routeSampler counts them (trips here are minutes long, far shorter than
+    Achieved counts are the routes' edge entries binned by departure hour (as
+    routeSampler counts them) (trips here are minutes long, far shorter than
     an hour, so the hour of departure is the hour of passage up to the edges
     of the bins).
     """

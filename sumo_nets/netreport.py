@@ -26,15 +26,12 @@ def traffic_per_edge(
     routes: str | Path, *, begin_s: float = 0.0, end_s: float = 86400.0
 ) -> Counter[str]:
     """Vehicles whose route uses each edge, for departures in [begin_s, end_s)."""
+    from sumo_nets.demand import iter_vehicle_routes
+
     counts: Counter[str] = Counter()
-    for _, el in ET.iterparse(routes, events=("end",)):
-        if el.tag != "vehicle":
-            continue
-        depart = float(el.get("depart", "0"))
-        route = el.find("route")
-        if route is not None and begin_s <= depart < end_s:
-            counts.update(route.get("edges", "").split())
-        el.clear()
+    for depart, edges in iter_vehicle_routes(routes):
+        if begin_s <= depart < end_s:
+            counts.update(edges)
     return counts
 
 

@@ -536,12 +536,12 @@ def assemble_scenario(
             counts=counts,
             seed=seed,
             scale=float(traffic.get("scale", 1.0)),
-            candidates_per_hour=int(traffic.get("candidates", 600)),
+            candidates=int(traffic.get("candidates", 4000)),
             counts_file=out / "counts.edgedata.xml",
         )
         (out / "count_fit.json").write_text(json.dumps(fit, indent=1) + "\n")
         traffic_line = (
-            f"routeSampler matched to {fit['counted_edges']} counted edges "
+            f"routes fitted (weighted NNLS) to {fit['counted_edges']} counted edges "
             f"(scale {traffic.get('scale', 1.0)}): {fit['vehicles']} vehicles, "
             f"GEH<5 in {fit['geh_lt5_share']:.0%} of counted edge-hours"
         )

@@ -11,10 +11,18 @@ source:
   major_roads: dc/network/dc_ddot_major_roads_2016.geojson
 bbox: aadt              # = total bounds of dc/network/dc_ddot_aadt_2024_downtown_segments.geojson
 min_scc_share: 0.9
+# Downtown DC is signalised at nearly every crossing; DDOT's signal inventory is not at
+# hand, so guess a signal wherever the incoming lanes' speeds sum to >= 40 m/s (any
+# 4-way crossing at 20 mph; netconvert's default 69.4 m/s only catches arterial pairs).
+netconvert_extra: ["--tls.guess.threshold", "40"]
 traffic:
-  mode: counts          # routeSampler matched to DDOT 2024 AADT x the hourly profile
-  scale: 1.0            # share of the counted volume to simulate
-  candidates: 600       # candidate routes (randomTrips, fringe factor 10) to sample from
+  mode: counts          # route flows fitted to DDOT 2024 AADT x the hourly profile
+  # Share of the counted volume simulated. At 1.0 (~600 k vehicles/day) this network,
+  # which has no signal timings from DDOT, gridlocks in the peak (7 800 vehicles queued
+  # after 15 min); 0.25 keeps the counted pattern free-flowing. The fit is reported
+  # against the scaled targets (count_fit.json); set 1.0 to study congestion.
+  scale: 0.25
+  candidates: 4000      # candidate routes (randomTrips, fringe factor 10) the fit draws on
 stations:
   count: 2              # no fuel-station data: placed by the grid rule
 start_edges: 8

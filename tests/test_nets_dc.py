@@ -1,0 +1,189 @@
+"""DC scenarios from DC's street blocks + DDOT major roads + AADT counts."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from experiments.paths import data_dir
+
+DATA = data_dir()
+# Farragut Square / K-H-I streets NW: one-way H and I St, two-way K St, 16th and 17th.
+SMALL_BBOX = [-77.0420, 38.8990, -77.0340, 38.9035]
+
+pytestmark = pytest.mark.realdata
+
+
+def _need_data() -> Path:
+    from sumo_nets import dc_gis
+
+    if DATA is None or not (DATA / dc_gis.BLOCKS_FILE).exists():
+        pytest.skip("shared data (../shared/data) not present")
+    return DATA
+
+
+def _recipe(name: str) -> dict:
+    from sumo_nets import dc_gis
+
+    path = Path(dc_gis.__file__).parent / name / "recipe.yaml"
+    return yaml.safe_load(path.read_text())
+
+
+@pytest.fixture(scope="module")
+def small_dc(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from sumo_nets import dc_gis
+
+    data = _need_data()
+    recipe = _recipe("dc-downtown")
+    recipe.update(name="dc-small", bbox=SMALL_BBOX, min_scc_share=0.5)
+    recipe["traffic"] = {**recipe["traffic"], "candidates": 1500}
+    out = tmp_path_factory.mktemp("dc") / "dc-small"
+    dc_gis.build(recipe, out_dir=out, data_dir=data, seed=1)
+    return out
+
+
+def write_uniform_risk(folder: Path, date: str) -> None:
+    from patrol_sim.network import RoadNetwork
+
+    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
+    road = RoadNetwork.load(folder / doc["net"])
+    hours = pd.date_range(pd.Timestamp(date), periods=48, freq="h", tz=doc["timezone"])
+    ids = list(road.index)
+    df = pd.DataFrame(
+        {
+            "edge_id": np.repeat(ids, len(hours)),
+            "hour_start": np.tile(hours, len(ids)),
+            "risk": np.full(len(ids) * len(hours), 0.01),
+        }
+    )
+    (folder / "risk").mkdir(exist_ok=True)
+    df.to_parquet(folder / "risk" / "edge_risk.parquet")
+
+
+def test_one_way_major_segment_is_one_edge_two_way_is_two(small_dc: Path) -> None:
+    """The DDOT DIRECTIONALITY decides: one-way -> one edge, in the travel direction."""
+    import geopandas as gpd
+    import sumolib
+    from shapely.geometry import Point
+
+    from sumo_nets import dc_gis
+
+    net_file = small_dc / "dc-small.net.xml"
+    net = sumolib.net.readNet(str(net_file))
+    params = dc_gis.edge_params(net_file)
+    ids = set(params)
+    major = gpd.read_file(_need_data() / dc_gis.MAJOR_FILE).set_index("ROADWAYSEGID")
+    one_way = two_way = 0
+    for eid, p in params.items():
+        if "dc.roadwaysegid" not in p:
+            continue
+        base = eid.lstrip("-")
+        both = base in ids and f"-{base}" in ids
+        if p["dc.directionality"] == "Two way":
+            assert both, f"{eid}: two-way major road but only one direction built"
+            two_way += 1
+            continue
+        assert not both, f"{eid}: one-way major road ({p['dc.directionality']}) built both ways"
+        one_way += 1
+        # Travel direction: from-node to to-node must run the way DDOT says.
+        seg = major.loc[int(p["dc.roadwaysegid"])].geometry
+        seg = seg.geoms[0] if seg.geom_type == "MultiLineString" else seg
+        e = net.getEdge(eid)
+        a = seg.project(Point(net.convertXY2LonLat(*e.getFromNode().getCoord())))
+        z = seg.project(Point(net.convertXY2LonLat(*e.getToNode().getCoord())))
+        digitized = z > a
+        want = p["dc.directionality"] == dc_gis.DIRECTION_DIGITIZED
+        assert digitized == want, f"{eid} runs against {p['dc.directionality']}"
+    assert one_way >= 4 and two_way >= 4, (one_way, two_way)
+
+
+def test_small_dc_report_and_count_fit(small_dc: Path) -> None:
+    report = json.loads((small_dc / "network_report.json").read_text())
+    for key in ("junctions", "edges", "km_centreline", "one_way_share", "largest_scc_share"):
+        assert key in report
+    assert report["junctions"] > 15 and report["edges"] > 40
+    assert 0.0 < report["one_way_share"] < 0.6
+    fixes = report["source_fixes"]
+    assert fixes["blocks_in"] > 20 and fixes["major_matched_blocks"] > 10
+    assert {"zero_length_removed", "duplicates_removed", "loops_split"} <= set(fixes)
+    fit = json.loads((small_dc / "count_fit.json").read_text())
+    assert fit["counted_edges"] > 20
+    assert fit["geh_lt5_share"] >= 0.6, fit["geh_lt5_share"]
+    # The per-edge fit is GEH on daily totals; targets come from the AADT file.
+    row = next(iter(fit["per_edge"].values()))
+    assert {"target_day", "achieved_day", "geh_mean_hour"} <= set(row)
+    assert (small_dc / "counts.edgedata.xml").exists()
+    doc = yaml.safe_load((small_dc / "scenario.yaml").read_text())
+    assert doc["city"] == "dc" and doc["timezone"] == "America/New_York"
+    assert doc["date_window"] == {"start": "2024-10-01", "end": "2024-12-31"}
+    readme = (small_dc / "README.md").read_text()
+    assert "DC Open Data" in readme and "AADT" in readme
+
+
+def test_background_covers_32_hours_with_a_profile(small_dc: Path) -> None:
+    from sumo_nets.demand import iter_vehicle_routes
+
+    departs = np.array([d for d, _ in iter_vehicle_routes(small_dc / "dc-small.rou.xml")])
+    assert departs.min() < 3600 and departs.max() > 31 * 3600
+    per_hour = np.bincount((departs // 3600).astype(int), minlength=32)
+    assert per_hour[17] > 3 * per_hour[3]  # evening peak vs. night
+
+
+def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None:
+    from patrol_sim.env import PatrolEnv
+
+    folder = tmp_path / "dc"
+    shutil.copytree(small_dc, folder)
+    write_uniform_risk(folder, "2024-10-08")
+    env = PatrolEnv(folder, dates=["2024-10-08"], shift="EVENING", incidents="none", k_slots=8)
+    try:
+        obs, _ = env.reset(seed=0)
+        steps = 0
+        for _ in range(25):
+            obs, _, term, trunc, _ = env.step(int(np.flatnonzero(obs["action_mask"])[0]))
+            steps += 1
+            if term or trunc:
+                break
+        assert steps >= 10 and env.episode_metrics()["km"] > 0.5
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_full_dc_downtown(tmp_path: Path) -> None:
+    from experiments.commands.nets import build_scenario
+    from patrol_sim.env import PatrolEnv
+
+    data = _need_data()
+    path = build_scenario("dc-downtown", build=tmp_path, data=data, seed=0)
+    report = json.loads((path.parent / "network_report.json").read_text())
+    assert report["scc_before_pruning"]["share"] >= 0.95
+    assert report["junctions"] > 500 and report["traffic_lights"] > 100
+    assert report["count_fit"]["geh_lt5_share"] >= 0.85
+    write_uniform_risk(path.parent, "2024-11-05")
+    env = PatrolEnv(path.parent, dates=["2024-11-05"], shift="DAY", incidents="none", k_slots=8)
+    try:
+        obs, _ = env.reset(seed=0)
+        for _ in range(60):
+            obs, _, term, trunc, _ = env.step(int(np.flatnonzero(obs["action_mask"])[0]))
+            if term or trunc:
+                break
+        assert env.episode_metrics()["km"] > 1.0
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_dc_city_builds(tmp_path: Path) -> None:
+    from experiments.commands.nets import build_scenario
+
+    path = build_scenario("dc-city", build=tmp_path, data=_need_data(), seed=0)
+    report = json.loads((path.parent / "network_report.json").read_text())
+    assert report["scc_before_pruning"]["share"] >= 0.95
+    assert report["junctions"] > 7000 and report["km_centreline"] > 1500
