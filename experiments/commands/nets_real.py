@@ -20,7 +20,11 @@ from experiments.paths import data_dir, scenario_dir
 
 def register(verbs: argparse._SubParsersAction) -> None:
     d = verbs.add_parser("download", help="download OSM roads of a bbox from the Overpass API")
-    d.add_argument("--bbox", required=True, help="W,S,E,N in degrees (lon/lat)")
+    d.add_argument(
+        "--bbox",
+        required=True,
+        help="W,S,E,N in degrees (lon/lat); write --bbox=W,S,E,N when W < 0",
+    )
     d.add_argument("--out", required=True, help="output .osm or .osm.gz")
     d.add_argument("--url", default=None, help="Overpass interpreter URL")
     d.add_argument("--buildings", action="store_true", help="also fetch buildings")
@@ -30,7 +34,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
     b = verbs.add_parser("build-osm", help="build a scenario from any OSM extract")
     b.add_argument("--osm", required=True, help=".osm, .osm.gz, .osm.bz2 or .osm.pbf")
     b.add_argument("--name", required=True, help="scenario name (folder under build/scenarios)")
-    b.add_argument("--bbox", default=None, help="W,S,E,N in degrees, to cut the extract")
+    b.add_argument("--bbox", default=None, help="W,S,E,N in degrees (--bbox=W,S,E,N if W < 0)")
     b.add_argument("--build-dir", default=None, help="default: build/")
     b.add_argument("--data-dir", default=None)
     b.add_argument("--seed", type=int, default=0)
