@@ -79,7 +79,7 @@ class HourlyTensor:
         np.savez_compressed(
             path,
             zone_ids=np.array(self.zone_ids, dtype=str),
-            hours_utc_ns=self.hours.tz_convert("UTC").asi8,
+            hours_utc_ns=self.hours.tz_convert("UTC").as_unit("ns").asi8,  # ns whatever the unit
             tz=np.array(str(self.hours.tz)),
             counts=self.counts,
             severity=self.severity,
