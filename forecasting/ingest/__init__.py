@@ -102,10 +102,15 @@ def expand_inputs(inputs: Iterable[str | Path]) -> list[Path]:
 
 @lru_cache(maxsize=32)
 def _layer(
-    path: str, label: str, crs: str, exclude: tuple[str, ...], keep: tuple[str, ...]
+    path: str,
+    label: str,
+    crs: str,
+    exclude: tuple[str, ...],
+    keep: tuple[str, ...],
+    snap_m: float = 50.0,
 ) -> PolygonLayer:
     return PolygonLayer.from_file(
-        path, label, crs=crs, exclude=exclude, keep=keep, name=label.lower()
+        path, label, crs=crs, exclude=exclude, keep=keep, name=label.lower(), snap_m=snap_m
     )
 
 
@@ -157,7 +162,7 @@ def ingest(
     """
     files = expand_inputs(inputs)
     layers: dict[str, PolygonLayer] = {}
-    area: PolygonLayer | None = None
+    area: PolygonLayer | str | None = None
     if city == "dc":
         root = resolve_data_dir(data_dir)
         crs = DC_CRS
@@ -171,14 +176,14 @@ def ingest(
         root = resolve_data_dir(data_dir)
         crs = SEATTLE_CRS
         beats = _need(root, SEATTLE_BOUNDARIES["beat"][0], city)
-        layers["beat"] = _layer(beats, "beat", crs, (SEATTLE_OUTSIDE_BEAT,), ("first_precinct",))
-        layers["mcpp"] = _layer(
-            _need(root, SEATTLE_BOUNDARIES["mcpp"][0], city), "NEIGHBORHOOD", crs, (), ("PRECINCT",)
+        # The city is the union of its beats (beat 99 is water / outside): the beat join
+        # doubles as the out-of-area check, points more than AREA_TOLERANCE_M away being out.
+        layers["beat"] = _layer(
+            beats, "beat", crs, (SEATTLE_OUTSIDE_BEAT,), ("first_precinct",), AREA_TOLERANCE_M
         )
-        if boundary:
-            area = _area(str(boundary), crs, None, ())
-        else:
-            area = _area(beats, crs, "beat", (SEATTLE_OUTSIDE_BEAT,))
+        mcpp = _need(root, SEATTLE_BOUNDARIES["mcpp"][0], city)
+        layers["mcpp"] = _layer(mcpp, "NEIGHBORHOOD", crs, (), ("PRECINCT",))
+        area = _area(str(boundary), crs, None, ()) if boundary else "beat"
     elif city == "synthetic":
         crs = "EPSG:32618"
         if boundary:

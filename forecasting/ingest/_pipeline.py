@@ -59,52 +59,58 @@ class IngestResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _stage(city: str, raw: RawFile, file_no: int) -> pd.DataFrame:
-    """The file's columns under canonical names (arrow-backed strings), one row per parsed row."""
+Columns = dict[str, pa.ChunkedArray]
+
+
+def _stage(city: str, raws: list[RawFile]) -> tuple[Columns, np.ndarray, np.ndarray, np.ndarray]:
+    """Canonical name -> the files' column (chunked, zero-copy), plus file no., position, has-id."""
     schema = sea_src.SCHEMA if city == "seattle" else dc_src.SCHEMA
-    mapping = schema.resolve(raw.path, raw.columns)
-    n = raw.table.num_rows
-    data: dict[str, Any] = {}
-    empty = pa.nulls(n, pa.string())
-    for name in schema.aliases:
-        col = raw.table.column(mapping[name]).combine_chunks() if name in mapping else empty
-        data[name] = pd.Series(pd.array(col, dtype="str"))
-    df = pd.DataFrame(data)
-    df["_file"] = np.int32(file_no)
-    df["_pos"] = np.arange(n, dtype=np.int64)
-    df["_has_object_id"] = "object_id" in mapping
-    return df
+    chunks: dict[str, list[pa.Array]] = {name: [] for name in schema.aliases}
+    has_id = []
+    for raw in raws:
+        mapping = schema.resolve(raw.path, raw.columns)
+        n = raw.table.num_rows
+        for name in schema.aliases:
+            if name in mapping:
+                chunks[name].extend(raw.table.column(mapping[name]).chunks)
+            else:
+                chunks[name].append(pa.nulls(n, pa.string()))
+        has_id.append(np.full(n, "object_id" in mapping))
+    cols = {k: pa.chunked_array(v, pa.string()) for k, v in chunks.items()}
+    files = np.concatenate([np.full(r.table.num_rows, i, np.int32) for i, r in enumerate(raws)])
+    pos = np.concatenate([np.arange(r.table.num_rows, dtype=np.int64) for r in raws])
+    return cols, files, pos, np.concatenate(has_id) if has_id else np.zeros(0, bool)
 
 
-def _arrow(s: pd.Series) -> pa.Array:
-    """An arrow-backed string Series as an arrow array (no Python objects)."""
-    arr = pa.array(s, pa.string(), from_pandas=True)
-    return arr.combine_chunks() if isinstance(arr, pa.ChunkedArray) else arr
+def _np_bool(arr: pa.ChunkedArray | pa.Array, null: bool = False) -> np.ndarray:
+    return pc.fill_null(arr, null).to_numpy(zero_copy_only=False).astype(bool)
 
 
-def _strip_float(arr: pa.Array) -> pa.Array:
+def _present(arr: pa.ChunkedArray) -> np.ndarray:
+    """A non-blank value was given."""
+    return _np_bool(pc.greater(pc.utf8_length(pc.utf8_trim_whitespace(arr)), 0))
+
+
+def _strip_float(arr: pa.ChunkedArray | pa.Array) -> pa.ChunkedArray | pa.Array:
     """'8.0' -> '8', ' 705 ' -> '705'; other text unchanged."""
     return pc.replace_substring_regex(pc.utf8_trim_whitespace(arr), r"^(\d+)\.0+$", r"\1")
 
 
-def _factor(values: pd.Series, fn: Any) -> tuple[np.ndarray, list[Any]]:
-    """Distinct values and ``fn`` of each: (codes per row, -1 for null; mapped uniques)."""
-    codes, uniques = pd.factorize(values, use_na_sentinel=True)
-    return codes, [fn(u) for u in uniques]
+def _encode(arr: pa.ChunkedArray) -> tuple[np.ndarray, list[str | None]]:
+    """Distinct values (labels repeat a lot): codes per row (-1 for null) and the values."""
+    d = pc.dictionary_encode(arr).combine_chunks()
+    codes = pc.fill_null(d.indices, -1).to_numpy(zero_copy_only=False).astype(np.int64)
+    return codes, d.dictionary.to_pylist()
 
 
 def _const(value: str, n: int) -> pa.Array:
-    return pa.array([value], pa.string()).take(pa.array(np.zeros(n, dtype=np.int32)))
+    return pa.DictionaryArray.from_arrays(
+        pa.array(np.zeros(n, dtype=np.int32)), pa.array([value])
+    ).cast(pa.string())
 
 
-def _read_all(inputs: list[Path]) -> list[RawFile]:
-    """Read the files concurrently (gzip inflation is single-threaded per file)."""
-    if len(inputs) == 1:
-        return [read_raw(inputs[0])]
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=min(4, len(inputs))) as pool:
-        return list(pool.map(read_raw, inputs))
+def _series(arr: pa.ChunkedArray | pa.Array) -> pd.Series:
+    return pd.Series(pd.array(arr, dtype="str"))
 
 
 def ingest_frames(
@@ -112,54 +118,55 @@ def ingest_frames(
     inputs: list[Path],
     *,
     layers: dict[str, Any],
-    area: PolygonLayer | None,
+    area: PolygonLayer | str | None,
     crs: str,
     max_report_lag_days: float = DEFAULT_MAX_REPORT_LAG_DAYS,
     now: np.datetime64 | None = None,
 ) -> IngestResult:
+    """``area``: a polygon layer for the out-of-area check, or the name of one of ``layers``."""
     t0 = _time.perf_counter()
     if city not in CITIES:
         msg = f"unknown city {city!r}: choose one of {CITIES}"
         raise IngestError(msg)
     tz = sea_src.TIMEZONE if city == "seattle" else dc_src.TIMEZONE
-    raws = _read_all(inputs)
-    frames = [_stage(city, raw, i) for i, raw in enumerate(raws)]
-    df = pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
-    n = len(df)
-    reason = np.full(n, None, dtype=object)
+    raws = [read_raw(p) for p in inputs]  # pyarrow parallelises within a file
+    cols, files, pos, has_object_id = _stage(city, raws)
+    n = len(files)
+    reason = np.zeros(n, dtype=np.int8)  # 0 = kept, else 1 + index in REASONS
     detail = np.full(n, None, dtype=object)
 
     def flag(mask: np.ndarray, why: str, what: Any = None) -> None:
-        m = mask & (reason == None)  # noqa: E711 - elementwise on an object array
-        reason[m] = why
+        m = mask & (reason == 0)
+        reason[m] = REASONS.index(why) + 1
         if what is not None and m.any():
             idx = np.flatnonzero(m)
             detail[idx] = what(idx) if callable(what) else what
 
+    def raw_values(name: str, idx: np.ndarray) -> list[Any]:
+        return cols[name].take(pa.array(idx)).to_pylist()
+
     # Times (UTC instants).
     local_tz = tz if city == "seattle" else None
-    occ = parse_times(_arrow(df["occurred"]), local_tz=local_tz)
-    rep = parse_times(_arrow(df["reported"]), local_tz=local_tz)
-    # Offenses -> NIBRS -> severity table entries, computed once per distinct label.
-    raw_off = df["offense_code"] if city == "seattle" else df["offense"]
+    occ = parse_times(cols["occurred"], local_tz=local_tz)
+    rep = parse_times(cols["reported"], local_tz=local_tz)
+    # Offenses -> NIBRS -> severity entries, once per distinct label.
+    off_name = "offense_code" if city == "seattle" else "offense"
+    codes, labels = _encode(cols[off_name])
     if city == "seattle":
-        codes, norm = _factor(raw_off, sev.normalise_nibrs_code)
+        norm = [None if v is None else sev.normalise_nibrs_code(v) for v in labels]
         nibrs = norm
     else:
-        codes, norm = _factor(raw_off, sev.normalise_dc_label)
-        nibrs = [sev.DC_OFFENSE_TO_NIBRS.get(v) for v in norm]
-    entries = [sev.NIBRS.get(c) if c else None for c in nibrs] + [None]
-    known_u = np.array([e is not None for e in entries])
-    known = known_u[codes]
+        norm = [None if v is None else sev.normalise_dc_label(v) for v in labels]
+        nibrs = [None if v is None else sev.DC_OFFENSE_TO_NIBRS.get(v) for v in norm]
+    entries = [sev.NIBRS.get(c) if c else None for c in nibrs]
+    known = np.array([e is not None for e in entries] + [False])[codes]
     # Coordinates.
-    lat, lon, coord_src, coord_present, coord_bad = _coordinates(city, df)
+    lat, lon, coord_src, coord_present, coord_bad = _coordinates(city, cols)
 
-    ids = pc.utf8_trim_whitespace(_arrow(df["id"]))
-    ids_s = pd.Series(pd.array(ids, dtype="str"))
-    flag(_duplicates(city, df, ids_s, occ.utc, rep.utc), "duplicate")
-    flag(ids_s.isna().to_numpy() | (ids_s == "").fillna(True).to_numpy(), "missing_id")
-    raw_off_np = raw_off
-    flag(~known, "unknown_offense", lambda i: [f"offense {v!r}" for v in raw_off_np.iloc[i]])
+    ids = pc.utf8_trim_whitespace(cols["id"])
+    flag(_duplicates(city, cols, ids, files, has_object_id, occ.utc, rep.utc), "duplicate")
+    flag(~_present(ids), "missing_id")
+    flag(~known, "unknown_offense", lambda i: [f"offense {v!r}" for v in raw_values(off_name, i)])
     # The time of the incident (DESIGN.md): occurred when present and plausible, else reported.
     now = now if now is not None else np.datetime64(pd.Timestamp.now("UTC").tz_localize(None), "us")
     latest = now + np.timedelta64(1, "D")
@@ -179,7 +186,7 @@ def ingest_frames(
     chosen = np.where(use_occ, occ.utc, np.where(rep_ok, rep.utc, NAT))
 
     def raw_times(i: np.ndarray) -> list[str]:
-        o, r = df["occurred"].iloc[i], df["reported"].iloc[i]
+        o, r = raw_values("occurred", i), raw_values("reported", i)
         return [f"occurred {a!r}, reported {b!r}" for a, b in zip(o, r, strict=True)]
 
     flag(~occ.present & ~rep.present, "missing_time")
@@ -188,16 +195,25 @@ def ingest_frames(
     flag(~coord_present, "missing_coordinates")
     flag(coord_bad, "bad_coordinates")
     flag((lat == 0) | (lon == 0), "zero_coordinates")
-    cand = np.flatnonzero(reason == None)  # noqa: E711
+    cand = np.flatnonzero(reason == 0)
     x = np.zeros(n)
     y = np.zeros(n)
     x[cand], y[cand] = project(lon[cand], lat[cand], crs)
+    joined: dict[str, tuple[np.ndarray, Any]] = {}  # layer -> (index per candidate row, stats)
     if area is not None:
         inside = np.zeros(n, dtype=bool)
-        idx, _ = area.assign(x[cand], y[cand])
+        if isinstance(area, str):  # the area is a join layer's (e.g. Seattle's beats)
+            layer = layers[area]
+            hint = _hint(city, area, cols, cand)
+            idx, st = layer.assign(x[cand], y[cand], hint=hint)
+            joined[area] = (cand, idx, st)  # type: ignore[assignment]
+            where = f"more than {layer.snap_m:g} m from any {area}"
+        else:
+            idx, _ = area.assign(x[cand], y[cand])
+            where = f"more than {area.snap_m:g} m outside {area.name}"
         inside[cand] = idx >= 0
-        flag(~inside, "out_of_area", f"more than {area.snap_m:g} m outside {area.name}")
-    keep = np.flatnonzero(reason == None)  # noqa: E711
+        flag(~inside, "out_of_area", where)
+    keep = np.flatnonzero(reason == 0)
     keep_pa = pa.array(keep)
     nk = len(keep)
 
@@ -207,71 +223,73 @@ def ingest_frames(
     hours = np.asarray(local.hour)
     shift_code = np.where(
         (hours >= 7) & (hours < 15), 0, np.where((hours >= 15) & (hours < 23), 1, 2)
-    )
-    shift = pa.array(["DAY", "EVENING", "MIDNIGHT"]).take(pa.array(shift_code))
+    ).astype(np.int8)
     k_codes = codes[keep]
-    u_entry = [e for e in entries[:-1]]
 
     def per_offense(attr: str, typ: pa.DataType) -> pa.Array:
-        table = pa.array([getattr(e, attr) if e is not None else None for e in u_entry], typ)
+        table = pa.array([getattr(e, attr) if e is not None else None for e in entries], typ)
         return table.take(pa.array(k_codes))
 
-    source_id = ids.take(keep_pa)
+    source_id = ids.take(keep_pa).combine_chunks()
     incident_id = _incident_ids(city, source_id)
     file_names = pa.array([str(r.path) for r in raws], pa.string())
-    src_rows = np.concatenate([r.source_row.to_numpy() for r in raws])
+    src_rows = np.concatenate([r.source_row.to_numpy() for r in raws]) if raws else np.zeros(0)
     offsets = np.cumsum([0] + [r.table.num_rows for r in raws])
-    gpos = offsets[df["_file"].to_numpy()] + df["_pos"].to_numpy()
+    gpos = offsets[files] + pos
     lag_h = np.where(both, lag / np.timedelta64(1, "h"), np.nan)[keep]
     if city == "seattle":
         weapon = pa.nulls(nk, pa.string())
         implies = per_offense("implies_weapon", pa.bool_()).to_numpy(zero_copy_only=False)
         weapon_involved = pa.array(np.where(implies, True, None), pa.bool_(), from_pandas=True)
     else:
-        weapon = pc.utf8_upper(pc.utf8_trim_whitespace(_arrow(df["method"]).take(keep_pa)))
+        weapon = pc.utf8_upper(pc.utf8_trim_whitespace(cols["method"].take(keep_pa)))
         armed = pc.fill_null(pc.is_in(weapon, pa.array(["GUN", "KNIFE"])), False)
         weapon_involved = pc.or_(armed, per_offense("implies_weapon", pa.bool_()))
     core = {
         "incident_id": incident_id,
         "city": _const(city, nk),
         "source_id": source_id,
-        "source_file": file_names.take(pa.array(df["_file"].to_numpy()[keep])),
+        "source_file": pa.DictionaryArray.from_arrays(pa.array(files[keep]), file_names).cast(
+            pa.string()
+        ),
         "source_row": pa.array(src_rows[gpos[keep]], pa.int64()),
         "time": _ts(k_utc),
-        "time_source": pa.array(["reported", "occurred"]).take(
-            pa.array(use_occ[keep].astype(np.int8))
-        ),
+        "time_source": pa.DictionaryArray.from_arrays(
+            pa.array(use_occ[keep].astype(np.int8)), pa.array(["reported", "occurred"])
+        ).cast(pa.string()),
         "occurred": _ts(occ.utc[keep]),
         "reported": _ts(rep.utc[keep]),
         "report_lag_h": pa.array(lag_h, pa.float64(), from_pandas=True),
         "timezone": _const(tz, nk),
-        "offense": _arrow(df["offense"]).take(keep_pa),
-        "offense_code": pa.array(norm, pa.string()).take(pa.array(k_codes)),
+        "offense": cols["offense"].take(keep_pa),
+        "offense_code": pa.DictionaryArray.from_arrays(
+            pa.array(k_codes, mask=k_codes < 0), pa.array(norm, pa.string())
+        ).cast(pa.string()),
         "offense_group": per_offense("group", pa.string()),
         "severity": per_offense("severity", pa.float64()),
         "is_violent": per_offense("is_violent", pa.bool_()),
         "is_property": per_offense("is_property", pa.bool_()),
         "weapon_involved": weapon_involved,
         "weapon": weapon,
-        "shift": shift,
+        "shift": pa.DictionaryArray.from_arrays(
+            pa.array(shift_code), pa.array(["DAY", "EVENING", "MIDNIGHT"])
+        ).cast(pa.string()),
         "lat": pa.array(lat[keep], pa.float64()),
         "lon": pa.array(lon[keep], pa.float64()),
     }
     schema_fields = list(CORE_FIELDS)
-    arrays = [core[f.name] for f in schema_fields]
-    kept = df.iloc[keep].reset_index(drop=True)
-    admin, admin_stats = _admin_columns(city, kept, x[keep], y[keep], local, layers)
+    arrays: list[Any] = [core[f.name] for f in schema_fields]
+    admin, admin_stats = _admin_columns(city, cols, keep, x[keep], y[keep], local, layers, joined)
     for name, values in admin.items():
         schema_fields.append(pa.field(name, pa.string()))
         arrays.append(values)
     incidents = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields))
 
-    quarantine = _quarantine_table(raws, df, reason, detail)
+    reason_names = np.array([None, *REASONS], dtype=object)[reason]
+    quarantine = _quarantine_table(raws, files, pos, reason_names, detail)
     rows_read = sum(r.n_rows for r in raws)
-    by_reason = {r: 0 for r in REASONS}
-    rej = reason[reason != None].astype(str)  # noqa: E711
-    for r, c in zip(*np.unique(rej, return_counts=True), strict=True):
-        by_reason[str(r)] = int(c)
+    counts = np.bincount(reason, minlength=len(REASONS) + 1)
+    by_reason = {r: int(counts[i + 1]) for i, r in enumerate(REASONS)}
     by_reason["malformed_row"] = sum(len(r.bad_rows) for r in raws)
     src_names, src_counts = np.unique(coord_src[keep].astype(str), return_counts=True)
     summary = {
@@ -326,50 +344,59 @@ def _ts(values: np.ndarray) -> pa.Array:
 
 
 def _coordinates(
-    city: str, df: pd.DataFrame
+    city: str, cols: Columns
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """lat, lon (WGS84), where they came from, whether any were given, whether they are bad."""
 
     def num(name: str) -> tuple[np.ndarray, np.ndarray]:
-        arr = pc.utf8_trim_whitespace(_arrow(df[name]))
-        present = pc.fill_null(pc.greater(pc.utf8_length(arr), 0), False)
-        present_np = present.to_numpy(zero_copy_only=False)
+        arr = pc.utf8_trim_whitespace(cols[name])
+        present = _present(arr)
         try:
             vals = pc.cast(arr, pa.float64()).to_numpy(zero_copy_only=False)
         except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-            vals = pd.to_numeric(pd.Series(arr.to_pandas()), errors="coerce").to_numpy(dtype=float)
-        return np.where(present_np, vals, np.nan), present_np
+            vals = pd.to_numeric(_series(arr), errors="coerce").to_numpy(dtype=float)
+        return np.where(present, vals, np.nan), present
 
     lat, plat = num("lat")
     lon, plon = num("lon")
     present = plat & plon
     src = np.where(present, "latlon", None).astype(object)
-    bad = present & (np.isnan(lat) | np.isnan(lon) | (np.abs(lat) > 90) | (np.abs(lon) > 180))
+    with np.errstate(invalid="ignore"):
+        bad = present & (np.isnan(lat) | np.isnan(lon) | (np.abs(lat) > 90) | (np.abs(lon) > 180))
     if city != "seattle":
         # Fall back to XBLOCK/YBLOCK (state plane), then X/Y (lon/lat or state plane).
         need = ~present | bad | (lat == 0) | (lon == 0)
-        if need.any():
-            for xs, ys in (("xblock", "yblock"), ("x", "y")):
-                xv, px = num(xs)
-                yv, py = num(ys)
-                ok = need & px & py & ~np.isnan(xv) & ~np.isnan(yv) & (xv != 0) & (yv != 0)
-                if not ok.any():
-                    continue
-                is_deg = (np.abs(xv) <= 180) & (np.abs(yv) <= 90)
-                plon, plat2 = unproject(
-                    np.where(is_deg, 0, xv), np.where(is_deg, 0, yv), dc_src.STATE_PLANE
-                )
-                lon = np.where(ok, np.where(is_deg, xv, plon), lon)
-                lat = np.where(ok, np.where(is_deg, yv, plat2), lat)
-                src = np.where(ok, np.where(is_deg, f"{xs}_lonlat", f"{xs}_state_plane"), src)
-                present = present | ok
-                bad = bad & ~ok
-                need = need & ~ok
+        for xs, ys in (("xblock", "yblock"), ("x", "y")):
+            if not need.any():
+                break
+            xv, px = num(xs)
+            yv, py = num(ys)
+            with np.errstate(invalid="ignore"):
+                ok = need & px & py & np.isfinite(xv) & np.isfinite(yv) & (xv != 0) & (yv != 0)
+            if not ok.any():
+                continue
+            is_deg = (np.abs(xv) <= 180) & (np.abs(yv) <= 90)
+            sel = np.flatnonzero(ok & ~is_deg)
+            plon, plat2 = np.full(len(xv), np.nan), np.full(len(xv), np.nan)
+            if len(sel):
+                plon[sel], plat2[sel] = unproject(xv[sel], yv[sel], dc_src.STATE_PLANE)
+            lon = np.where(ok, np.where(is_deg, xv, plon), lon)
+            lat = np.where(ok, np.where(is_deg, yv, plat2), lat)
+            src = np.where(ok, np.where(is_deg, f"{xs}_lonlat", f"{xs}_state_plane"), src)
+            present = present | ok
+            bad = bad & ~ok
+            need = need & ~ok
     return lat, lon, src, present, bad
 
 
 def _duplicates(
-    city: str, df: pd.DataFrame, ids: pd.Series, occ: np.ndarray, rep: np.ndarray
+    city: str,
+    cols: Columns,
+    ids: pa.ChunkedArray,
+    files: np.ndarray,
+    has_object_id: np.ndarray,
+    occ: np.ndarray,
+    rep: np.ndarray,
 ) -> np.ndarray:
     """Rows that repeat an earlier row's incident.
 
@@ -380,139 +407,138 @@ def _duplicates(
     file that has row ids (OBJECTID), a row identical to an earlier one, id
     included, is a duplicate too.
     """
+    present = _present(ids)
     if city == "seattle":
-        return ids.duplicated(keep="first").to_numpy() & ids.notna().to_numpy()
+        if pc.count_distinct(ids).as_py() == int(present.sum()) + (0 if present.all() else 1):
+            return np.zeros(len(files), dtype=bool)  # all distinct: the usual case, no hashing
+        return _series(ids).duplicated(keep="first").to_numpy() & present
     key = pd.DataFrame(
         {
-            "id": ids,
-            "off": df["offense"].str.strip().str.upper(),
+            "file": files,
+            "id": _series(ids),
+            "off": _series(pc.utf8_upper(pc.utf8_trim_whitespace(cols["offense"]))),
             "rep": rep.astype("int64"),
             "occ": occ.astype("int64"),
         }
     )
-    key["k"] = key.groupby(
-        [df["_file"], key["id"], key["off"], key["rep"], key["occ"]], dropna=False
-    ).cumcount()
-    dup = key.duplicated(keep="first").to_numpy().copy()
-    if df["_has_object_id"].any():
-        cols = [c for c in df.columns if not c.startswith("_")]
-        same = (
-            df[cols + ["_file"]].duplicated(keep="first").to_numpy()
-            & df["_has_object_id"].to_numpy()
-        )
-        same &= df["object_id"].notna().to_numpy()
+    key["k"] = key.groupby(["file", "id", "off", "rep", "occ"], dropna=False).cumcount()
+    dup = key.drop(columns="file").duplicated(keep="first").to_numpy().copy()
+    if has_object_id.any():
+        raw = pd.DataFrame({k: _series(v) for k, v in cols.items()})
+        raw["file"] = files
+        same = raw.duplicated(keep="first").to_numpy() & has_object_id
+        same &= _present(cols["object_id"])
         dup |= same
-    return dup & ids.notna().to_numpy()
+    return dup & present
 
 
 def _incident_ids(city: str, source_id: pa.Array) -> pa.Array:
     """``<city>:<source id>``, with ``#2``, ``#3``… for further rows of the same id."""
     base = pc.binary_join_element_wise(city, source_id, ":")
-    s = pd.Series(pd.array(source_id, dtype="str"))
-    if s.is_unique:
+    if pc.count_distinct(source_id).as_py() == len(source_id):
         return base
+    s = _series(source_id)
     k = s.groupby(s).cumcount().to_numpy()
     suffix = pa.array(np.where(k == 0, "", "#" + (k + 1).astype(str)).astype(object), pa.string())
     return pc.binary_join_element_wise(base, suffix, "")
 
 
+def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pd.Series:
+    """The row's own label for layer ``name`` (normalised as the polygons' labels are)."""
+    if city == "seattle":
+        arr = pc.utf8_upper(pc.utf8_trim_whitespace(cols[name].take(pa.array(rows))))
+    elif name == "block_group":
+        arr = pc.replace_substring_regex(
+            pc.utf8_trim_whitespace(cols[name].take(pa.array(rows))),
+            r"^(\d{6}) (\d)$",
+            r"11001\1\2",
+        )
+    else:
+        col = cols["ward" if name.startswith("ward") else name].take(pa.array(rows))
+        arr = _strip_float(col) if name.startswith("ward") or name in dc_src.INTEGER_LIKE else col
+        arr = pc.utf8_trim_whitespace(arr)
+    return _series(arr)
+
+
 def _admin_columns(
     city: str,
-    kept: pd.DataFrame,
+    cols: Columns,
+    keep: np.ndarray,
     x: np.ndarray,
     y: np.ndarray,
     local: pd.DatetimeIndex,
     layers: dict[str, Any],
+    joined: dict[str, Any],
 ) -> tuple[dict[str, pa.Array], dict[str, Any]]:
     """Joined units (``ward``, ``beat``…) then the row's own fields (``src_…``)."""
-    n = len(kept)
-    cols: dict[str, pa.Array] = {}
+    n = len(keep)
+    keep_pa = pa.array(keep)
+    out: dict[str, Any] = {}
     stats: dict[str, Any] = {}
     none = pa.nulls(n, pa.string())
     points = unique_points(x, y) if layers and n else None
+
+    def join(name: str, rows: np.ndarray | None = None) -> np.ndarray:
+        layer = layers[name]
+        if name in joined and rows is None:  # already joined for the area check
+            cand, idx, st = joined[name]
+            stats[name] = st.as_dict()
+            return idx[np.searchsorted(cand, keep)]
+        sel = keep if rows is None else keep[rows]
+        hint = _hint(city, name, cols, sel)
+        if rows is None:
+            idx, st = layer.assign(x, y, hint=hint, points=points)
+        else:
+            idx, st = layer.assign(x[rows], y[rows], hint=hint)
+        stats[name] = st.as_dict()
+        return idx
+
     if city == "seattle":
-        upper = ("beat", "mcpp", "precinct", "sector")
-        src = {
-            k: pc.utf8_upper(pc.utf8_trim_whitespace(_arrow(kept[k])))
-            if k in upper
-            else _arrow(kept[k])
-            for k in sea_src.SOURCE_ADMIN
-        }
         precincts = []
         for name, prec_attr in (("beat", "first_precinct"), ("mcpp", "PRECINCT")):
-            layer = layers.get(name)
-            if layer is None:
-                cols[name] = none
+            if name not in layers:
+                out[name] = none
                 continue
-            hint = pd.Series(pd.array(src[name], dtype="str"))
-            idx, st = layer.assign(x, y, hint=hint, points=points)
-            cols[name] = layer.label_of(idx)
-            precincts.append(layer.label_of(idx, prec_attr))
-            stats[name] = st.as_dict()
-        cols["precinct"] = pc.coalesce(*precincts) if precincts else none
+            idx = join(name)
+            out[name] = layers[name].label_of(idx)
+            precincts.append(layers[name].label_of(idx, prec_attr))
+        out["precinct"] = pc.coalesce(*precincts) if precincts else none
+        upper = ("beat", "mcpp", "precinct", "sector")
         for k in sea_src.SOURCE_ADMIN:
-            cols[f"src_{k}"] = src[k]
-        return cols, stats
-    src = {}
-    for k in dc_src.SOURCE_ADMIN:
-        arr = _arrow(kept[k])
-        src[k] = _strip_float(arr) if k in dc_src.INTEGER_LIKE else pc.utf8_trim_whitespace(arr)
-    bg_hint = pc.replace_substring_regex(src["block_group"], r"^(\d{6}) (\d)$", r"11001\1\2")
+            col = cols[k].take(keep_pa)
+            out[f"src_{k}"] = pc.utf8_upper(pc.utf8_trim_whitespace(col)) if k in upper else col
+        return out, stats
     if city == "dc" and layers:
         new = np.asarray(local >= DC_WARDS_2022_FROM)
-        ward = np.full(n, -1, dtype=np.int64)
-        ward_hint = pd.Series(pd.array(src["ward"], dtype="str"))
-        labels = {}
+        ward = np.full(n, None, dtype=object)
         for ver, mask in (("2022", new), ("2012", ~new)):
-            layer = layers[f"ward_{ver}"]
             if mask.any():
-                sel = np.flatnonzero(mask)
-                idx, st = layer.assign(
-                    x[sel], y[sel], hint=ward_hint.iloc[sel].reset_index(drop=True)
-                )
-                labels[ver] = layer.label_of(idx).to_numpy(zero_copy_only=False)
-                stats[f"ward_{ver}"] = st.as_dict()
-        ward_lab = np.full(n, None, dtype=object)
-        for ver, mask in (("2022", new), ("2012", ~new)):
-            if ver in labels:
-                ward_lab[mask] = labels[ver]
-        del ward
-        cols["ward"] = pa.array(ward_lab, pa.string())
-        cols["ward_version"] = pa.array(["2012", "2022"]).take(pa.array(new.astype(np.int8)))
-        hints = {
-            "psa": src["psa"],
-            "district": src["district"],
-            "neighborhood_cluster": src["neighborhood_cluster"],
-            "block_group": bg_hint,
-        }
-        for name, hint_arr in hints.items():
-            layer = layers[name]
-            hint = pd.Series(pd.array(hint_arr, dtype="str"))
-            idx, st = layer.assign(x, y, hint=hint, points=points)
-            cols[name] = layer.label_of(idx)
-            stats[name] = st.as_dict()
+                rows = np.flatnonzero(mask)
+                idx = join(f"ward_{ver}", rows)
+                ward[rows] = layers[f"ward_{ver}"].label_of(idx).to_numpy(zero_copy_only=False)
+        out["ward"] = pa.array(ward, pa.string())
+        out["ward_version"] = pa.DictionaryArray.from_arrays(
+            pa.array(new.astype(np.int8)), pa.array(["2012", "2022"])
+        ).cast(pa.string())
+        for name in ("psa", "district", "neighborhood_cluster", "block_group"):
+            out[name] = layers[name].label_of(join(name))
     else:
-        for name in (
-            "ward",
-            "ward_version",
-            "psa",
-            "district",
-            "neighborhood_cluster",
-            "block_group",
-        ):
-            cols[name] = none
+        for name in ("ward", "ward_version", "psa", "district", "neighborhood_cluster"):
+            out[name] = none
+        out["block_group"] = none
     for k in dc_src.SOURCE_ADMIN:
-        cols[f"src_{k}"] = src[k]
-    return cols, stats
+        col = cols[k].take(keep_pa)
+        out[f"src_{k}"] = (
+            _strip_float(col) if k in dc_src.INTEGER_LIKE else pc.utf8_trim_whitespace(col)
+        )
+    return out, stats
 
 
 def _quarantine_table(
-    raws: list[RawFile], df: pd.DataFrame, reason: np.ndarray, detail: np.ndarray
+    raws: list[RawFile], files: np.ndarray, pos: np.ndarray, reason: np.ndarray, detail: np.ndarray
 ) -> pa.Table:
     """The rejected rows as in their file (strings) plus source_file, source_row, reason, detail."""
     parts = []
-    files = df["_file"].to_numpy()
-    pos = df["_pos"].to_numpy()
     rejected = reason != None  # noqa: E711
     for i, raw in enumerate(raws):
         sel = np.flatnonzero(rejected & (files == i))

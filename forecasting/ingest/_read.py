@@ -104,16 +104,14 @@ def read_raw(path: str | Path) -> RawFile:
         bad.append((row.number, row.text))
         return "skip"
 
-    def read(use_threads: bool) -> pa.Table:
+    def read(use_threads: bool, newlines: bool) -> pa.Table:
         stream = pa.input_stream(str(path), compression="gzip" if gz else None)
         return pacsv.read_csv(
             stream,
-            read_options=pacsv.ReadOptions(
-                use_threads=use_threads, block_size=1 << 22, encoding="utf8"
-            ),
+            read_options=pacsv.ReadOptions(use_threads=use_threads),
             parse_options=pacsv.ParseOptions(
                 delimiter=delim,
-                newlines_in_values=True,
+                newlines_in_values=newlines,
                 ignore_empty_lines=False,
                 invalid_row_handler=on_bad,
             ),
@@ -126,10 +124,14 @@ def read_raw(path: str | Path) -> RawFile:
         )
 
     try:
-        table = read(True)
-        if bad:  # row numbers are only known when parsing single-threaded
+        # Fast path: no quoted newlines. A quoted newline splits a row into pieces whose
+        # field counts cannot all be right (they sum to N + 1), so it shows up as bad
+        # rows; then the file is read again, newline-aware and single-threaded (which
+        # also gives the bad rows' numbers).
+        table = read(True, False)
+        if bad:
             bad.clear()
-            table = read(False)
+            table = read(False, True)
     except (pa.ArrowInvalid, OSError, EOFError, zlib.error) as exc:
         text = str(exc)
         if "UTF8" in text or "utf8" in text.lower() and "invalid" in text.lower():
