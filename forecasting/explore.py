@@ -84,7 +84,6 @@ def _time_claims(t: pd.DatetimeIndex, basis: str) -> list[dict[str, Any]]:
     width = b - a
     share_study = by_hour[a:b].sum() / n if n else 0.0
     s, share_best = peak_window(by_hour, width)
-    overlap = len(set(range(a, b)) & {(s + k) % 24 for k in range(width)})
     by_day = pd.Series(np.bincount(t.day_of_week, minlength=7), index=WEEKDAYS)
     top_day = str(by_day.idxmax())
     return [
@@ -94,10 +93,11 @@ def _time_claims(t: pd.DatetimeIndex, basis: str) -> list[dict[str, Any]]:
             "data": (
                 f"4-9 p.m. holds {share_study:.1%} of incidents (uniform: {width / 24:.1%}); "
                 f"busiest {width} h: {_hour_label(s)}-{_hour_label(s + width)} "
-                f"({share_best:.1%}); peak hour {_hour_label(int(np.argmax(by_hour)))}"
+                f"({share_best:.1%}, ratio {share_study / max(share_best, 1e-12):.2f}); peak hour {_hour_label(int(np.argmax(by_hour)))}"
             ),
             "value": round(share_study, 4),
-            "verdict": "supported" if overlap >= width - 1 else "not supported",
+            # supported when 4-9 p.m. is (within 5 %) as busy as the busiest 5-hour window
+            "verdict": "supported" if share_study >= 0.95 * share_best else "not supported",
         },
         {
             "claim": f"busiest weekday ({basis})",
