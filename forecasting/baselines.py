@@ -70,6 +70,7 @@ def history_view(tensor: HourlyTensor, end: int, start: int = 0) -> HourlyTensor
         zone_area_km2=tensor.zone_area_km2,
         zone_lat=tensor.zone_lat,
         zone_lon=tensor.zone_lon,
+        calendar=None if tensor.calendar is None else tensor.calendar.iloc[start:end],
     )
 
 
@@ -164,9 +165,10 @@ class HourOfWeekAverage(Forecaster):
     def predict(self, history: HourlyTensor, *, horizon: int = 24) -> np.ndarray:
         values = target_array(history, self.target)
         how = hour_of_week(history.hours)
-        z = values.shape[1]
-        sums = np.zeros((168, z))
-        np.add.at(sums, how, values)
+        onehot = sp.csr_matrix(
+            (np.ones(len(how)), (how, np.arange(len(how)))), shape=(168, len(how))
+        )
+        sums = onehot @ values.astype(np.float64)
         n = np.bincount(how, minlength=168)[:, None]
         avg = np.where(n > 0, sums / np.maximum(n, 1), values.mean(axis=0)[None, :])
         return avg[hour_of_week(future_hours(history, horizon))]

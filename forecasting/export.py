@@ -1,0 +1,125 @@
+"""Risk export: any forecaster's rolling forecasts as DESIGN.md's ``zone_risk`` / ``edge_risk``.
+
+For every local day of the window (inclusive dates, plus the morning tail
+the MIDNIGHT shift needs, as :func:`forecasting.risk_tables.window_hours`),
+the model forecasts the day's hours from that day's midnight with the
+history before it, as in the evaluation. ``edge_risk`` is then
+Σ_z zone_risk · share from the scenario's ``edge_zone`` table, so edge risk
+of a zone's edges sums to the zone's risk.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from forecasting.baselines import Forecaster, history_view
+from forecasting.evaluate import day_slices
+from forecasting.risk_tables import (
+    check_edge_zone,
+    edge_risk_table,
+    window_hours,
+    write_table,
+)
+from forecasting.tensors import HourlyTensor
+
+
+class ExportError(ValueError):
+    """The window, tensor and edge table do not fit together (the message says how)."""
+
+
+def zone_risk_forecast(
+    model: Forecaster, tensor: HourlyTensor, *, start: str, end: str
+) -> pd.DataFrame:
+    """``zone_risk`` rows (zone_id, hour_start, risk) for the window's hours."""
+    tz = str(tensor.hours.tz)
+    hours = window_hours(start, end, tz)
+    if hours[0] < tensor.hours[0] + pd.Timedelta(days=28):
+        msg = (
+            f"window starts {hours[0]}, but the tensor's history begins {tensor.hours[0]}: "
+            "a forecast needs at least 28 days of history before the window"
+        )
+        raise ExportError(msg)
+    days = day_slices(hours)
+    t_index = pd.DatetimeIndex(tensor.hours)
+    risk = np.zeros((len(hours), tensor.n_zones))
+    for a, b in days:
+        origin = int(np.searchsorted(t_index, hours[a]))
+        inside = origin < len(t_index) and t_index[origin] == hours[a]
+        if not (inside or hours[a] == last_plus(t_index)):
+            msg = (
+                f"no history up to {hours[a]} (the tensor ends {tensor.hours[-1]}): "
+                "build the tensor through the day before each window day"
+            )
+            raise ExportError(msg)
+        risk[a:b] = model.predict(history_view(tensor, origin), horizon=b - a)
+    return pd.DataFrame(
+        {
+            "zone_id": np.repeat(np.array(tensor.zone_ids, dtype=object), len(hours)).astype(str),
+            "hour_start": _tile(hours, tensor.n_zones),
+            "risk": risk.T.ravel().astype(float),
+        }
+    )
+
+
+def last_plus(hours: pd.DatetimeIndex) -> pd.Timestamp:
+    """The hour after the last one (where a history that uses all hours ends)."""
+    return (hours[-1].tz_convert("UTC") + pd.Timedelta(hours=1)).tz_convert(hours.tz)
+
+
+def _tile(hours: pd.DatetimeIndex, n: int) -> pd.DatetimeIndex:
+    utc = hours.tz_convert("UTC").as_unit("ns")
+    return pd.DatetimeIndex(np.tile(utc.asi8, n), dtype="datetime64[ns, UTC]").tz_convert(hours.tz)
+
+
+def export_risk(
+    model: Forecaster,
+    tensor: HourlyTensor,
+    *,
+    start: str,
+    end: str,
+    edge_zone: pd.DataFrame | str | Path,
+    out_dir: str | Path,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Path]:
+    """Write ``zone_risk.parquet`` and ``edge_risk.parquet`` (and a summary) into ``out_dir``."""
+    source = "edge_zone"
+    if not isinstance(edge_zone, pd.DataFrame):
+        source = str(edge_zone)
+        if not Path(edge_zone).is_file():
+            msg = f"{edge_zone}: edge_zone table not found; run `patrol data snap` for the scenario"
+            raise FileNotFoundError(msg)
+        edge_zone = pd.read_parquet(edge_zone)
+    check_edge_zone(edge_zone, source=source)
+    unknown = sorted(set(edge_zone["zone_id"].astype(str)) - set(tensor.zone_ids))
+    if unknown:
+        msg = (
+            f"{source} names {len(unknown)} zone(s) the tensor lacks (e.g. {unknown[:3]}): "
+            "build the tensor on the scenario's zones (`patrol data tensors --scenario-dir`)"
+        )
+        raise ExportError(msg)
+    zr = zone_risk_forecast(model, tensor, start=start, end=end)
+    er = edge_risk_table(zr, edge_zone)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "zone_risk": write_table(zr, out / "zone_risk.parquet"),
+        "edge_risk": write_table(er, out / "edge_risk.parquet"),
+    }
+    summary = {
+        "model": model.describe(),
+        "window": {"start": start, "end": end},
+        "hours": int(zr["hour_start"].nunique()),
+        "zones": tensor.n_zones,
+        "edges": int(er["edge_id"].nunique()),
+        "total_zone_risk": float(zr["risk"].sum()),
+        "total_edge_risk": float(er["risk"].sum()),
+        **(extra or {}),
+    }
+    paths["summary"] = out / "forecast_export.json"
+    paths["summary"].write_text(json.dumps(summary, indent=2, default=str))
+    return paths
