@@ -213,8 +213,9 @@ def ingest_frames(
             where = f"more than {area.snap_m:g} m outside {area.name}"
         inside[cand] = idx >= 0
         flag(~inside, "out_of_area", where)
-    keep = np.flatnonzero(reason == 0)
-    keep_pa = pa.array(keep)
+    keep_mask = reason == 0
+    keep = np.flatnonzero(keep_mask)
+    kmask = pa.array(keep_mask)
     nk = len(keep)
 
     # Assemble kept rows.
@@ -230,7 +231,7 @@ def ingest_frames(
         table = pa.array([getattr(e, attr) if e is not None else None for e in entries], typ)
         return table.take(pa.array(k_codes))
 
-    source_id = ids.take(keep_pa).combine_chunks()
+    source_id = ids.filter(kmask).combine_chunks()
     incident_id = _incident_ids(city, source_id)
     file_names = pa.array([str(r.path) for r in raws], pa.string())
     src_rows = np.concatenate([r.source_row.to_numpy() for r in raws]) if raws else np.zeros(0)
@@ -242,7 +243,7 @@ def ingest_frames(
         implies = per_offense("implies_weapon", pa.bool_()).to_numpy(zero_copy_only=False)
         weapon_involved = pa.array(np.where(implies, True, None), pa.bool_(), from_pandas=True)
     else:
-        weapon = pc.utf8_upper(pc.utf8_trim_whitespace(cols["method"].take(keep_pa)))
+        weapon = pc.utf8_upper(pc.utf8_trim_whitespace(cols["method"].filter(kmask)))
         armed = pc.fill_null(pc.is_in(weapon, pa.array(["GUN", "KNIFE"])), False)
         weapon_involved = pc.or_(armed, per_offense("implies_weapon", pa.bool_()))
     core = {
@@ -261,7 +262,7 @@ def ingest_frames(
         "reported": _ts(rep.utc[keep]),
         "report_lag_h": pa.array(lag_h, pa.float64(), from_pandas=True),
         "timezone": _const(tz, nk),
-        "offense": cols["offense"].take(keep_pa),
+        "offense": cols["offense"].filter(kmask),
         "offense_code": pa.DictionaryArray.from_arrays(
             pa.array(k_codes, mask=k_codes < 0), pa.array(norm, pa.string())
         ).cast(pa.string()),
@@ -279,7 +280,9 @@ def ingest_frames(
     }
     schema_fields = list(CORE_FIELDS)
     arrays: list[Any] = [core[f.name] for f in schema_fields]
-    admin, admin_stats = _admin_columns(city, cols, keep, x[keep], y[keep], local, layers, joined)
+    admin, admin_stats = _admin_columns(
+        city, cols, keep, kmask, x[keep], y[keep], local, layers, joined
+    )
     for name, values in admin.items():
         schema_fields.append(pa.field(name, pa.string()))
         arrays.append(values)
@@ -409,7 +412,7 @@ def _duplicates(
     """
     present = _present(ids)
     if city == "seattle":
-        if pc.count_distinct(ids).as_py() == int(present.sum()) + (0 if present.all() else 1):
+        if len(pc.unique(ids)) == int(present.sum()) + (0 if present.all() else 1):
             return np.zeros(len(files), dtype=bool)  # all distinct: the usual case, no hashing
         return _series(ids).duplicated(keep="first").to_numpy() & present
     key = pd.DataFrame(
@@ -435,7 +438,7 @@ def _duplicates(
 def _incident_ids(city: str, source_id: pa.Array) -> pa.Array:
     """``<city>:<source id>``, with ``#2``, ``#3``… for further rows of the same id."""
     base = pc.binary_join_element_wise(city, source_id, ":")
-    if pc.count_distinct(source_id).as_py() == len(source_id):
+    if len(pc.unique(source_id)) == len(source_id):
         return base
     s = _series(source_id)
     k = s.groupby(s).cumcount().to_numpy()
@@ -464,6 +467,7 @@ def _admin_columns(
     city: str,
     cols: Columns,
     keep: np.ndarray,
+    kmask: pa.Array,
     x: np.ndarray,
     y: np.ndarray,
     local: pd.DatetimeIndex,
@@ -472,7 +476,6 @@ def _admin_columns(
 ) -> tuple[dict[str, pa.Array], dict[str, Any]]:
     """Joined units (``ward``, ``beat``…) then the row's own fields (``src_…``)."""
     n = len(keep)
-    keep_pa = pa.array(keep)
     out: dict[str, Any] = {}
     stats: dict[str, Any] = {}
     none = pa.nulls(n, pa.string())
@@ -505,7 +508,7 @@ def _admin_columns(
         out["precinct"] = pc.coalesce(*precincts) if precincts else none
         upper = ("beat", "mcpp", "precinct", "sector")
         for k in sea_src.SOURCE_ADMIN:
-            col = cols[k].take(keep_pa)
+            col = cols[k].filter(kmask)
             out[f"src_{k}"] = pc.utf8_upper(pc.utf8_trim_whitespace(col)) if k in upper else col
         return out, stats
     if city == "dc" and layers:
@@ -527,7 +530,7 @@ def _admin_columns(
             out[name] = none
         out["block_group"] = none
     for k in dc_src.SOURCE_ADMIN:
-        col = cols[k].take(keep_pa)
+        col = cols[k].filter(kmask)
         out[f"src_{k}"] = (
             _strip_float(col) if k in dc_src.INTEGER_LIKE else pc.utf8_trim_whitespace(col)
         )
