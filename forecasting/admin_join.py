@@ -167,15 +167,10 @@ class PolygonLayer:
         contain = np.full(len(uniq), -1, dtype=np.int64)
         contain[ip] = self._tile_owner[it]  # last wins where units overlap; ties handled below
         sp, sg = self._segs.query(pts, predicate="dwithin", distance=self.tie_m)
-        pairs = np.unique(
-            np.concatenate(
-                [
-                    np.column_stack([ip, self._tile_owner[it]]),
-                    np.column_stack([sp, self._seg_owner[sg]]),
-                ]
-            ),
-            axis=0,
-        )
+        m = len(self.geoms)
+        key = np.concatenate([ip * m + self._tile_owner[it], sp * m + self._seg_owner[sg]])
+        key = np.unique(key)  # 1-D: sorted by point, then unit
+        pairs = np.column_stack([key // m, key % m])
         n_cand = np.bincount(pairs[:, 0], minlength=len(uniq))
         # Unambiguous: one candidate unit.
         single = n_cand == 1

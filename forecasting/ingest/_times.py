@@ -105,17 +105,26 @@ def parse_times(values: pa.ChunkedArray | pa.Array, *, local_tz: str | None) -> 
         utc = np.where(has_naive, naive, aware)
     else:
         idx = pd.DatetimeIndex(naive[has_naive])
-        dst = idx.tz_localize(local_tz, ambiguous=np.ones(len(idx), bool), nonexistent="NaT")
-        std = idx.tz_localize(
-            local_tz, ambiguous=np.zeros(len(idx), bool), nonexistent=pd.Timedelta(hours=1)
-        )
-        gap = np.asarray(dst.isna())
-        local = np.where(gap, _utc_us(std), _utc_us(dst))
-        amb = ~gap & (_utc_us(dst) != _utc_us(std))
+        # One pass for the common case; the repeated/skipped hours come back NaT and
+        # only those few are localised again under the rules.
+        first = _utc_us(idx.tz_localize(local_tz, ambiguous="NaT", nonexistent="NaT")).copy()
+        odd = np.flatnonzero(np.isnat(first))
+        amb = np.zeros(len(idx), dtype=bool)
+        gap = np.zeros(len(idx), dtype=bool)
+        if len(odd):
+            sub = idx[odd]
+            dst = sub.tz_localize(local_tz, ambiguous=np.ones(len(sub), bool), nonexistent="NaT")
+            std = sub.tz_localize(
+                local_tz, ambiguous=np.zeros(len(sub), bool), nonexistent=pd.Timedelta(hours=1)
+            )
+            g = np.asarray(dst.isna())
+            first[odd] = np.where(g, _utc_us(std), _utc_us(dst))
+            gap[odd] = g
+            amb[odd] = ~g
         ambiguous[has_naive] = amb
         nonexistent[has_naive] = gap
         utc = aware.copy()
-        utc[has_naive] = local
+        utc[has_naive] = first
     unparseable = present & np.isnat(utc)
     return ParsedTimes(utc, present, unparseable, ambiguous, nonexistent)
 

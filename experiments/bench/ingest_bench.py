@@ -1,0 +1,133 @@
+"""Ingest benchmark: runs/bench/ingest.json.
+
+For all Seattle yearly files (~721 k rows) and for DC 2024: the wall time of
+the ingest (boundaries loaded, files read, parsed, checked, joined and
+``incidents.parquet`` + quarantine + summary written), its peak RSS, and
+``ingest_vs_csv_read`` = ingest wall ÷ the wall of a bare ``pyarrow.csv.read_csv``
+of the same files. Each measurement runs in a fresh child process (so peak RSS
+is the ingest's own and no boundary cache is warm); each repeat measures the
+bare read and the ingest back to back, and the ratio is taken per repeat;
+medians of 3 repeats, spread given.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from experiments.bench._common import BenchResult
+from experiments.paths import data_dir as resolve_data_dir
+
+REPEATS = 3
+
+
+def _child(mode: str, city: str, files: list[str], data: str, out: str) -> dict[str, Any]:
+    cmd = [sys.executable, "-m", "experiments.bench.ingest_bench", mode, city, data, out, *files]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        msg = f"ingest bench child failed ({' '.join(cmd[:5])} …): {res.stderr[-2000:]}"
+        raise RuntimeError(msg)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
+    names = [str(f) for f in files]
+    ingest_s, bare_s, ratio, rss, summary = [], [], [], [], {}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = str(Path(tmp) / "incidents.parquet")
+        for _ in range(REPEATS):
+            bare = _child("bare", city, names, str(data), out)
+            ing = _child("ingest", city, names, str(data), out)
+            bare_s.append(bare["seconds"])
+            ingest_s.append(ing["seconds"])
+            rss.append(ing["peak_rss_mb"])
+            ratio.append(ing["seconds"] / bare["seconds"])
+            summary = ing["summary"]
+    return {
+        "ingest_s": ingest_s,
+        "bare_s": bare_s,
+        "ratio": ratio,
+        "rss_mb": rss,
+        "summary": summary,
+    }
+
+
+def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
+    data = resolve_data_dir(data_dir, required=True)
+    assert data is not None
+    bench = BenchResult("ingest")
+    cases = {
+        "seattle": sorted((data / "seattle" / "crime").glob("seattle_spd_crime_data_*.csv.gz")),
+        "dc2024": [data / "dc" / "crime" / "dc_crime_incidents_2024.csv.gz"],
+    }
+    targets = {"seattle": ("<= 15", "<= 2048")}
+    quarantine: dict[str, Any] = {}
+    for name, files in cases.items():
+        city = "dc" if name.startswith("dc") else "seattle"
+        m = _measure(city, files, data)
+        t_target, rss_target = targets.get(name, (None, None))
+        bench.add(
+            f"{name}_seconds",
+            statistics.median(m["ingest_s"]),
+            "s",
+            target=t_target,
+            repeats=m["ingest_s"],
+        )
+        bench.add(
+            f"{name}_peak_rss", max(m["rss_mb"]), "MB", target=rss_target, repeats=m["rss_mb"]
+        )
+        bench.add(
+            f"{name}_ingest_vs_csv_read",
+            statistics.median(m["ratio"]),
+            "ratio",
+            target="<= 2.0",
+            repeats=m["ratio"],
+        )
+        bench.add(
+            f"{name}_csv_read_seconds", statistics.median(m["bare_s"]), "s", repeats=m["bare_s"]
+        )
+        s = m["summary"]
+        bench.add(f"{name}_rows_read", s["rows_read"], "rows")
+        bench.add(f"{name}_rows_kept", s["rows_kept"], "rows")
+        quarantine[name] = s["quarantined_by_reason"]
+    out = bench.write(runs_dir)
+    doc = json.loads(out.read_text())
+    doc["quarantine_by_reason"] = quarantine
+    out.write_text(json.dumps(doc, indent=2))
+    return out
+
+
+def _child_main(argv: list[str]) -> None:
+    import resource
+    import time
+
+    mode, city, data, out, *files = argv
+    if mode == "bare":
+        import pyarrow.csv as pacsv
+
+        t0 = time.perf_counter()
+        for f in files:
+            opts = pacsv.ParseOptions(delimiter="\t" if ".tsv" in f else ",")
+            pacsv.read_csv(f, parse_options=opts)
+        result: dict[str, Any] = {"seconds": time.perf_counter() - t0}
+    else:
+        import geopandas  # noqa: F401 - imports are not the ingest's work
+        import shapely  # noqa: F401
+
+        from forecasting.ingest import ingest, write_outputs
+
+        t0 = time.perf_counter()
+        res = ingest(city, files, data_dir=data)
+        write_outputs(res, out)
+        result = {"seconds": time.perf_counter() - t0, "summary": res.summary}
+    result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    _child_main(sys.argv[1:])
