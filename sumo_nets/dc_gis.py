@@ -431,7 +431,7 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
         bbox: osm.Bbox | None = aadt_bbox(data_dir, name)
     else:
         bbox = osm.parse_bbox(bbox_cfg)
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     blocks, fixes = load_blocks(blocks_path, bbox=bbox)
     major = _read_lines(major_path, what="major roads")

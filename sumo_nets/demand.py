@@ -70,7 +70,8 @@ def random_trips(
     shares = hourly_shares()
     peak = max(shares)
     densities = [f"{peak_density * s / peak:.4f}" for s in shares]
-    out_routes = Path(out_routes)
+    net_file = Path(net_file).resolve()  # the tools run in a temporary folder
+    out_routes = Path(out_routes).resolve()
     with tempfile.TemporaryDirectory(prefix="patrol-trips-") as tmp:
         trips = Path(tmp) / "trips.trips.xml"
         run_tool(
@@ -165,7 +166,8 @@ def calibrated_trips(
     targets = hourly_targets(counts, scale=scale)
     if counts_file is not None:
         write_edgedata(targets, counts_file)
-    out_routes = Path(out_routes)
+    net_file = Path(net_file).resolve()  # the tools run in a temporary folder
+    out_routes = Path(out_routes).resolve()
     with tempfile.TemporaryDirectory(prefix="patrol-calib-") as tmp:
         cand_trips = Path(tmp) / "cand.trips.xml"
         cand_routes = Path(tmp) / "cand.rou.xml"

@@ -276,7 +276,7 @@ def build_from_file(
     """
     recipe = dict(recipe or {})
     box = parse_bbox(bbox)
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     net_file = out / f"{name}.net.xml"
     with tempfile.TemporaryDirectory(prefix="patrol-osm-") as tmp:
