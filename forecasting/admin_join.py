@@ -52,7 +52,7 @@ class PolygonLayer:
     crs: str
     tie_m: float = 5.0
     snap_m: float = 50.0
-    tile_m: float = 500.0
+    max_vertices: int = 256  # tiles are cut until they have at most this many vertices
     attrs: dict[str, np.ndarray] = field(default_factory=dict)  # other properties per polygon
     _tiles: shapely.STRtree | None = field(default=None, repr=False)
     _tile_owner: np.ndarray | None = field(default=None, repr=False)
@@ -117,27 +117,27 @@ class PolygonLayer:
     def _build(self) -> None:
         tiles, owners = [], []
         for i, g in enumerate(self.geoms):
-            x0, y0, x1, y1 = shapely.bounds(g)
-            xs = np.arange(x0, x1 + self.tile_m, self.tile_m)
-            ys = np.arange(y0, y1 + self.tile_m, self.tile_m)
-            gx, gy = np.meshgrid(xs[:-1], ys[:-1]) if len(xs) > 1 and len(ys) > 1 else ([x0], [y0])
-            boxes = shapely.box(
-                np.ravel(gx), np.ravel(gy), np.ravel(gx) + self.tile_m, np.ravel(gy) + self.tile_m
-            )
-            shapely.prepare(g)
-            parts = shapely.intersection(g, boxes[shapely.intersects(g, boxes)])
-            parts = parts[~shapely.is_empty(parts)]
+            parts = _subdivide(g, self.max_vertices)
             tiles.extend(parts)
             owners.extend([i] * len(parts))
         self._tiles = shapely.STRtree(np.asarray(tiles, dtype=object))
         self._tile_owner = np.asarray(owners, dtype=np.int64)
-        # Boundary segments: a point near a segment is near the unit that owns it.
+        # Boundary pieces (runs of up to 16 vertices): a point near a piece is near its unit.
         rings, ring_owner = shapely.get_parts(shapely.boundary(self.geoms), return_index=True)
-        coords, cidx = shapely.get_coordinates(rings, return_index=True)
-        same = cidx[1:] == cidx[:-1]
-        segs = shapely.linestrings(np.stack([coords[:-1][same], coords[1:][same]], axis=1))
-        self._segs = shapely.STRtree(segs)
-        self._seg_owner = ring_owner[cidx[:-1][same]]
+        pieces, owner = [], []
+        for ring, own in zip(rings, ring_owner, strict=True):
+            c = shapely.get_coordinates(ring)
+            for start in range(0, max(len(c) - 1, 1), 15):
+                chunk = c[start : start + 16]
+                if len(chunk) >= 2:
+                    pieces.append(chunk)
+                    owner.append(own)
+        lens = np.array([len(p) for p in pieces])
+        lines = shapely.linestrings(
+            np.concatenate(pieces), indices=np.repeat(np.arange(len(lens)), lens)
+        )
+        self._segs = shapely.STRtree(lines)
+        self._seg_owner = np.asarray(owner, dtype=np.int64)
         self._poly_tree = shapely.STRtree(self.geoms)
 
     def assign(
@@ -267,6 +267,31 @@ def read_polygons(path: Path):  # -> geopandas.GeoDataFrame
     if gdf.crs is None:
         gdf = gdf.set_crs("EPSG:4326")
     return gdf
+
+
+def _subdivide(geom: shapely.Geometry, max_vertices: int) -> list[shapely.Geometry]:
+    """Cut a polygon in halves (longer side first) until each piece is small (ST_Subdivide)."""
+    out: list[shapely.Geometry] = []
+    stack = [geom]
+    while stack:
+        g = stack.pop()
+        if g.is_empty:
+            continue
+        if shapely.get_num_coordinates(g) <= max_vertices:
+            out.append(g)
+            continue
+        x0, y0, x1, y1 = g.bounds
+        if x1 - x0 >= y1 - y0:
+            xm = (x0 + x1) / 2
+            halves = [(x0, y0, xm, y1), (xm, y0, x1, y1)]
+        else:
+            ym = (y0 + y1) / 2
+            halves = [(x0, y0, x1, ym), (x0, ym, x1, y1)]
+        if max(x1 - x0, y1 - y0) < 1.0:  # degenerate: stop cutting
+            out.append(g)
+            continue
+        stack.extend(shapely.clip_by_rect(g, *h) for h in halves)
+    return out
 
 
 def _label_str(v: object) -> str | None:
