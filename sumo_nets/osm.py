@@ -146,7 +146,8 @@ def read_osm(osm_path: str | Path, *, bbox: Bbox | None, xml_out: Path) -> OsmSu
         writer = osmium.SimpleWriter(str(xml_out))
         try:
             fp = osmium.FileProcessor(str(path)).with_locations()
-            for obj in fp:
+            for entity in fp:
+                obj: Any = entity  # Node | Way | Relation | … (pyosmium's union)
                 if obj.is_node():
                     summary.nodes += 1
                     if obj.location.valid():
