@@ -46,6 +46,12 @@ type: $(STAMP)
 bench: $(STAMP)
 	$(PATROL) bench run --runs-dir $(RUNS_DIR)
 
+# Raw crime files -> incidents.parquet (docs/incidents.md). CITY=dc|seattle, INPUT=files or dirs.
+CITY  ?= dc
+INPUT ?= $(or $(PATROL_DATA_DIR),../shared/data)/$(CITY)/crime
+ingest: $(STAMP)
+	$(PATROL) data ingest --city $(CITY) --input $(INPUT) --out $(RUNS_DIR)/data/$(CITY)/incidents.parquet
+
 nets: $(STAMP)
 	$(PATROL) nets build --scenario $(SCENARIO)
 
