@@ -61,6 +61,7 @@ STOP_PARKING = 1
 STOPSTATE_STOPPED = 1
 STOPSTATE_PARKING_AREA = 128
 
+OBS_HIGH = 100.0
 MODE_DRIVE, MODE_DWELL_TRIP, MODE_DWELLING, MODE_REFUEL_TRIP, MODE_REFUELING = range(5)
 
 
@@ -157,7 +158,9 @@ class PatrolEnv(gym.Env):
         dim = self._obs_dim()
         self.observation_space = spaces.Dict(
             {
-                "observation": spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32),
+                # features are normalised (risk by its 99th percentile), so most lie in
+                # [-1, 1]; rare risk peaks can exceed 1 and are clipped at OBS_HIGH
+                "observation": spaces.Box(-1.0, OBS_HIGH, shape=(dim,), dtype=np.float32),
                 "action_mask": spaces.MultiBinary(self.n_actions),
             }
         )
@@ -405,14 +408,25 @@ class PatrolEnv(gym.Env):
         self.stats["decisions"] += 1
         t_start = self.t
         acct = StepAccount()
-        self._set_scan(bool(scan))
-        if slot == self.K and not self._start_dwell():
-            self.stats["invalid_actions"] += 1  # too close to the junction to stop: drive on
-            invalid = True
-            slot = 0
-        if slot != self.K:
-            self._drive_to(self.road.succ[self.cur][slot])
-        terminated, truncated = self._advance(acct)
+        try:
+            self._set_scan(bool(scan))
+            if slot == self.K and not self._start_dwell():
+                self.stats["invalid_actions"] += 1  # too close to the junction to stop: drive on
+                invalid = True
+                slot = 0
+            if slot != self.K:
+                self._drive_to(self.road.succ[self.cur][slot])
+            due = False
+        except self.backend.exception:
+            if PATROL_ID in self._conn.vehicle.getIDList():
+                raise
+            due = self._reinsert(acct)  # SUMO removed the patrol since the last decision
+        if due is None:
+            terminated, truncated = True, False
+        elif due:
+            terminated, truncated = False, False
+        else:
+            terminated, truncated = self._advance(acct)
         reward = acct.reward(self.cfg.reward)
         self.stats["reward"] += float(reward)
         obs = self._observe()
@@ -671,7 +685,8 @@ class PatrolEnv(gym.Env):
             obs = np.concatenate([vec, tel, [np.sin(tod), np.cos(tod), progress]])
         else:
             obs = self._paper_features(gamma, rng, tel)
-        return {"observation": obs.astype(np.float32), "action_mask": mask.astype(np.int8)}
+        obs = np.clip(obs, -1.0, OBS_HIGH).astype(np.float32)
+        return {"observation": obs, "action_mask": mask.astype(np.int8)}
 
     def _episode_alive(self) -> bool:
         return self.backend.conn is not None

@@ -1,0 +1,35 @@
+"""Shared fixtures: a built synthetic city (real netconvert/randomTrips), data paths."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from experiments.paths import data_dir
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    path = data_dir()
+    if path is None:
+        pytest.skip("real data (../shared/data or $PATROL_DATA_DIR) not available")
+    return path
+
+
+@pytest.fixture(scope="session")
+def synthetic_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The synthetic city built once per session (planted risk tables)."""
+    from experiments.commands.nets import build_scenario
+
+    root = tmp_path_factory.mktemp("build")
+    return build_scenario("synthetic", build=root, seed=0).parent
+
+
+@pytest.fixture
+def synthetic_copy(synthetic_build: Path, tmp_path: Path) -> Path:
+    """A private copy of the built synthetic city, safe to edit by hand in a test."""
+    dst = tmp_path / "synthetic"
+    shutil.copytree(synthetic_build, dst)
+    return dst
