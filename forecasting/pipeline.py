@@ -14,6 +14,7 @@ through 23:59 of that day, in the scenario's timezone).
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,19 @@ def read_incidents(path: str | Path) -> pd.DataFrame:
     return df
 
 
+class _Clock:
+    """Wall seconds per stage, for the summary."""
+
+    def __init__(self) -> None:
+        self.t = time.perf_counter()
+        self.laps: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = round(now - self.t, 3)
+        self.t = now
+
+
 @dataclass
 class RiskOutputs:
     paths: dict[str, Path]
@@ -115,7 +129,9 @@ def risk_from_incidents(
         msg = f"fit range {fit_start}..{fit_end} is empty: fit_end must not precede fit_start"
         raise PipelineError(msg)
 
+    clock = _Clock()
     zones = h3_zones_for_net(net, res=h3_res)
+    clock.lap("zones")
     edge_zone = edge_zone_shares(
         net,
         zones,
@@ -127,19 +143,24 @@ def risk_from_incidents(
         max_distance_m=max_snap_m,
     )
     rt.check_edge_zone(edge_zone)
+    clock.lap("edge_zone")
     zone_of = zones.assign(incidents["lon"].to_numpy(), incidents["lat"].to_numpy())
     rates = rt.fit_hour_of_week(
         incidents, zone_of, zones.zone_ids, fit_start=f0, fit_end=f1, timezone=tz
     )
     hours = rt.window_hours(str(ws), str(we), tz)
     zone_risk = rt.zone_risk_table(rates, hours)
-    edge_risk = rt.edge_risk_table(zone_risk, edge_zone)
+    clock.lap("zone_risk")
     snap = snap_incidents(incidents, net, max_distance_m=max_snap_m)
+    clock.lap("snap")
 
     paths = {
+        "edge_risk": rt.write_edge_risk(zone_risk, edge_zone, out / "edge_risk.parquet"),
+    }
+    clock.lap("edge_risk")
+    paths |= {
         "zone_risk": rt.write_table(zone_risk, out / "zone_risk.parquet"),
         "edge_zone": rt.write_table(edge_zone, out / "edge_zone.parquet"),
-        "edge_risk": rt.write_table(edge_risk, out / "edge_risk.parquet"),
         "zones": zones.save(out / "zones.parquet"),
         "zone_adjacency": rt.write_table(zones.adjacency_table(), out / "zone_adjacency.parquet"),
         "snap": rt.write_table(snap.table.drop(columns=["x", "y"]), out / "snap.parquet"),
@@ -159,6 +180,7 @@ def risk_from_incidents(
         "kde_bandwidth_m": bandwidth_m,
         "length_prior": length_prior,
         "method": "hour-of-week historical average (forecasting/risk_tables.py)",
+        "seconds": clock.laps,
     }
     (out / "risk_summary.json").write_text(json.dumps(summary, indent=2))
     paths["summary"] = out / "risk_summary.json"

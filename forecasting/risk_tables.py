@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import scipy.sparse as sp
 
@@ -128,8 +129,10 @@ def zone_risk_table(rates: HourOfWeekRates, hours: pd.DatetimeIndex) -> pd.DataF
     )
 
 
-def edge_risk_table(zone_risk: pd.DataFrame, edge_zone: pd.DataFrame) -> pd.DataFrame:
-    """``edge_risk(e, t) = Σ_z zone_risk(z, t) · share(z, e)`` (edges of known zones only)."""
+def _edge_risk_parts(
+    zone_risk: pd.DataFrame, edge_zone: pd.DataFrame
+) -> tuple[pd.Index, pd.DatetimeIndex, sp.csr_matrix, np.ndarray]:
+    """(edges, hours, shares [E, Z], zone risk [Z, T]) for ``edge_risk = shares @ zone risk``."""
     unknown = sorted(set(edge_zone["zone_id"]) - set(zone_risk["zone_id"]))
     if unknown:
         msg = (
@@ -138,9 +141,10 @@ def edge_risk_table(zone_risk: pd.DataFrame, edge_zone: pd.DataFrame) -> pd.Data
         )
         raise RiskTableError(msg)
     zones = pd.Index(sorted(set(zone_risk["zone_id"])))
-    hours = pd.DatetimeIndex(sorted(set(zone_risk["hour_start"])))
+    hour_col = pd.DatetimeIndex(zone_risk["hour_start"])
+    hours = pd.DatetimeIndex(hour_col.unique()).sort_values()
     zi = zones.get_indexer(zone_risk["zone_id"])
-    hi = hours.get_indexer(pd.DatetimeIndex(zone_risk["hour_start"]))
+    hi = hours.get_indexer(hour_col)
     zr = np.zeros((len(zones), len(hours)))
     zr[zi, hi] = zone_risk["risk"].to_numpy(float)
     edges = pd.Index(sorted(set(edge_zone["edge_id"])))
@@ -151,14 +155,56 @@ def edge_risk_table(zone_risk: pd.DataFrame, edge_zone: pd.DataFrame) -> pd.Data
         ),
         shape=(len(edges), len(zones)),
     )
-    er = np.asarray(m @ zr)  # [E, T]
+    return edges, hours, m, zr
+
+
+def _edge_risk_frame(edges: np.ndarray, hours: pd.DatetimeIndex, er: np.ndarray) -> pd.DataFrame:
     return pd.DataFrame(
         {
-            "edge_id": np.repeat(edges.to_numpy(dtype=object), len(hours)).astype(str),
+            "edge_id": np.repeat(edges.astype(str), len(hours)),
             "hour_start": _tile_hours(hours, len(edges)),
             "risk": er.ravel(),
         }
     )
+
+
+def edge_risk_table(zone_risk: pd.DataFrame, edge_zone: pd.DataFrame) -> pd.DataFrame:
+    """``edge_risk(e, t) = Σ_z zone_risk(z, t) · share(z, e)``, edge-major (in memory)."""
+    edges, hours, m, zr = _edge_risk_parts(zone_risk, edge_zone)
+    return _edge_risk_frame(edges.to_numpy(dtype=object), hours, np.asarray(m @ zr))
+
+
+def write_edge_risk(
+    zone_risk: pd.DataFrame,
+    edge_zone: pd.DataFrame,
+    path: str | Path,
+    *,
+    rows_per_chunk: int = 4_000_000,
+) -> Path:
+    """:func:`edge_risk_table` streamed to Parquet in blocks of edges (city nets × months)."""
+    edges, hours, m, zr = _edge_risk_parts(zone_risk, edge_zone)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    per = max(1, rows_per_chunk // max(len(hours), 1))
+    names = pa.array(edges.to_numpy(dtype=object).astype(str).tolist(), type=pa.string())
+    ts_type = pa.timestamp("ns", tz=str(hours.tz))
+    hours_ns = hours.tz_convert("UTC").as_unit("ns").asi8
+    schema = pa.schema([("edge_id", pa.string()), ("hour_start", ts_type), ("risk", pa.float64())])
+    with pq.ParquetWriter(path, schema) as writer:
+        for a in range(0, len(edges), per):
+            er = np.asarray(m[a : a + per] @ zr)  # [edges in block, T]
+            n = er.shape[0]
+            idx = pa.array(np.repeat(np.arange(a, a + n, dtype=np.int64), len(hours)))
+            table = pa.table(
+                {
+                    "edge_id": pc.take(names, idx),
+                    "hour_start": pa.array(np.tile(hours_ns, n), type=ts_type),
+                    "risk": pa.array(er.ravel(), type=pa.float64()),
+                },
+                schema=schema,
+            )
+            writer.write_table(table)
+    return path
 
 
 def check_edge_zone(
@@ -186,6 +232,11 @@ def write_table(df: pd.DataFrame, path: str | Path) -> Path:
     """Parquet with the contract's column types (strings, tz-aware timestamps, float64)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(_arrow(df), path)
+    return path
+
+
+def _arrow(df: pd.DataFrame) -> pa.Table:
     table = pa.Table.from_pandas(df, preserve_index=False)
     # plain string (not large_string) columns: what every reader expects of "zone_id str"
     schema = pa.schema(
@@ -194,6 +245,4 @@ def write_table(df: pd.DataFrame, path: str | Path) -> Path:
             for f in table.schema
         ]
     )
-    table = table.cast(schema)
-    pq.write_table(table, path)
-    return path
+    return table.cast(schema)
