@@ -55,5 +55,15 @@ ingest: $(STAMP)
 nets: $(STAMP)
 	$(PATROL) nets build --scenario $(SCENARIO)
 
+# Incidents -> risk tables of a built scenario (docs/risk.md); FIT_* are inclusive local dates.
+INCIDENTS ?= $(RUNS_DIR)/data/$(CITY)/incidents.parquet
+FIT_START ?= 2024-01-01
+FIT_END   ?= 2024-09-30
+risk: $(STAMP)
+	$(PATROL) data risk --scenario-dir build/scenarios/$(SCENARIO) --incidents $(INCIDENTS) --fit-start $(FIT_START) --fit-end $(FIT_END)
+
+explore: $(STAMP)
+	$(PATROL) data explore --city $(CITY) --out $(RUNS_DIR)/explore/$(CITY)
+
 clean:
 	rm -rf build $(RUNS_DIR)
