@@ -21,18 +21,18 @@ def plot_patrol_map(
     road = env.road
     risk = env.edge_risk_shift_mean()
     fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
-    segs = [s for s in road.shapes]
+    segs = list(road.shapes)
     pos = risk[risk > 0]
     norm = LogNorm(vmin=max(float(pos.min()), 1e-6), vmax=float(pos.max())) if pos.size else None
     lc = LineCollection(segs, cmap="inferno_r", norm=norm, linewidths=4.0, zorder=1)
-    lc.set_array(np.maximum(risk, norm.vmin if norm else 0))
+    lc.set_array(np.maximum(risk, norm.vmin if norm and norm.vmin else 0.0))
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, shrink=0.7, label="risk: expected severity-weighted incidents / hour")
     traj = env.trajectory() if trajectory is None else trajectory
     if len(traj) > 1:
         pts = traj[:, 1:3]
         path = LineCollection(
-            np.stack([pts[:-1], pts[1:]], axis=1),
+            list(np.stack([pts[:-1], pts[1:]], axis=1)),
             cmap="winter",
             linewidths=1.0,
             alpha=0.7,
@@ -44,7 +44,8 @@ def plot_patrol_map(
         ax.scatter(pts[0, 0], pts[0, 1], marker="o", s=60, color="#1f77ff", zorder=4, label="start")
     for st in env.scenario.stations:
         j = road.index[st.edge]
-        ax.scatter(*road.mid_xy[j], marker="P", s=120, color="green", zorder=5)
+        x, y = road.mid_xy[j]
+        ax.scatter([x], [y], marker="P", s=120, color="green", zorder=5)
     ax.scatter([], [], marker="P", color="green", label="fuel station")
     inc = env.incidents
     if inc.n:

@@ -258,7 +258,7 @@ class PatrolEnv(gym.Env):
         self.idle = IdlenessTracker(self.road.n_edges, self.t0)
         self.incidents = self._episode_incidents(rng, epoch0)
         self.tracker = InterceptionTracker(self.incidents, self.cfg.intercept_window_s)
-        self.stats = {
+        self.stats: dict[str, Any] = {
             "km": 0.0,
             "fuel_l": 0.0,
             "refuels": 0,
@@ -327,7 +327,8 @@ class PatrolEnv(gym.Env):
         if mode == "auto":
             mode = "replay" if file is not None else "sample"
         if mode == "none":
-            return EpisodeIncidents(*(np.zeros(0) for _ in range(4)), np.zeros(0, dtype=np.int64))
+            empty = np.zeros(0)
+            return EpisodeIncidents(empty, empty, empty, empty, np.zeros(0, dtype=np.int64))
         if mode == "replay":
             if file is None or not file.exists():
                 msg = (
@@ -416,7 +417,7 @@ class PatrolEnv(gym.Env):
                 slot = 0
             if slot != self.K:
                 self._drive_to(self.road.succ[self.cur][slot])
-            due = False
+            due: bool | None = False
         except self.backend.exception:
             if PATROL_ID in self._conn.vehicle.getIDList():
                 raise
@@ -773,7 +774,7 @@ class PatrolEnv(gym.Env):
     def episode_metrics(self) -> dict[str, Any]:
         """Operational metrics of the episode so far (DESIGN.md "Evaluation")."""
         avg_idle, worst_idle = self.idle.summary(self.top_edges, self.t)
-        s = dict(self.stats)
+        s: dict[str, Any] = dict(self.stats)
         km = s["km"]
         s.update(
             date=self.date.isoformat(),

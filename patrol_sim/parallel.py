@@ -10,6 +10,7 @@ synchronous batch API.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 from collections.abc import Callable
@@ -88,7 +89,7 @@ class ProcessVectorEnv:
         for c in ready:
             i = self.conns.index(c)  # type: ignore[arg-type]
             self._busy[i] = False
-            out.append((i, c.recv()))  # type: ignore[union-attr]
+            out.append((i, self.conns[i].recv()))
         return out
 
     def step(self, actions: np.ndarray | list[int]) -> list[Any]:
@@ -106,10 +107,8 @@ class ProcessVectorEnv:
 
     def close(self) -> None:
         for c in self.conns:
-            try:
+            with contextlib.suppress(BrokenPipeError, OSError):
                 c.send(("close", None))
-            except (BrokenPipeError, OSError):
-                pass
         for p in self.procs:
             p.join(timeout=10)
             if p.is_alive():

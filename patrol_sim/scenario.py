@@ -168,8 +168,8 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
                     f"{add}: vType {vtype_id!r} has vClass {vclass!r}; the patrol must be 'authority'"
                 )
             try:
-                tank = float(params.get("patrol.tank_l", "45"))
-                density = float(params.get("patrol.fuel_density_g_l", "745"))
+                tank = float(params.get("patrol.tank_l") or 45.0)
+                density = float(params.get("patrol.fuel_density_g_l") or 745.0)
                 vmax = float(vt.get("maxSpeed", "16.67"))
             except ValueError:
                 problems.append(
@@ -188,8 +188,8 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
                         id=pa.get("id", ""),
                         lane=lane,
                         edge=lane.rsplit("_", 1)[0],
-                        start_pos=float(pa.get("startPos", "0")),
-                        end_pos=float(pa.get("endPos", "0")),
+                        start_pos=float(pa.get("startPos") or 0.0),
+                        end_pos=float(pa.get("endPos") or 0.0),
                     )
                 )
     if patrol is None:

@@ -50,7 +50,7 @@ def test_workers_reproduce_the_in_process_episode(synthetic_build: Path) -> None
         assert all("observation" in o for o, _ in first)
         per_worker: list[list[tuple[str, float]]] = [[], []]
         for a in actions:
-            for i, (obs, r, term, trunc, info) in enumerate(venv.step(np.array([a, a]))):
+            for i, (_obs, r, _term, _trunc, info) in enumerate(venv.step(np.array([a, a]))):
                 per_worker[i].append((info["edge"], r))
     assert per_worker[0] == _inprocess(synthetic_build, 21, actions)
     assert per_worker[0] != per_worker[1]
