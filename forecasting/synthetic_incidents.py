@@ -88,10 +88,13 @@ class SynthParams:
     offspring_delay_mean_h: float = 36.0  # exponential time kernel
     offspring_sigma_m: float = 40.0  # Gaussian space kernel
     n_hotspots: int = 4
-    hotspot_sigma_m: tuple[float, float] = (150.0, 350.0)
+    hotspot_sigma_m: tuple[float, float] = (120.0, 300.0)
     hotspot_weight: float = 0.6  # share of background events in hotspots; rest uniform
     repeat_offense_prob: float = 0.5  # an offspring repeats its parent's offense
     block_spacing_m: float = 100.0  # lattice of block points when no net is given
+    # Given hotspots instead of random ones: dicts of dx_m, dy_m (from the bbox centre),
+    # sigma_m, weight — e.g. a scenario recipe's planted hotspots, so log and risk agree.
+    planted_hotspots: list[dict[str, float]] | None = None
     hotspots: list[dict[str, float]] = field(default_factory=list)  # filled when drawn
 
 
@@ -147,7 +150,15 @@ def simulate(
     hx = rng.uniform(bx0 + 0.15 * w, bx1 - 0.15 * w, params.n_hotspots)
     hy = rng.uniform(by0 + 0.15 * h, by1 - 0.15 * h, params.n_hotspots)
     hs = rng.uniform(*params.hotspot_sigma_m, params.n_hotspots)
-    hw = rng.dirichlet(np.full(params.n_hotspots, 3.0)) if params.n_hotspots else np.zeros(0)
+    hw = rng.dirichlet(np.full(params.n_hotspots, 5.0)) if params.n_hotspots else np.zeros(0)
+    if params.planted_hotspots:
+        ph = params.planted_hotspots
+        params.n_hotspots = len(ph)
+        hx = np.array([(bx0 + bx1) / 2 + float(p["dx_m"]) for p in ph])
+        hy = np.array([(by0 + by1) / 2 + float(p["dy_m"]) for p in ph])
+        hs = np.array([float(p["sigma_m"]) for p in ph])
+        hw = np.array([float(p.get("weight", 1.0)) for p in ph])
+        hw = hw / hw.sum()
     hlon, hlat = inv.transform(hx, hy)
     params.hotspots = [
         {"lon": float(a), "lat": float(b), "sigma_m": float(s), "weight": float(c)}

@@ -137,3 +137,16 @@ def test_cli_synth_on_a_built_scenario(synthetic_build: Path, tmp_path: Path) ->
     pts = rows[["LONGITUDE", "LATITUDE"]].astype(float).to_numpy()
     d = np.abs(pts[:, None, :] - blocks[None, :, :]).sum(axis=2).min(axis=1)
     assert d.max() < 1e-6
+
+
+def test_planted_hotspots_put_the_incidents_where_the_recipe_says() -> None:
+    """A recipe's hotspots (dx/dy from the centre) replace the random ones."""
+    planted = [{"dx_m": -450, "dy_m": 350, "sigma_m": 150, "weight": 3.0},
+               {"dx_m": 500, "dy_m": -450, "sigma_m": 150, "weight": 1.0}]  # fmt: skip
+    p = _params(planted_hotspots=planted, hotspot_weight=0.9, branching_ratio=0.0)
+    ev = simulate(p)
+    assert len(p.hotspots) == 2 and p.hotspots[0]["weight"] == pytest.approx(0.75)
+    cx, cy = (BBOX[0] + BBOX[2]) / 2, (BBOX[1] + BBOX[3]) / 2
+    west_north = ((ev["lon"] < cx) & (ev["lat"] > cy)).mean()
+    east_south = ((ev["lon"] > cx) & (ev["lat"] < cy)).mean()
+    assert west_north > 2 * east_south > 0.1
