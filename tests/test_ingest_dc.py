@@ -228,3 +228,31 @@ def test_synthetic_city_uses_dc_reader_without_boundaries(data: Path, tmp_path: 
     n_out = res2.summary["quarantined_by_reason"].get("out_of_area", 0)
     assert 60 <= n_out <= 140
     assert res2.summary["rows_kept"] + n_out == 200
+
+
+def test_2021_export_local_times_labelled_utc_are_detected(data: Path, tmp_path: Path) -> None:
+    """The early-2021 export writes local time with '+00': SHIFT gives it away; re-read as local.
+
+    The same incidents in the later ADW extract (true UTC) then have the same instants
+    and are recognised as duplicates.
+    """
+    h21, r21, _ = read_rows(data / DC_FILES["2021"])
+    hadw, radw, _ = read_rows(data / DC_FILES["adw"])
+    adw21 = [r for r in r21 if r[h21.index("OFFENSE")] == "ASSAULT W/DANGEROUS WEAPON"][:120]
+    ccns = {r[h21.index("CCN")] for r in adw21}
+    ext = [r for r in radw if r[hadw.index("CCN")] in ccns]
+    a = write_rows(tmp_path / "y2021.csv", h21, adw21)
+    b = write_rows(tmp_path / "adw.csv", hadw, ext)
+    res = ingest("dc", [a, b], data_dir=data)
+    basis = res.summary["time_basis"]
+    assert basis[str(a)]["basis"].startswith("local")
+    assert basis[str(b)]["basis"] == "utc"
+    inc = res.incidents.to_pandas()
+    first = inc[inc["source_file"] == str(a)].iloc[0]
+    raw = next(r for r in adw21 if r[h21.index("CCN")] == first["source_id"])
+    wall = pd.Timestamp(raw[h21.index("REPORT_DAT")].replace("+00", "")).tz_localize(
+        "America/New_York"
+    )
+    assert first["reported"] == wall
+    dups = res.summary["quarantined_by_reason"].get("duplicate", 0)
+    assert dups >= 0.9 * len(ext)

@@ -32,9 +32,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
         default=None,
         help="polygon file for the out-of-area check (default: the city's own; synthetic: none)",
     )
-    p.add_argument(
-        "--strict", action="store_true", help="any quarantined row is an error (exit 3)"
-    )
+    p.add_argument("--strict", action="store_true", help="any quarantined row is an error (exit 3)")
     p.add_argument(
         "--max-report-lag-days",
         type=float,
@@ -69,6 +67,8 @@ def _print_summary(summary: dict, paths: dict[str, Path]) -> None:
     gap = dst["nonexistent_occurred"] + dst["nonexistent_reported"]
     if amb or gap:
         print(f"  DST: {amb} times in a repeated hour, {gap} in a skipped hour ({dst['rule']})")
+    for skipped in summary.get("skipped_files", []):
+        print(f"  skipped {skipped['path']}: not a crime file of this city")
     for name, path in paths.items():
         print(f"  wrote {name}: {path}")
 

@@ -77,27 +77,49 @@ SEATTLE_BOUNDARIES = {
 SEATTLE_OUTSIDE_BEAT = "99"  # SPD's beat for water / outside the city
 
 
-def expand_inputs(inputs: Iterable[str | Path]) -> list[Path]:
-    """Files as given; a directory stands for its *.csv, *.tsv, *.csv.gz, *.tsv.gz files."""
+def expand_inputs(
+    inputs: Iterable[str | Path], *, city: str | None = None
+) -> tuple[list[Path], list[dict[str, str]]]:
+    """Files as given, and the files of given directories (*.csv, *.tsv, optionally .gz).
+
+    A file named explicitly is always read (and fails loudly if it is not the
+    city's schema); of a directory's files, those whose header is not the city's
+    schema (a provenance table, a README export) are skipped and listed.
+    """
+    from forecasting.ingest import dc as dc_src
+    from forecasting.ingest import seattle as sea_src
+    from forecasting.ingest._read import _head_bytes, _header
+
+    schema = sea_src.SCHEMA if city == "seattle" else dc_src.SCHEMA
     out: list[Path] = []
+    skipped: list[dict[str, str]] = []
     for item in inputs:
         p = Path(item)
-        if p.is_dir():
-            found = sorted(
-                q
-                for q in p.iterdir()
-                if q.is_file() and q.name.endswith((".csv", ".tsv", ".csv.gz", ".tsv.gz", ".txt"))
-            )
-            if not found:
-                msg = f"{p}: directory has no .csv/.tsv(.gz) files to ingest"
-                raise IngestError(msg)
-            out.extend(found)
-        else:
+        if not p.is_dir():
             out.append(p)
+            continue
+        found = sorted(
+            q
+            for q in p.iterdir()
+            if q.is_file() and q.name.endswith((".csv", ".tsv", ".csv.gz", ".tsv.gz"))
+        )
+        for q in found:
+            try:
+                names, _, _ = _header(q, _head_bytes(q)[0])
+                schema.resolve(q, names)
+            except (IngestError, OSError) as exc:
+                skipped.append({"path": str(q), "why": str(exc)[:300]})
+                continue
+            out.append(q)
+        if not found:
+            msg = f"{p}: directory has no .csv/.tsv(.gz) files to ingest"
+            raise IngestError(msg)
     if not out:
-        msg = "no input files: pass one or more raw crime files or directories with --input"
+        msg = "no input files to ingest: pass raw crime files or directories with --input" + (
+            f" (skipped: {[s['path'] for s in skipped]})" if skipped else ""
+        )
         raise IngestError(msg)
-    return out
+    return out, skipped
 
 
 @lru_cache(maxsize=32)
@@ -160,7 +182,7 @@ def ingest(
     ``strict``: raise ``StrictQuarantineError`` (carrying ``.result``) when any
     row is quarantined.
     """
-    files = expand_inputs(inputs)
+    files, skipped = expand_inputs(inputs, city=city)
     layers: dict[str, PolygonLayer] = {}
     area: PolygonLayer | str | None = None
     if city == "dc":
@@ -197,6 +219,7 @@ def ingest(
     result = ingest_frames(
         city, files, layers=layers, area=area, crs=crs, max_report_lag_days=max_report_lag_days
     )
+    result.summary["skipped_files"] = skipped
     if strict and result.quarantine.num_rows:
         q = result.summary["quarantined_by_reason"]
         msg = (

@@ -22,7 +22,7 @@ from forecasting.ingest import dc as dc_src
 from forecasting.ingest import seattle as sea_src
 from forecasting.ingest._errors import IngestError
 from forecasting.ingest._read import RawFile, read_raw
-from forecasting.ingest._times import NAT, parse_times
+from forecasting.ingest._times import NAT, ParsedTimes, parse_times
 from forecasting.schema import CORE_FIELDS, QUARANTINE_COLUMNS, TS
 
 # Quarantine reasons, in the order they are checked.
@@ -149,6 +149,9 @@ def ingest_frames(
     local_tz = tz if city == "seattle" else None
     occ = parse_times(cols["occurred"], local_tz=local_tz)
     rep = parse_times(cols["reported"], local_tz=local_tz)
+    time_basis: dict[str, Any] = {}
+    if city != "seattle":
+        time_basis = _fix_mislabelled_local_times(cols, files, raws, occ, rep, tz)
     # Offenses -> NIBRS -> severity entries, once per distinct label.
     off_name = "offense_code" if city == "seattle" else "offense"
     codes, labels = _encode(cols[off_name])
@@ -222,9 +225,7 @@ def ingest_frames(
     k_utc = chosen[keep]
     local = pd.DatetimeIndex(k_utc).tz_localize("UTC").tz_convert(tz)
     hours = np.asarray(local.hour)
-    shift_code = np.where(
-        (hours >= 7) & (hours < 15), 0, np.where((hours >= 15) & (hours < 23), 1, 2)
-    ).astype(np.int8)
+    shift_code = _shift_of_hours(hours).astype(np.int8)
     k_codes = codes[keep]
 
     def per_offense(attr: str, typ: pa.DataType) -> pa.Array:
@@ -328,6 +329,7 @@ def ingest_frames(
             "nonexistent_reported": int(rep.nonexistent[keep].sum()),
             "rule": "repeated hour -> earlier (daylight) instant; skipped hour -> +1 h",
         },
+        "time_basis": time_basis,
         "coordinate_source": {str(k): int(v) for k, v in zip(src_names, src_counts, strict=True)},
         "admin_join": admin_stats,
         "max_report_lag_days": max_report_lag_days,
@@ -340,6 +342,65 @@ def ingest_frames(
         )
         raise IngestError(msg)
     return IngestResult(incidents, quarantine, summary)
+
+
+_SHIFT_CODES = {"DAY": 0, "EVENING": 1, "MIDNIGHT": 2}
+
+
+def _shift_of_hours(hours: np.ndarray) -> np.ndarray:
+    return np.where((hours >= 7) & (hours < 15), 0, np.where((hours >= 15) & (hours < 23), 1, 2))
+
+
+def _fix_mislabelled_local_times(
+    cols: Columns,
+    files: np.ndarray,
+    raws: list[RawFile],
+    occ: ParsedTimes,
+    rep: ParsedTimes,
+    tz: str,
+) -> dict[str, Any]:
+    """Find DC files whose times are local wall-clock time labelled ``+00``; re-read them as local.
+
+    MPD's SHIFT is the tour (DAY 07-15, EVENING 15-23, MIDNIGHT 23-07, local) in
+    which the report was taken, so it tells which reading of REPORT_DAT is right:
+    the current exports are UTC (SHIFT agrees with the UTC->local hour for 99.8 %
+    of rows), while e.g. the early-2021 export writes local time with a ``+00``
+    suffix (SHIFT agrees with the written hour for 99.8 %, with the converted one
+    for 41 %). A file is re-read as local time when the written hour agrees with
+    SHIFT far better than the converted one; the summary says which files.
+    """
+    shift = pc.utf8_upper(pc.utf8_trim_whitespace(cols["shift"]))
+    src = pd.Series(pd.array(shift, dtype="str")).map(_SHIFT_CODES).to_numpy(dtype=float)
+    out: dict[str, Any] = {}
+    for i, raw in enumerate(raws):
+        rows = np.flatnonzero((files == i) & ~np.isnan(src) & ~np.isnat(rep.utc))
+        if len(rows) < 20:
+            out[str(raw.path)] = {"basis": "utc", "evidence": "too few rows with SHIFT"}
+            continue
+        t = pd.DatetimeIndex(rep.utc[rows])
+        as_utc = (
+            _shift_of_hours(np.asarray(t.tz_localize("UTC").tz_convert(tz).hour)) == src[rows]
+        ).mean()
+        as_local = (_shift_of_hours(np.asarray(t.hour)) == src[rows]).mean()
+        entry = {
+            "shift_agreement_if_utc": round(float(as_utc), 4),
+            "shift_agreement_if_local": round(float(as_local), 4),
+        }
+        if as_local >= 0.9 and as_local > as_utc + 0.2:
+            entry["basis"] = "local time labelled +00 (re-read as local)"
+            sel = np.flatnonzero(files == i)
+            for parsed, name in ((occ, "occurred"), (rep, "reported")):
+                arr = cols[name].take(pa.array(sel))
+                wall = pc.replace_substring_regex(
+                    pc.utf8_trim_whitespace(arr), r"\s*([+-]\d\d(:?\d\d)?|Z)$", ""
+                )
+                again = parse_times(wall, local_tz=tz)
+                for f in ("utc", "present", "unparseable", "ambiguous", "nonexistent"):
+                    getattr(parsed, f)[sel] = getattr(again, f)
+        else:
+            entry["basis"] = "utc"
+        out[str(raw.path)] = entry
+    return out
 
 
 def _ts(values: np.ndarray) -> pa.Array:
@@ -403,8 +464,7 @@ def _duplicates(
 ) -> np.ndarray:
     """Rows that repeat an earlier row's incident.
 
-    Seattle: the same Offense ID. DC: the same CCN, offense, report and start
-    time *and* the same occurrence count within its file — several rows of one
+    Seattle: the same Offense ID. DC: the same CCN, offense and report time *and* the same occurrence count within its file — several rows of one
     CCN in one file are several victims (MPD counts each), while the same row in
     two files (a yearly file and an offense extract) is one incident. Within a
     file that has row ids (OBJECTID), a row identical to an earlier one, id
@@ -421,10 +481,10 @@ def _duplicates(
             "id": _series(ids),
             "off": _series(pc.utf8_upper(pc.utf8_trim_whitespace(cols["offense"]))),
             "rep": rep.astype("int64"),
-            "occ": occ.astype("int64"),
         }
     )
-    key["k"] = key.groupby(["file", "id", "off", "rep", "occ"], dropna=False).cumcount()
+    # Not the start time: reduced exports (the 2022 TSV) have none.
+    key["k"] = key.groupby(["file", "id", "off", "rep"], dropna=False).cumcount()
     dup = key.drop(columns="file").duplicated(keep="first").to_numpy().copy()
     if has_object_id.any():
         raw = pd.DataFrame({k: _series(v) for k, v in cols.items()})
