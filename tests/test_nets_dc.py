@@ -135,6 +135,18 @@ def test_background_covers_32_hours_with_a_profile(small_dc: Path) -> None:
     assert per_hour[17] > 3 * per_hour[3]  # evening peak vs. night
 
 
+def test_rebuild_gives_identical_routes(small_dc: Path, tmp_path: Path) -> None:
+    from sumo_nets import dc_gis
+
+    recipe = _recipe("dc-downtown")
+    recipe.update(name="dc-small", bbox=SMALL_BBOX, min_scc_share=0.5)
+    recipe["traffic"] = {**recipe["traffic"], "candidates": 1500}
+    again = tmp_path / "dc-small"
+    dc_gis.build(recipe, out_dir=again, data_dir=_need_data(), seed=1)
+    for name in ("dc-small.rou.xml", "count_fit.json", "patrol.add.xml", "scenario.yaml"):
+        assert (again / name).read_text() == (small_dc / name).read_text(), name
+
+
 def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None:
     from patrol_sim.env import PatrolEnv
 
