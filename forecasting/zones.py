@@ -234,8 +234,9 @@ def admin_zones(city: str, level: str, *, data_dir: str | Path) -> Zones:
 
 
 def h3_zones_for_polygon(polygon: Any, *, res: int = DEFAULT_H3_RES) -> Zones:
-    """H3 cells whose centre lies in a WGS84 (multi)polygon, e.g. a city outline."""
-    cells = sorted(h3.geo_to_cells(shapely.geometry.mapping(polygon), res))
+    """H3 cells that overlap a WGS84 (multi)polygon, e.g. a city outline (no point is left out)."""
+    shape = h3.geo_to_h3shape(shapely.geometry.mapping(polygon))
+    cells = sorted(h3.h3shape_to_cells_experimental(shape, res, contain="overlap"))
     if not cells:
         msg = f"the polygon holds no H3 cell centre at resolution {res}: use a finer one"
         raise ZoneError(msg)

@@ -90,8 +90,13 @@ def test_admin_layers(shared_data: Path, city: str, level: str, n: int) -> None:
 
 @pytest.mark.realdata
 def test_h3_over_the_dc_outline(shared_data: Path) -> None:
-    zones = h3_zones_for_polygon(city_outline("dc", data_dir=shared_data), res=8)
-    assert abs(zones.gdf["area_km2"].sum() - 177) < 15  # DC is about 177 km²
+    outline = city_outline("dc", data_dir=shared_data)
+    zones = h3_zones_for_polygon(outline, res=8)
+    assert 177 < zones.gdf["area_km2"].sum() < 1.3 * 177  # DC is about 177 km²; cells overlap it
+    # every point of the outline lies in some cell: no incident in DC is left out
+    pts = np.asarray(outline.geoms[0].exterior.coords if hasattr(outline, "geoms")
+                     else outline.exterior.coords)  # fmt: skip
+    assert all(z is not None for z in zones.assign(pts[:, 0], pts[:, 1]))
 
 
 def test_unknown_layer_names_the_known_ones(tmp_path: Path) -> None:
