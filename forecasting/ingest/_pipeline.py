@@ -17,7 +17,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from forecasting import severity as sev
-from forecasting.admin_join import PolygonLayer, project, unique_points, unproject
+from forecasting.admin_join import (
+    PolygonLayer,
+    UniquePoints,
+    project,
+    unique_points,
+    unproject,
+)
 from forecasting.ingest import dc as dc_src
 from forecasting.ingest import seattle as sea_src
 from forecasting.ingest._errors import IngestError
@@ -129,6 +135,14 @@ def ingest_frames(
         msg = f"unknown city {city!r}: choose one of {CITIES}"
         raise IngestError(msg)
     tz = sea_src.TIMEZONE if city == "seattle" else dc_src.TIMEZONE
+    laps: dict[str, float] = {}
+    t_lap = [t0]
+
+    def lap(name: str) -> None:
+        now_ = _time.perf_counter()
+        laps[name] = round(now_ - t_lap[0], 3)
+        t_lap[0] = now_
+
     raws = [read_raw(p) for p in inputs]  # pyarrow parallelises within a file
     cols, files, pos, has_object_id = _stage(city, raws)
     n = len(files)
@@ -145,6 +159,7 @@ def ingest_frames(
     def raw_values(name: str, idx: np.ndarray) -> list[Any]:
         return cols[name].take(pa.array(idx)).to_pylist()
 
+    lap("read")
     # Times (UTC instants).
     local_tz = tz if city == "seattle" else None
     occ = parse_times(cols["occurred"], local_tz=local_tz)
@@ -152,6 +167,7 @@ def ingest_frames(
     time_basis: dict[str, Any] = {}
     if city != "seattle":
         time_basis = _fix_mislabelled_local_times(cols, files, raws, occ, rep, tz)
+    lap("times")
     # Offenses -> NIBRS -> severity entries, once per distinct label.
     off_name = "offense_code" if city == "seattle" else "offense"
     codes, labels = _encode(cols[off_name])
@@ -167,7 +183,9 @@ def ingest_frames(
     lat, lon, coord_src, coord_present, coord_bad = _coordinates(city, cols)
 
     ids = pc.utf8_trim_whitespace(cols["id"])
-    flag(_duplicates(city, cols, ids, files, has_object_id, occ.utc, rep.utc), "duplicate")
+    lap("offenses_coordinates")
+    dup = _duplicates(city, cols, ids, files, has_object_id, occ.utc, rep.utc)
+    flag(dup, "duplicate")
     flag(~_present(ids), "missing_id")
     flag(~known, "unknown_offense", lambda i: [f"offense {v!r}" for v in raw_values(off_name, i)])
     # The time of the incident (DESIGN.md): occurred when present and plausible, else reported.
@@ -198,17 +216,20 @@ def ingest_frames(
     flag(~coord_present, "missing_coordinates")
     flag(coord_bad, "bad_coordinates")
     flag((lat == 0) | (lon == 0), "zero_coordinates")
+    lap("checks")
     cand = np.flatnonzero(reason == 0)
     x = np.zeros(n)
     y = np.zeros(n)
-    x[cand], y[cand] = project(lon[cand], lat[cand], crs)
+    x[cand], y[cand] = _project_distinct(lon[cand], lat[cand], crs)
     joined: dict[str, tuple[np.ndarray, Any]] = {}  # layer -> (index per candidate row, stats)
     if area is not None:
         inside = np.zeros(n, dtype=bool)
         if isinstance(area, str):  # the area is a join layer's (e.g. Seattle's beats)
             layer = layers[area]
             hint = _hint(city, area, cols, cand)
-            idx, st = layer.assign(x[cand], y[cand], hint=hint)
+            cand_points = unique_points(x[cand], y[cand])
+            idx, st = layer.assign(x[cand], y[cand], hint=hint, points=cand_points)
+            joined["_points"] = (cand, cand_points)
             joined[area] = (cand, idx, st)  # type: ignore[assignment]
             where = f"more than {layer.snap_m:g} m from any {area}"
         else:
@@ -216,6 +237,7 @@ def ingest_frames(
             where = f"more than {area.snap_m:g} m outside {area.name}"
         inside[cand] = idx >= 0
         flag(~inside, "out_of_area", where)
+    lap("area")
     keep_mask = reason == 0
     keep = np.flatnonzero(keep_mask)
     kmask = pa.array(keep_mask)
@@ -233,7 +255,8 @@ def ingest_frames(
         return table.take(pa.array(k_codes))
 
     source_id = ids.filter(kmask).combine_chunks()
-    incident_id = _incident_ids(city, source_id)
+    # Seattle ids are unique once duplicates are out; DC CCNs repeat (victims).
+    incident_id = _incident_ids(city, source_id, known_unique=city == "seattle")
     file_names = pa.array([str(r.path) for r in raws], pa.string())
     src_rows = np.concatenate([r.source_row.to_numpy() for r in raws]) if raws else np.zeros(0)
     offsets = np.cumsum([0] + [r.table.num_rows for r in raws])
@@ -281,6 +304,7 @@ def ingest_frames(
     }
     schema_fields = list(CORE_FIELDS)
     arrays: list[Any] = [core[f.name] for f in schema_fields]
+    lap("assemble")
     admin, admin_stats = _admin_columns(
         city, cols, keep, kmask, x[keep], y[keep], local, layers, joined
     )
@@ -290,6 +314,7 @@ def ingest_frames(
     incidents = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields))
 
     reason_names = np.array([None, *REASONS], dtype=object)[reason]
+    lap("admin_join")
     quarantine = _quarantine_table(raws, files, pos, reason_names, detail)
     rows_read = sum(r.n_rows for r in raws)
     counts = np.bincount(reason, minlength=len(REASONS) + 1)
@@ -334,6 +359,7 @@ def ingest_frames(
         "admin_join": admin_stats,
         "max_report_lag_days": max_report_lag_days,
         "seconds": round(_time.perf_counter() - t0, 3),
+        "stage_seconds": laps,
     }
     if rows_read != summary["rows_kept"] + summary["rows_quarantined"]:  # pragma: no cover
         msg = (
@@ -401,6 +427,23 @@ def _fix_mislabelled_local_times(
             entry["basis"] = "utc"
         out[str(raw.path)] = entry
     return out
+
+
+def _project_distinct(lon: np.ndarray, lat: np.ndarray, crs: str) -> tuple[np.ndarray, np.ndarray]:
+    """Project each distinct coordinate once (block centroids repeat)."""
+    if len(lon) == 0:
+        return lon.copy(), lat.copy()
+    key = lon.view(np.uint64) * np.uint64(0x9E3779B97F4A7C15) ^ lat.view(np.uint64)
+    codes, uniq = pd.factorize(key)
+    first = np.full(len(uniq), -1, dtype=np.int64)
+    first[codes[::-1]] = np.arange(len(codes) - 1, -1, -1)
+    ux, uy = project(lon[first], lat[first], crs)
+    # A hash collision would pair different points: verify, and project those rows directly.
+    bad = (lon[first][codes] != lon) | (lat[first][codes] != lat)
+    x, y = ux[codes], uy[codes]
+    if bad.any():
+        x[bad], y[bad] = project(lon[bad], lat[bad], crs)
+    return x, y
 
 
 def _ts(values: np.ndarray) -> pa.Array:
@@ -472,9 +515,11 @@ def _duplicates(
     """
     present = _present(ids)
     if city == "seattle":
-        if len(pc.unique(ids)) == int(present.sum()) + (0 if present.all() else 1):
-            return np.zeros(len(files), dtype=bool)  # all distinct: the usual case, no hashing
-        return _series(ids).duplicated(keep="first").to_numpy() & present
+        try:  # Offense IDs are integers: hashing int64 is much cheaper than strings
+            keys: pd.Series = pd.Series(pc.cast(ids, pa.int64()).to_numpy(zero_copy_only=False))
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+            keys = _series(ids)
+        return keys.duplicated(keep="first").to_numpy() & present
     key = pd.DataFrame(
         {
             "file": files,
@@ -495,10 +540,10 @@ def _duplicates(
     return dup & present
 
 
-def _incident_ids(city: str, source_id: pa.Array) -> pa.Array:
+def _incident_ids(city: str, source_id: pa.Array, *, known_unique: bool = False) -> pa.Array:
     """``<city>:<source id>``, with ``#2``, ``#3``… for further rows of the same id."""
     base = pc.binary_join_element_wise(city, source_id, ":")
-    if len(pc.unique(source_id)) == len(source_id):
+    if known_unique or len(pc.unique(source_id)) == len(source_id):
         return base
     s = _series(source_id)
     k = s.groupby(s).cumcount().to_numpy()
@@ -539,7 +584,12 @@ def _admin_columns(
     out: dict[str, Any] = {}
     stats: dict[str, Any] = {}
     none = pa.nulls(n, pa.string())
-    points = unique_points(x, y) if layers and n else None
+    points = None
+    if "_points" in joined:  # reuse the distinct points of the area check
+        cand, cp = joined["_points"]
+        points = UniquePoints(cp.geoms, cp.inverse[np.searchsorted(cand, keep)])
+    elif layers and n:
+        points = unique_points(x, y)
 
     def join(name: str, rows: np.ndarray | None = None) -> np.ndarray:
         layer = layers[name]
