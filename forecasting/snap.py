@@ -128,7 +128,8 @@ def read_net(path: str | Path, *, vclass: str = "authority") -> NetGeometry:
                     lanes = el.findall("lane")
                     good = [ln for ln in lanes if _lane_allows(ln, vclass)]
                     if good:
-                        shape_text = el.get("shape") or good[0].get("shape", "")
+                        # the middle allowed lane: two-way streets keep their two sides apart
+                        shape_text = good[len(good) // 2].get("shape") or el.get("shape", "")
                         pts = _parse_shape(shape_text)
                         if len(pts) >= 2:
                             length = max(float(ln.get("length", 0.0)) for ln in good)
