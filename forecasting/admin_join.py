@@ -15,10 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyproj
 import shapely
 
@@ -145,7 +147,7 @@ class PolygonLayer:
         x: np.ndarray,
         y: np.ndarray,
         *,
-        hint: np.ndarray | pd.Series | None = None,
+        hint: Any = None,
         points: UniquePoints | None = None,
     ) -> tuple[np.ndarray, JoinStats]:
         """Polygon index per point (-1 where none) and the join statistics.
@@ -188,19 +190,7 @@ class PolygonLayer:
             amb_rows = np.flatnonzero(np.isin(inverse, amb_u))
             row_choice[amb_rows] = fallback[inverse[amb_rows]]
             if hint is not None:
-                h = hint.iloc[amb_rows] if isinstance(hint, pd.Series) else hint[amb_rows]
-                h = np.asarray(h, dtype=object)
-                rows = pd.DataFrame({"r": amb_rows, "u": inverse[amb_rows], "lab": h})
-                cands = pd.DataFrame(
-                    {
-                        "u": amb_pairs[:, 0],
-                        "g": amb_pairs[:, 1],
-                        "lab": self.labels[amb_pairs[:, 1]],
-                    }
-                )
-                hit = rows.dropna(subset=["lab"]).merge(cands, on=["u", "lab"])
-                hit = hit.drop_duplicates("r")
-                r, g = hit["r"].to_numpy(), hit["g"].to_numpy()
+                r, g = self._match_hints(_as_arrow(hint), amb_rows, inverse[amb_rows], amb_pairs)
                 stats.tie_by_source = int((row_choice[r] != g).sum())
                 row_choice[r] = g
             stats.ambiguous = len(amb_rows)
@@ -219,6 +209,22 @@ class PolygonLayer:
         stats.contained = int((contain[inverse] >= 0).sum())
         stats.unassigned = int((out < 0).sum())
         return out, stats
+
+    def _match_hints(
+        self, hint: pa.Array, rows: np.ndarray, row_u: np.ndarray, pairs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Rows whose own label names one of their point's candidate units: (rows, unit)."""
+        ulabels, poly_code = np.unique(self.labels.astype(str), return_inverse=True)
+        n_lab = len(ulabels)
+        code = pc.index_in(hint.take(pa.array(rows)), value_set=pa.array(ulabels.tolist()))
+        code = pc.fill_null(code, -1).to_numpy(zero_copy_only=False).astype(np.int64)
+        pkey = pairs[:, 0] * n_lab + poly_code[pairs[:, 1]]
+        order = np.argsort(pkey, kind="stable")
+        sorted_keys = pkey[order]
+        rkey = row_u * n_lab + code
+        at = np.minimum(np.searchsorted(sorted_keys, rkey), len(sorted_keys) - 1)
+        ok = (code >= 0) & (sorted_keys[at] == rkey)
+        return rows[ok], pairs[order[at[ok]], 1]
 
     def _nearest(self, pt: shapely.Point, cands: list[int]) -> int:
         d = shapely.distance(pt, self.geoms[cands])
@@ -254,6 +260,17 @@ def _first_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     first = np.full(len(uniques), -1, dtype=np.int64)
     first[codes[::-1]] = np.arange(len(codes) - 1, -1, -1)
     return codes.astype(np.int64), first
+
+
+def _as_arrow(values: Any) -> pa.Array:
+    """A string column (arrow, pandas or numpy) as one arrow string array."""
+    if isinstance(values, pa.ChunkedArray):
+        return values.combine_chunks().cast(pa.string())
+    if isinstance(values, pa.Array):
+        return values.cast(pa.string())
+    if isinstance(values, pd.Series):
+        return pa.array(values.astype(object).where(values.notna(), None), pa.string())
+    return pa.array([None if v is None or v != v else str(v) for v in values], pa.string())
 
 
 def read_polygons(path: Path):  # -> geopandas.GeoDataFrame

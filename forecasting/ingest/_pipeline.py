@@ -320,7 +320,9 @@ def ingest_frames(
     counts = np.bincount(reason, minlength=len(REASONS) + 1)
     by_reason = {r: int(counts[i + 1]) for i, r in enumerate(REASONS)}
     by_reason["malformed_row"] = sum(len(r.bad_rows) for r in raws)
-    src_names, src_counts = np.unique(coord_src[keep].astype(str), return_counts=True)
+    src_names, src_counts = np.unique(
+        pd.Series(coord_src[keep]).fillna("none").to_numpy(str), return_counts=True
+    )
     summary = {
         "city": city,
         "timezone": tz,
@@ -551,7 +553,7 @@ def _incident_ids(city: str, source_id: pa.Array, *, known_unique: bool = False)
     return pc.binary_join_element_wise(base, suffix, "")
 
 
-def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pd.Series:
+def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pa.ChunkedArray:
     """The row's own label for layer ``name`` (normalised as the polygons' labels are)."""
     if city == "seattle":
         arr = pc.utf8_upper(pc.utf8_trim_whitespace(cols[name].take(pa.array(rows))))
@@ -565,7 +567,7 @@ def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pd.Series:
         col = cols["ward" if name.startswith("ward") else name].take(pa.array(rows))
         arr = _strip_float(col) if name.startswith("ward") or name in dc_src.INTEGER_LIKE else col
         arr = pc.utf8_trim_whitespace(arr)
-    return _series(arr)
+    return arr
 
 
 def _admin_columns(
