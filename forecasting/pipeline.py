@@ -106,6 +106,7 @@ def risk_from_incidents(
     max_snap_m: float = DEFAULT_MAX_SNAP_M,
     bandwidth_m: float = DEFAULT_BANDWIDTH_M,
     length_prior: float = DEFAULT_LENGTH_PRIOR,
+    shrink_weeks: float = 0.0,
 ) -> RiskOutputs:
     """Write zone_risk, edge_zone, edge_risk (+ zones, adjacency, summary) for a scenario.
 
@@ -146,7 +147,13 @@ def risk_from_incidents(
     clock.lap("edge_zone")
     zone_of = zones.assign(incidents["lon"].to_numpy(), incidents["lat"].to_numpy())
     rates = rt.fit_hour_of_week(
-        incidents, zone_of, zones.zone_ids, fit_start=f0, fit_end=f1, timezone=tz
+        incidents,
+        zone_of,
+        zones.zone_ids,
+        fit_start=f0,
+        fit_end=f1,
+        timezone=tz,
+        shrink_weeks=shrink_weeks,
     )
     hours = rt.window_hours(str(ws), str(we), tz)
     zone_risk = rt.zone_risk_table(rates, hours)
@@ -179,6 +186,7 @@ def risk_from_incidents(
         "incidents_outside_zones": int(sum(z is None for z in zone_of)),
         "kde_bandwidth_m": bandwidth_m,
         "length_prior": length_prior,
+        "shrink_weeks": shrink_weeks,
         "method": "hour-of-week historical average (forecasting/risk_tables.py)",
         "seconds": clock.laps,
     }

@@ -77,10 +77,15 @@ def fit_hour_of_week(
     fit_end: str | pd.Timestamp,
     timezone: str,
     weight: str = "severity",
+    shrink_weeks: float = 0.0,
 ) -> HourOfWeekRates:
     """Hour-of-week historical average per zone over local [fit_start, fit_end).
 
     ``zone_of`` is each incident's zone id (None outside every zone: not counted).
+    ``shrink_weeks`` > 0 pulls each zone's sparse hour-of-week cells toward the
+    separable estimate (zone mean rate × the citywide hour-of-week profile) with
+    that many pseudo-weeks of weight: ``(S[z,h] + k·sep[z,h]) / (n[h] + k)``;
+    0 (default) is the plain average.
     """
     start, end = _local(fit_start, timezone), _local(fit_end, timezone)
     hours = local_hours(start, end, timezone)
@@ -98,11 +103,23 @@ def fit_hour_of_week(
     flat = zi[ok] * HOURS_PER_WEEK + how
     sev = np.bincount(flat, weights=w, minlength=z * HOURS_PER_WEEK).reshape(z, HOURS_PER_WEEK)
     cnt = np.bincount(flat, minlength=z * HOURS_PER_WEEK).reshape(z, HOURS_PER_WEEK)
-    denom = np.where(occurrences > 0, occurrences, 1.0)
+    k = float(shrink_weeks)
+    denom = np.where(occurrences + k > 0, occurrences + k, 1.0)
+    n_hours = float(occurrences.sum())
+
+    def separable(total: np.ndarray) -> np.ndarray:
+        zone_rate = total.sum(axis=1, keepdims=True) / n_hours  # [Z, 1] per hour
+        city = total.sum(axis=0) / np.where(occurrences > 0, occurrences, 1.0)  # [168]
+        mean = city @ occurrences / n_hours if n_hours else 0.0
+        profile = city / mean if mean > 0 else np.ones(HOURS_PER_WEEK)
+        return zone_rate * profile[None, :]
+
+    rates = (sev + k * separable(sev)) / denom if k > 0 else sev / denom
+    counts = (cnt + k * separable(cnt.astype(float))) / denom if k > 0 else cnt / denom
     return HourOfWeekRates(
         zone_ids=list(zone_ids),
-        rates=sev / denom,
-        counts=cnt / denom,
+        rates=rates,
+        counts=counts,
         timezone=timezone,
         fit_start=start,
         fit_end=end,

@@ -220,3 +220,21 @@ def test_ingest_write_outputs_round_trip_is_what_the_pipeline_reads(
     write_outputs(res, tmp_path / "incidents.parquet")
     inc = pd.read_parquet(tmp_path / "incidents.parquet")
     assert len(inc) == res.summary["rows_kept"] == res.summary["rows_read"]
+
+
+def test_shrinkage_smooths_sparse_cells_and_keeps_each_zones_total() -> None:
+    """With whole weeks, shrinking toward zone mean x city profile keeps zone totals."""
+    rng = np.random.default_rng(0)
+    t = pd.DatetimeIndex(pd.Timestamp("2024-01-01", tz=TZ) + pd.to_timedelta(
+        rng.uniform(0, 28 * 24, 400), unit="h"))  # fmt: skip
+    inc = _planted((0.0, 0.0), t, 1.0)
+    inc["severity"] = rng.integers(1, 10, len(inc)).astype(float)
+    zone_of = rng.choice(np.array(["a", "b", "c"], dtype=object), len(inc), p=[0.7, 0.29, 0.01])
+    kw = {"fit_start": pd.Timestamp("2024-01-01", tz=TZ), "fit_end": pd.Timestamp("2024-01-29", tz=TZ),
+          "timezone": TZ}  # fmt: skip
+    plain = fit_hour_of_week(inc, zone_of, ["a", "b", "c"], **kw)
+    shrunk = fit_hour_of_week(inc, zone_of, ["a", "b", "c"], shrink_weeks=4.0, **kw)
+    assert np.allclose(plain.rates.sum(axis=1) * 4, shrunk.rates.sum(axis=1) * 4)
+    assert (shrunk.rates[2] > 0).sum() > (plain.rates[2] > 0).sum()  # sparse zone smoothed
+    assert plain.rates.sum(axis=1) * 4 == pytest.approx(
+        [inc.loc[zone_of == z, "severity"].sum() for z in "abc"])  # fmt: skip

@@ -122,6 +122,7 @@ def _risk(args: argparse.Namespace) -> int:
         out_dir=args.out_dir,
         max_snap_m=args.max_distance,
         bandwidth_m=args.bandwidth,
+        shrink_weeks=args.shrink_weeks,
     )
     out_dir = res.paths["zone_risk"].parent
     write_run_info(
@@ -220,6 +221,12 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--h3-res", type=int, default=9)
     p.add_argument("--max-distance", type=float, default=60.0, help="snapping distance, metres")
     p.add_argument("--bandwidth", type=float, default=25.0, help="KDE bandwidth, metres")
+    p.add_argument(
+        "--shrink-weeks",
+        type=float,
+        default=0.0,
+        help="pull sparse hour-of-week cells toward zone mean x city profile (pseudo-weeks)",
+    )
     p.add_argument("--out-dir", default=None, help="default: <scenario-dir>/risk")
     p.set_defaults(func=_risk)
 
