@@ -140,7 +140,7 @@ def test_shares_follow_the_incidents_and_sum_to_one(grid: Path) -> None:
 
 
 def test_no_share_uses_incidents_outside_the_fit_range(grid: Path) -> None:
-    """Moving every incident after fit_end elsewhere must not change a single share."""
+    """Moving every incident outside [fit_start, fit_end] elsewhere must not change a share."""
     net = read_net(grid)
     zones = h3_zones_for_net(net, res=9)
     rng = np.random.default_rng(0)
@@ -150,20 +150,22 @@ def test_no_share_uses_incidents_outside_the_fit_range(grid: Path) -> None:
     test_a = [_point_near(net, "n4_4-n4_3", frac=0.5, right_m=1.0)] * 40
     test_b = [_point_near(net, "n1_1-n2_1", frac=0.5, right_m=1.0)] * 40
     t_train = pd.date_range("2024-01-05", periods=40, freq="D")
-    t_test = pd.date_range("2024-07-01", periods=40, freq="D")
+    t_test = pd.date_range("2024-07-01", periods=20, freq="D").append(
+        pd.date_range("2023-11-01", periods=20, freq="D")  # and some before fit_start
+    )
 
-    def shares(test_pts: list[tuple[float, float]], fit_end: str) -> pd.DataFrame:
+    def shares(test_pts: list[tuple[float, float]], fit_start: str, fit_end: str) -> pd.DataFrame:
         pts = train + test_pts
         lon, lat = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
         inc = _incidents(lon, lat, t_train.append(t_test))
-        return edge_zone_shares(net, zones, inc, fit_start=pd.Timestamp("2024-01-01", tz=TZ),
+        return edge_zone_shares(net, zones, inc, fit_start=pd.Timestamp(fit_start, tz=TZ),
                                 fit_end=pd.Timestamp(fit_end, tz=TZ))  # fmt: skip
 
-    a, b = shares(test_a, "2024-06-30"), shares(test_b, "2024-06-30")
+    a, b = shares(test_a, "2024-01-01", "2024-06-30"), shares(test_b, "2024-01-01", "2024-06-30")
     pd.testing.assert_frame_equal(a, b)
-    # and the test has power: with the later months inside the fit the shares move
-    c, d = shares(test_a, "2024-12-31"), shares(test_b, "2024-12-31")
-    assert not c.equals(d)
+    # and the test has power: with the other months inside the fit the shares move
+    for lo, hi in (("2024-01-01", "2024-12-31"), ("2023-10-01", "2024-06-30")):
+        assert not shares(test_a, lo, hi).equals(shares(test_b, lo, hi))
 
 
 @pytest.mark.realdata
