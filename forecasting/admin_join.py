@@ -165,6 +165,7 @@ class PolygonLayer:
         pts, inverse = points.geoms, points.inverse
         uniq = pts
         assert self._tiles is not None and self._segs is not None and self._poly_tree is not None
+        assert self._tile_owner is not None and self._seg_owner is not None
         ip, it = self._tiles.query(pts, predicate="intersects")
         contain = np.full(len(uniq), -1, dtype=np.int64)
         contain[ip] = self._tile_owner[it]  # last wins where units overlap; ties handled below

@@ -265,7 +265,8 @@ def ingest_frames(
     if city == "seattle":
         weapon = pa.nulls(nk, pa.string())
         implies = per_offense("implies_weapon", pa.bool_()).to_numpy(zero_copy_only=False)
-        weapon_involved = pa.array(np.where(implies, True, None), pa.bool_(), from_pandas=True)
+        # True where the offense is about a weapon; unknown (null) otherwise.
+        weapon_involved = pa.array(implies.astype(bool), mask=~implies.astype(bool))
     else:
         weapon = pc.utf8_upper(pc.utf8_trim_whitespace(cols["method"].filter(kmask)))
         armed = pc.fill_null(pc.is_in(weapon, pa.array(["GUN", "KNIFE"])), False)
@@ -323,7 +324,7 @@ def ingest_frames(
     src_names, src_counts = np.unique(
         pd.Series(coord_src[keep]).fillna("none").to_numpy(str), return_counts=True
     )
-    summary = {
+    summary: dict[str, Any] = {
         "city": city,
         "timezone": tz,
         "files": [
@@ -410,7 +411,7 @@ def _fix_mislabelled_local_times(
             _shift_of_hours(np.asarray(t.tz_localize("UTC").tz_convert(tz).hour)) == src[rows]
         ).mean()
         as_local = (_shift_of_hours(np.asarray(t.hour)) == src[rows]).mean()
-        entry = {
+        entry: dict[str, Any] = {
             "shift_agreement_if_utc": round(float(as_utc), 4),
             "shift_agreement_if_local": round(float(as_local), 4),
         }
@@ -469,7 +470,8 @@ def _coordinates(
     lat, plat = num("lat")
     lon, plon = num("lon")
     present = plat & plon
-    src = np.where(present, "latlon", None).astype(object)
+    src = np.full(len(lat), None, dtype=object)
+    src[present] = "latlon"
     with np.errstate(invalid="ignore"):
         bad = present & (np.isnan(lat) | np.isnan(lon) | (np.abs(lat) > 90) | (np.abs(lon) > 180))
     if city != "seattle":
