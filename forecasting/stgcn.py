@@ -36,13 +36,15 @@ class STGCNConfig:
     static_features: int  # per-zone static features (broadcast over time)
     horizon: int = 24  # hours forecast
     input_steps: int = 14  # time steps of history fed in (forecasting/train.py: days)
-    temporal_channels: int = 32  # Yu et al. use 64
-    spatial_channels: int = 16  # Yu et al. use 16
+    temporal_channels: int = 16  # Yu et al. use 64; 16 trains in minutes on 2 CPU cores
+    spatial_channels: int = 8  # Yu et al. use 16
     kt: int = 3  # temporal kernel
     blocks: int = 2
     graph_conv: str = "cheb"  # "cheb" | "first_order"
     cheb_k: int = 3  # Chebyshev order (terms T_0 .. T_{K-1})
-    dropout: float = 0.1
+    dropout: float = 0.2
+    residual_blocks: int = 4  # departures from the baseline per block of the horizon (24: hourly)
+    base_components: int = 3  # classic rate estimators the baseline blends (0: given baseline)
 
     def __post_init__(self) -> None:
         problems = []
@@ -54,6 +56,8 @@ class STGCNConfig:
                 f"input_steps={self.input_steps} is too short for {self.blocks} blocks "
                 f"with kt={self.kt}: need more than {2 * self.blocks * (self.kt - 1)}"
             )
+        if not 1 <= self.residual_blocks <= self.horizon:
+            problems.append(f"residual_blocks={self.residual_blocks} not in [1, {self.horizon}]")
         if self.cheb_k < 1:
             problems.append(f"cheb_k={self.cheb_k} must be >= 1")
         if problems:
@@ -155,7 +159,7 @@ class STConvBlock(nn.Module):
 
 
 class STGCN(nn.Module):
-    """x [B, C_in, T, Z], static [Z, S], log_base [B, H, Z] -> log-rate [B, H, Z]."""
+    """x [B, C_in, T, Z], static [Z, S], log_base [B, H, Z or 1] -> log-rate [B, H, Z]."""
 
     def __init__(self, cfg: STGCNConfig) -> None:
         super().__init__()
@@ -172,16 +176,29 @@ class STGCN(nn.Module):
         self.head = nn.Sequential(
             nn.Conv2d(c + cfg.static_features, c, kernel_size=1),
             nn.ReLU(),
-            nn.Conv2d(c, cfg.horizon, kernel_size=1),
+            nn.Conv2d(c, cfg.residual_blocks, kernel_size=1),
         )
+        # hour k of the horizon takes the residual of its block (few outputs: less overfitting)
+        block_of_hour = torch.arange(cfg.horizon) * cfg.residual_blocks // cfg.horizon
+        self.register_buffer("block_of_hour", block_of_hour, persistent=False)
+        # weights of the baseline blend (softmax; equal at the start)
+        self.mix_logits = nn.Parameter(torch.zeros(max(cfg.base_components, 1)))
         last = self.head[-1]
         assert isinstance(last, nn.Conv2d)
         nn.init.zeros_(last.weight)
         nn.init.zeros_(last.bias)
 
     def forward(
-        self, x: torch.Tensor, static: torch.Tensor, log_base: torch.Tensor, op: torch.Tensor
+        self,
+        x: torch.Tensor,
+        static: torch.Tensor,
+        log_base: torch.Tensor,
+        op: torch.Tensor,
+        components: torch.Tensor | None = None,
     ) -> torch.Tensor:
+        """``components`` [B, R, Z]: R rate estimates per zone-hour (e.g. long-term, last
+        4 weeks); their learned blend times exp(``log_base``) (then [B, H, 1], the
+        hour-of-week profile) is the baseline. Without them ``log_base`` [B, H, Z] is it."""
         b, _, t, z = x.shape
         if t != self.cfg.input_steps:
             msg = f"STGCN: got {t} input steps, configured for {self.cfg.input_steps}"
@@ -193,5 +210,9 @@ class STGCN(nn.Module):
         h = self.collapse(h)  # [B, C, 1, Z]
         h = self.out_norm(h.permute(0, 2, 3, 1)).permute(0, 3, 1, 2)
         h = torch.cat([h, s.expand(b, -1, 1, z)], dim=1)
-        residual = self.head(h)[:, :, 0, :]  # [B, H, Z]
+        residual = self.head(h)[:, :, 0, :][:, self.block_of_hour, :]  # [B, H, Z]
+        if components is not None:
+            w = torch.softmax(self.mix_logits, dim=0).view(1, -1, 1)
+            blend = (w * components).sum(dim=1, keepdim=True)  # [B, 1, Z]
+            log_base = log_base + torch.log(blend.clamp_min(1e-9))
         return log_base + residual

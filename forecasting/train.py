@@ -43,14 +43,14 @@ CHECKPOINT_FORMAT = 1
 class TrainConfig:
     epochs: int = 80  # the study's default
     lr: float = 1e-3  # the study's default
-    batch_size: int = 32
+    batch_size: int = 8  # ~23 steps per epoch on 185 training days
     samples_per_epoch: int | None = None  # random training origins per epoch (None: all)
     origin_hour: int | None = 0  # train on origins at this local hour, as evaluated (None: all)
     patience: int | None = 15  # epochs without validation improvement; None: run all epochs
     validation_days: int = 30
     warmup_days: int = 28  # first origins need this much history for the trailing features
     loss: str = "poisson"  # "poisson" | "negbin"
-    weight_decay: float = 1e-5
+    weight_decay: float = 1e-4
     seed: int = 0
     threads: int = 1  # 2 threads on a shared 2-core box ran 20x slower (OpenMP spinning)
     target: str = "severity"
@@ -78,8 +78,9 @@ class TrainHistory:
 
 BLOCKS_PER_DAY = 4  # six-hour blocks: the hour-of-day pattern kept at a cost a CPU affords
 HOURS_PER_BLOCK = 24 // BLOCKS_PER_DAY
-TRAILING_DAYS = 28
-N_DYNAMIC = BLOCKS_PER_DAY + 3  # blocks, trailing 28-day rate, weekday sin/cos
+TRAILING_DAYS = (28, 91)  # trailing windows of the recent-rate channels
+HISTORY_DAYS = max(TRAILING_DAYS)
+N_DYNAMIC = BLOCKS_PER_DAY + len(TRAILING_DAYS) + 2  # blocks, trailing rates, weekday sin/cos
 
 
 @dataclass
@@ -87,7 +88,7 @@ class FeatureScaler:
     """Everything fitted on the training months that features need (frozen)."""
 
     scale_block: float
-    scale_28d: float
+    scale_trailing: list[float]
     static: np.ndarray  # [Z, S] z-scored
     base_rate: np.ndarray  # [Z] target per hour
     profile: np.ndarray  # [168]
@@ -96,7 +97,7 @@ class FeatureScaler:
     def to_arrays(self) -> dict[str, Any]:
         return {
             "scale_block": self.scale_block,
-            "scale_28d": self.scale_28d,
+            "scale_trailing": list(self.scale_trailing),
             "static": self.static,
             "base_rate": self.base_rate,
             "profile": self.profile,
@@ -107,7 +108,7 @@ class FeatureScaler:
     def from_arrays(cls, d: dict[str, Any]) -> FeatureScaler:
         return cls(
             scale_block=float(d["scale_block"]),
-            scale_28d=float(d["scale_28d"]),
+            scale_trailing=[float(v) for v in d["scale_trailing"]],
             static=np.asarray(d["static"], np.float32),
             base_rate=np.asarray(d["base_rate"], np.float64),
             profile=np.asarray(d["profile"], np.float64),
@@ -138,7 +139,7 @@ def step_features(
 
     Step d covers the 24 hours ending ``24·(n_steps − 1 − d)`` hours before
     the origin; its channels are the target summed over its four six-hour
-    blocks, the trailing 28-day daily rate at its end, and its weekday. Only
+    blocks, the trailing 28- and 91-day daily rates at its end, and its weekday. Only
     hours before the origin are read. Hours before the data start count as 0.
     With ``sc`` None the raw (unscaled) blocks and rates are returned.
     """
@@ -150,27 +151,26 @@ def step_features(
     b, _, z = blocks.shape
     blocks = blocks.reshape(b, n_steps, BLOCKS_PER_DAY, z)
     ends = origins[:, None] - 24 * np.arange(n_steps - 1, -1, -1)[None, :]  # [B, D]
-    trailing = (cs[np.maximum(ends, 0)] - cs[np.maximum(ends - 24 * TRAILING_DAYS, 0)]) / float(
-        TRAILING_DAYS
-    )  # [B, D, Z] daily rate
-    wd = weekday_of_hour[np.clip(ends - 1, 0, len(weekday_of_hour) - 1)]  # [B, D]
     out = np.empty((b, N_DYNAMIC, n_steps, z), np.float32)
-    if sc is None:
-        out[:, :BLOCKS_PER_DAY] = blocks.transpose(0, 2, 1, 3)
-        out[:, BLOCKS_PER_DAY] = trailing
-    else:
-        out[:, :BLOCKS_PER_DAY] = np.log1p(blocks.transpose(0, 2, 1, 3)) / sc.scale_block
-        out[:, BLOCKS_PER_DAY] = np.log1p(trailing) / sc.scale_28d
+    blocks_t = blocks.transpose(0, 2, 1, 3)
+    out[:, :BLOCKS_PER_DAY] = blocks_t if sc is None else np.log1p(blocks_t) / sc.scale_block
+    for i, days in enumerate(TRAILING_DAYS):
+        lo = np.maximum(ends - 24 * days, 0)
+        span = np.maximum(np.maximum(ends, 0) - lo, 1)[:, :, None] / 24.0  # days available
+        rate = (cs[np.maximum(ends, 0)] - cs[lo]) / span  # [B, D, Z] daily rate
+        c = BLOCKS_PER_DAY + i
+        out[:, c] = rate if sc is None else np.log1p(rate) / sc.scale_trailing[i]
+    wd = weekday_of_hour[np.clip(ends - 1, 0, len(weekday_of_hour) - 1)]  # [B, D]
     ang = 2 * np.pi * wd / 7.0
-    out[:, BLOCKS_PER_DAY + 1] = np.sin(ang)[:, :, None]
-    out[:, BLOCKS_PER_DAY + 2] = np.cos(ang)[:, :, None]
+    out[:, -2] = np.sin(ang)[:, :, None]
+    out[:, -1] = np.cos(ang)[:, :, None]
     return out
 
 
 def fit_scaler(train: HourlyTensor, target: str) -> FeatureScaler:
     values = target_array(train, target).astype(np.float64)
     cs = cumulative(values)
-    probe = np.arange(TRAILING_DAYS * 24, len(values) + 1, 24)
+    probe = np.arange(min(TRAILING_DAYS) * 24, len(values) + 1, 24)
     if len(probe) == 0:
         probe = np.array([len(values)])
     raw = step_features(cs, np.asarray(train.hours.dayofweek), probe, 1, None)
@@ -187,7 +187,9 @@ def fit_scaler(train: HourlyTensor, target: str) -> FeatureScaler:
     floor = 0.01 * float(rate.mean()) if rate.mean() > 0 else 1e-6
     return FeatureScaler(
         scale_block=_std(np.log1p(raw[:, :BLOCKS_PER_DAY])),
-        scale_28d=_std(np.log1p(raw[:, BLOCKS_PER_DAY])),
+        scale_trailing=[
+            _std(np.log1p(raw[:, BLOCKS_PER_DAY + i])) for i in range(len(TRAILING_DAYS))
+        ],
         static=np.stack(feats, axis=1).astype(np.float32),
         base_rate=np.maximum(rate, floor),
         profile=hour_of_week_profile(values, train.hours),
@@ -195,10 +197,24 @@ def fit_scaler(train: HourlyTensor, target: str) -> FeatureScaler:
     )
 
 
-def log_base(sc: FeatureScaler, target_hours: pd.DatetimeIndex) -> np.ndarray:
-    """``[H, Z]`` log of zone rate × hour-of-week profile for the target hours."""
-    prof = np.maximum(sc.profile[hour_of_week(target_hours)], 1e-3)
-    return (np.log(prof)[:, None] + np.log(sc.base_rate)[None, :]).astype(np.float32)
+def log_profile(sc: FeatureScaler, hours: pd.DatetimeIndex) -> np.ndarray:
+    """``[T]`` log of the training hour-of-week profile at ``hours``."""
+    return np.log(np.maximum(sc.profile[hour_of_week(hours)], 1e-3)).astype(np.float32)
+
+
+def base_components(cs: np.ndarray, origins: np.ndarray, sc: FeatureScaler) -> np.ndarray:
+    """``[B, 3, Z]`` rates per hour at each origin: training long-term, last 28 and 91 days.
+
+    The last two read only hours before the origin (shorter windows at the data start).
+    """
+    origins = np.asarray(origins, np.int64)
+    out = np.empty((len(origins), 1 + len(TRAILING_DAYS), cs.shape[1]), np.float32)
+    out[:, 0] = sc.base_rate[None, :]
+    for i, days in enumerate(TRAILING_DAYS):
+        lo = np.maximum(origins - 24 * days, 0)
+        span = np.maximum(origins - lo, 1)[:, None].astype(np.float64)
+        out[:, 1 + i] = (cs[origins] - cs[lo]) / span
+    return out
 
 
 # --------------------------------------------------------------------------- losses
@@ -267,7 +283,7 @@ class STGCNForecaster(Forecaster):
         cs = cumulative(values)
         weekday = np.asarray(hours.dayofweek)
         y_all = torch.from_numpy(np.asarray(values, np.float32))
-        base_all = torch.from_numpy(log_base(sc, hours))  # base of each hour as a target
+        lp_all = torch.from_numpy(log_profile(sc, hours))  # profile of each hour as a target
         static = torch.from_numpy(sc.static)
         op = graph_operator(train.adjacency, cfg.graph_conv)
         lo = max(cfg.input_steps * 24, tc.warmup_days * 24)
@@ -296,7 +312,8 @@ class STGCNForecaster(Forecaster):
         def batch(origins: np.ndarray) -> tuple[torch.Tensor, ...]:
             x = torch.from_numpy(step_features(cs, weekday, origins, cfg.input_steps, sc))
             tgt = torch.from_numpy(origins)[:, None] + ahead
-            return x, y_all[tgt], base_all[tgt]
+            comp = torch.from_numpy(base_components(cs, origins, sc))
+            return x, y_all[tgt], lp_all[tgt].unsqueeze(-1), comp
 
         def loss_of(out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
             if log_r is not None:
@@ -310,8 +327,8 @@ class STGCNForecaster(Forecaster):
             with torch.no_grad():
                 total = 0.0
                 for i in range(0, len(val_origins), tc.batch_size):
-                    x, y, b = batch(val_origins[i : i + tc.batch_size])
-                    total += loss_of(model(x, static, b, op), y).item() * len(y)
+                    x, y, b, comp = batch(val_origins[i : i + tc.batch_size])
+                    total += loss_of(model(x, static, b, op, comp), y).item() * len(y)
             return total / len(val_origins)
 
         hist = TrainHistory()
@@ -326,9 +343,9 @@ class STGCNForecaster(Forecaster):
             chosen = rng.choice(train_origins, size=min(n, len(train_origins)), replace=False)
             run = 0.0
             for i in range(0, len(chosen), tc.batch_size):
-                x, y, b = batch(np.sort(chosen[i : i + tc.batch_size]))
+                x, y, b, comp = batch(np.sort(chosen[i : i + tc.batch_size]))
                 opt.zero_grad()
-                loss = loss_of(model(x, static, b, op), y)
+                loss = loss_of(model(x, static, b, op, comp), y)
                 loss.backward()
                 opt.step()
                 run += loss.item() * len(y)
@@ -370,7 +387,7 @@ class STGCNForecaster(Forecaster):
             )
             raise ForecastInputError(msg)
         cfg = self.model.cfg
-        need = (TRAILING_DAYS + cfg.input_steps) * 24
+        need = (HISTORY_DAYS + cfg.input_steps) * 24
         values = target_array(history, self.target)[-need:]
         hours = history.hours[-need:]
         feats = step_features(
@@ -382,9 +399,14 @@ class STGCNForecaster(Forecaster):
         )
         x = torch.from_numpy(feats)
         target_hours = future_hours(history, cfg.horizon)
-        base = torch.from_numpy(log_base(self.scaler, target_hours)).unsqueeze(0)
+        lp = torch.from_numpy(log_profile(self.scaler, target_hours)).view(1, -1, 1)
+        comp = torch.from_numpy(
+            base_components(cumulative(values), np.array([len(values)]), self.scaler)
+        )
         with torch.no_grad():
-            out = self.model(x, torch.from_numpy(self.scaler.static), base, self._operator(history))
+            out = self.model(
+                x, torch.from_numpy(self.scaler.static), lp, self._operator(history), comp
+            )
         rate = torch.exp(out[0]).numpy().astype(np.float64)
         if horizon <= cfg.horizon:
             return rate[:horizon]
