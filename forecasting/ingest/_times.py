@@ -104,29 +104,38 @@ def parse_times(values: pa.ChunkedArray | pa.Array, *, local_tz: str | None) -> 
     if local_tz is None or not has_naive.any():
         utc = np.where(has_naive, naive, aware)
     else:
-        idx = pd.DatetimeIndex(naive[has_naive])
-        # One pass for the common case; the repeated/skipped hours come back NaT and
-        # only those few are localised again under the rules.
-        first = _utc_us(idx.tz_localize(local_tz, ambiguous="NaT", nonexistent="NaT")).copy()
-        odd = np.flatnonzero(np.isnat(first))
-        amb = np.zeros(len(idx), dtype=bool)
-        gap = np.zeros(len(idx), dtype=bool)
-        if len(odd):
-            sub = idx[odd]
-            dst = sub.tz_localize(local_tz, ambiguous=np.ones(len(sub), bool), nonexistent="NaT")
-            std = sub.tz_localize(
-                local_tz, ambiguous=np.zeros(len(sub), bool), nonexistent=pd.Timedelta(hours=1)
-            )
-            g = np.asarray(dst.isna())
-            first[odd] = np.where(g, _utc_us(std), _utc_us(dst))
-            gap[odd] = g
-            amb[odd] = ~g
+        first, amb, gap = localise(naive[has_naive], local_tz)
         ambiguous[has_naive] = amb
         nonexistent[has_naive] = gap
         utc = aware.copy()
         utc[has_naive] = first
     unparseable = present & np.isnat(utc)
     return ParsedTimes(utc, present, unparseable, ambiguous, nonexistent)
+
+
+def localise(naive: np.ndarray, tz: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Naive local times -> (UTC instants, in repeated hour, in skipped hour).
+
+    Time-zone offsets change on the hour, so each distinct local *hour* is
+    localised once (pandas, with the DST rules) and its offset applied to every
+    time in it: 721 k Seattle times fall into ~90 k distinct hours.
+    """
+    us = naive.astype("datetime64[us]").astype(np.int64)
+    hour_us = np.int64(3_600_000_000)
+    hours = us // hour_us * hour_us
+    codes, uniq = pd.factorize(hours)
+    idx = pd.DatetimeIndex(uniq.astype("datetime64[us]"))
+    ones, zeros = np.ones(len(idx), bool), np.zeros(len(idx), bool)
+    shift = pd.Timedelta(hours=1)
+    dst = _utc_us(idx.tz_localize(tz, ambiguous=ones, nonexistent=shift)).astype(np.int64)
+    std = _utc_us(idx.tz_localize(tz, ambiguous=zeros, nonexistent=shift)).astype(np.int64)
+    gap_h = np.asarray(idx.tz_localize(tz, ambiguous=ones, nonexistent="NaT").isna())
+    amb_h = (dst != std) & ~gap_h
+    # Repeated hour: the earlier instant (daylight time). Skipped hour: the offset in
+    # force before the change, i.e. moved forward by the skipped hour (02:30 -> 03:30).
+    offset = np.where(gap_h, std, dst) - uniq
+    utc = (us + offset[codes]).astype("datetime64[us]")
+    return utc, amb_h[codes], gap_h[codes]
 
 
 def _utc_us(idx: pd.DatetimeIndex) -> np.ndarray:
