@@ -1,10 +1,12 @@
 """Ingest benchmark: runs/bench/ingest.json.
 
-For all Seattle yearly files (~721 k rows) and for DC 2024: the wall time of
-the ingest (boundaries loaded, files read, parsed, checked, joined and
-``incidents.parquet`` + quarantine + summary written), its peak RSS, and
-``ingest_vs_csv_read`` = ingest wall ÷ the wall of a bare ``pyarrow.csv.read_csv``
-of the same files. Each measurement runs in a fresh child process (so peak RSS
+For all Seattle yearly files (~721 k rows) and for DC 2024: ``<case>_seconds``,
+the wall time of the whole ingest (boundaries loaded, files read, parsed,
+checked, joined, and ``incidents.parquet`` + quarantine + summary written);
+its peak RSS; ``<case>_ingest_vs_csv_read`` = wall of ``ingest()`` (everything
+but the Parquet writing, which is reported as ``<case>_write_seconds``) ÷ the
+wall of a bare ``pyarrow.csv.read_csv`` of the same files; and
+``<case>_with_write_vs_csv_read``, the same ratio with the writing included. Each measurement runs in a fresh child process (so peak RSS
 is the ingest's own and no boundary cache is warm); each repeat measures the
 bare read and the ingest back to back, and the ratio is taken per repeat;
 medians of 3 repeats, spread given.
@@ -38,6 +40,7 @@ def _child(mode: str, city: str, files: list[str], data: str, out: str) -> dict[
 def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
     names = [str(f) for f in files]
     ingest_s, bare_s, ratio, rss, summary = [], [], [], [], {}
+    write_s, total_ratio = [], []
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "incidents.parquet")
         for _ in range(REPEATS):
@@ -45,13 +48,17 @@ def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
             ing = _child("ingest", city, names, str(data), out)
             bare_s.append(bare["seconds"])
             ingest_s.append(ing["seconds"])
+            write_s.append(ing["write_seconds"])
             rss.append(ing["peak_rss_mb"])
-            ratio.append(ing["seconds"] / bare["seconds"])
+            ratio.append(ing["ingest_seconds"] / bare["seconds"])
+            total_ratio.append(ing["seconds"] / bare["seconds"])
             summary = ing["summary"]
     return {
         "ingest_s": ingest_s,
         "bare_s": bare_s,
         "ratio": ratio,
+        "total_ratio": total_ratio,
+        "write_s": write_s,
         "rss_mb": rss,
         "summary": summary,
     }
@@ -123,8 +130,15 @@ def _child_main(argv: list[str]) -> None:
 
         t0 = time.perf_counter()
         res = ingest(city, files, data_dir=data)
+        t1 = time.perf_counter()
         write_outputs(res, out)
-        result = {"seconds": time.perf_counter() - t0, "summary": res.summary}
+        t2 = time.perf_counter()
+        result = {
+            "seconds": t2 - t0,
+            "ingest_seconds": t1 - t0,
+            "write_seconds": t2 - t1,
+            "summary": res.summary,
+        }
     result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(result))
 
