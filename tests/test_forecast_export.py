@@ -82,3 +82,53 @@ def test_export_refuses_unknown_zones_and_windows_beyond_the_history(tmp_path) -
         export_risk(
             model, tensor, start="2024-10-05", end="2024-10-06", edge_zone=ez, out_dir=tmp_path
         )
+
+
+def test_export_cli_writes_the_scenario_risk_tables(tmp_path) -> None:
+    """`patrol forecast export` on a scenario folder: reads edge_zone, writes the other two."""
+    import subprocess
+    import sys
+
+    import yaml
+
+    tensor = _tensor()
+    tpath = tensor.save(tmp_path / "tensor.npz")
+    sdir = tmp_path / "scen"
+    (sdir / "risk").mkdir(parents=True)
+    _edge_zone(tensor).to_parquet(sdir / "risk" / "edge_zone.parquet")
+    spec = {
+        "schema_version": 1,
+        "name": "scen",
+        "timezone": "America/New_York",
+        "net": "scen.net.xml",
+        "date_window": {"start": "2024-11-02", "end": "2024-11-04"},
+        "risk": {
+            "zone_risk": "risk/zone_risk.parquet",
+            "edge_zone": "risk/edge_zone.parquet",
+            "edge_risk": "risk/edge_risk.parquet",
+        },
+    }
+    (sdir / "scenario.yaml").write_text(yaml.safe_dump(spec))
+    cmd = [
+        sys.executable,
+        "-m",
+        "experiments.cli",
+        "forecast",
+        "export",
+        "--scenario",
+        str(sdir),
+        "--tensor",
+        str(tpath),
+        "--model",
+        "mohler",
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    zr = pd.read_parquet(sdir / "risk" / "zone_risk.parquet")
+    er = pd.read_parquet(sdir / "risk" / "edge_risk.parquet")
+    assert zr["hour_start"].min() == pd.Timestamp("2024-11-02", tz="America/New_York")
+    assert len(er) == er["edge_id"].nunique() * zr["hour_start"].nunique()
+    assert (sdir / "risk" / "forecast_export_run" / "run.json").is_file()
+    # an unknown model name is refused by the parser, a missing checkpoint with a message
+    res = subprocess.run(cmd[:-1] + ["stgcn"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "--checkpoint" in res.stderr

@@ -62,3 +62,61 @@ def test_errors_and_deviance() -> None:
     assert poisson_deviance(pred, actual) == pytest.approx(1.0)
     assert poisson_deviance(actual + 1e-12, actual) == pytest.approx(0.0, abs=1e-6)
     assert math.isfinite(poisson_deviance(np.zeros(2), np.ones(2)))
+
+
+@pytest.mark.realdata
+def test_train_and_evaluate_cli_on_dc(tmp_path) -> None:
+    """`patrol forecast train` then `evaluate --checkpoint`: leaderboard, plots, summary."""
+    import json
+    import subprocess
+    import sys
+
+    import pandas as pd
+
+    from experiments.paths import data_dir
+
+    root = data_dir()
+    if root is None or not (root / "dc" / "crime" / "dc_crime_incidents_2024.csv.gz").is_file():
+        pytest.skip("DC data not available")
+    base = [sys.executable, "-m", "experiments.cli", "forecast"]
+    common = ["--city", "dc", "--data-dir", str(root), "--runs-dir", str(tmp_path)]
+    res = subprocess.run(
+        base + ["train", *common, "--epochs", "1", "--out", str(tmp_path / "ck")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr
+    ck = tmp_path / "ck" / "stgcn.pt"
+    assert ck.is_file() and (tmp_path / "ck" / "config.yaml").is_file()
+    out = tmp_path / "ev"
+    res = subprocess.run(
+        base
+        + [
+            "evaluate",
+            *common,
+            "--models",
+            "long_term",
+            "kde",
+            "stgcn",
+            "--checkpoint",
+            str(ck),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr
+    board = pd.read_csv(out / "leaderboard.csv")
+    assert set(board["model"]) == {"long_term", "kde", "stgcn"}
+    for c in ("mae", "rmse", "poisson_deviance", "hit_rate@1%", "pai@5%", "pai@10%"):
+        assert board[c].notna().all()
+    assert (board["pai@5%"] > 1.0).all()  # every model beats flagging at random
+    shifts = pd.read_csv(out / "by_shift.csv")
+    assert set(shifts["shift"]) == {"DAY", "EVENING", "MIDNIGHT"}
+    for name in ("leaderboard.md", "coverage_curves.png", "sample_day_maps.png", "run.json"):
+        assert (out / name).is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["test_days"] == 92 and summary["best_baseline"] in {"long_term", "kde"}
