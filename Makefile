@@ -65,5 +65,12 @@ risk: $(STAMP)
 explore: $(STAMP)
 	$(PATROL) data explore --city $(CITY) --out $(RUNS_DIR)/explore/$(CITY)
 
+# Forecasting (docs/forecasting.md): ST-GCN training and the leaderboard of every model.
+forecast: $(STAMP)
+	$(PATROL) forecast evaluate --city $(CITY) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
+
+forecast-train: $(STAMP)
+	$(PATROL) forecast train --city $(CITY) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
+
 clean:
 	rm -rf build $(RUNS_DIR)
