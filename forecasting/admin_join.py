@@ -74,9 +74,21 @@ class PolygonLayer:
         keep: tuple[str, ...] = (),
         tie_m: float = 5.0,
         snap_m: float = 50.0,
+        cache: bool = True,
     ) -> PolygonLayer:
-        """Read a polygon GeoJSON/GPKG; ``label_field`` names each unit; ``exclude`` drops labels."""
+        """Read a polygon GeoJSON/GPKG; ``label_field`` names each unit; ``exclude`` drops labels.
+
+        The built index (tiles, boundary runs) is cached on disk, keyed by the
+        file's sha256 and these options (``cache_dir()``), so later runs skip
+        parsing the GeoJSON and cutting the polygons.
+        """
         path = Path(path)
+        key = None
+        if cache and path.is_file():
+            key = _cache_key(path, label_field, crs, exclude, keep)
+            hit = _load_cached(key, name or path.stem, crs, tie_m=tie_m, snap_m=snap_m)
+            if hit is not None:
+                return hit
         try:
             gdf = read_polygons(path)
         except (OSError, ValueError) as exc:
@@ -104,6 +116,8 @@ class PolygonLayer:
             attrs=attrs,
         )
         layer._build()
+        if key is not None:
+            _store_cached(key, layer)
         return layer
 
     @classmethod
@@ -116,7 +130,14 @@ class PolygonLayer:
         layer._build()
         return layer
 
-    def _build(self) -> None:
+    def _build(self, prebuilt: dict[str, np.ndarray] | None = None) -> None:
+        if prebuilt is not None:  # from the disk cache
+            self._tiles = shapely.STRtree(prebuilt["tiles"])
+            self._tile_owner = prebuilt["tile_owner"]
+            self._segs = shapely.STRtree(prebuilt["segs"])
+            self._seg_owner = prebuilt["seg_owner"]
+            self._poly_tree = shapely.STRtree(self.geoms)
+            return
         tiles, owners = [], []
         for i, g in enumerate(self.geoms):
             parts = _subdivide(g, self.max_vertices)
@@ -261,6 +282,105 @@ def _first_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     first = np.full(len(uniques), -1, dtype=np.int64)
     first[codes[::-1]] = np.arange(len(codes) - 1, -1, -1)
     return codes.astype(np.int64), first
+
+
+CACHE_VERSION = "1"
+
+
+def cache_dir() -> Path:
+    """Where built boundary indexes are kept: ``$PATROL_CACHE_DIR`` or ~/.cache/patrol-testbed."""
+    import os
+
+    root = os.environ.get("PATROL_CACHE_DIR")
+    return Path(root) if root else Path.home() / ".cache" / "patrol-testbed" / "boundaries"
+
+
+def _cache_key(path: Path, label: str, crs: str, exclude: tuple, keep: tuple) -> str:
+    import hashlib
+
+    h = hashlib.sha256(path.read_bytes())
+    h.update(repr((CACHE_VERSION, label, crs, exclude, keep, 256, 16)).encode())
+    return h.hexdigest()[:32]
+
+
+def _store_cached(key: str, layer: PolygonLayer) -> None:
+    """Write the built index (best effort: a read-only home just means no cache)."""
+    import pyarrow.parquet as pq
+
+    assert layer._tiles is not None and layer._segs is not None
+    assert layer._tile_owner is not None and layer._seg_owner is not None
+    kinds = (
+        [("poly", i, g) for i, g in enumerate(layer.geoms)]
+        + [
+            ("tile", int(o), g)
+            for o, g in zip(layer._tile_owner, layer._tiles.geometries, strict=True)
+        ]
+        + [
+            ("seg", int(o), g)
+            for o, g in zip(layer._seg_owner, layer._segs.geometries, strict=True)
+        ]
+    )
+    table = pa.table(
+        {
+            "kind": [k for k, _, _ in kinds],
+            "owner": pa.array([o for _, o, _ in kinds], pa.int64()),
+            "wkb": pa.array(list(shapely.to_wkb([g for _, _, g in kinds])), pa.binary()),
+        }
+    )
+    meta = {"labels": list(layer.labels), "attrs": {k: list(v) for k, v in layer.attrs.items()}}
+    table = table.replace_schema_metadata({"patrol.layer": _json_dumps(meta)})
+    try:
+        out = cache_dir() / f"{key}.parquet"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        part = out.with_suffix(".part")
+        pq.write_table(table, part)
+        part.replace(out)
+    except OSError:
+        return
+
+
+def _load_cached(
+    key: str, name: str, crs: str, *, tie_m: float, snap_m: float
+) -> PolygonLayer | None:
+    import json
+
+    import pyarrow.parquet as pq
+
+    path = cache_dir() / f"{key}.parquet"
+    if not path.is_file():
+        return None
+    try:
+        table = pq.read_table(path)
+        meta = json.loads(table.schema.metadata[b"patrol.layer"])
+    except (OSError, KeyError, ValueError, pa.ArrowException):
+        return None
+    kind = np.asarray(table.column("kind").to_pylist(), dtype=object)
+    owner = table.column("owner").to_numpy()
+    geoms = shapely.from_wkb(table.column("wkb").to_numpy(zero_copy_only=False))
+    layer = PolygonLayer(
+        name,
+        np.asarray(meta["labels"], dtype=object),
+        geoms[kind == "poly"],
+        crs,
+        tie_m=tie_m,
+        snap_m=snap_m,
+        attrs={k: np.asarray(v, dtype=object) for k, v in meta["attrs"].items()},
+    )
+    layer._build(
+        {
+            "tiles": geoms[kind == "tile"],
+            "tile_owner": owner[kind == "tile"],
+            "segs": geoms[kind == "seg"],
+            "seg_owner": owner[kind == "seg"],
+        }
+    )
+    return layer
+
+
+def _json_dumps(obj: Any) -> str:
+    import json
+
+    return json.dumps(obj)
 
 
 def _as_arrow(values: Any) -> pa.Array:

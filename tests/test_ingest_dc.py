@@ -256,3 +256,21 @@ def test_2021_export_local_times_labelled_utc_are_detected(data: Path, tmp_path:
     assert first["reported"] == wall
     dups = res.summary["quarantined_by_reason"].get("duplicate", 0)
     assert dups >= 0.9 * len(ext)
+
+
+def test_boundary_index_cache_gives_the_same_joins(
+    data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import forecasting.ingest as ing
+
+    header, rows, _ = read_rows(data / DC_FILES["2024"])
+    part = write_rows(tmp_path / "slice.csv", header, rows[::40])
+    monkeypatch.setenv("PATROL_CACHE_DIR", str(tmp_path / "cache"))
+    ing._layer.cache_clear()
+    cold = ingest("dc", [part], data_dir=data)
+    assert len(list((tmp_path / "cache").glob("*.parquet"))) == 6  # one per join layer
+    ing._layer.cache_clear()
+    warm = ingest("dc", [part], data_dir=data)
+    assert warm.incidents.equals(cold.incidents)
+    assert warm.summary["admin_join"] == cold.summary["admin_join"]
+    ing._layer.cache_clear()

@@ -26,7 +26,6 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import shapely
 
-from experiments.paths import data_dir as resolve_data_dir
 from forecasting.admin_join import PolygonLayer, read_polygons, utm_crs
 from forecasting.ingest._errors import (
     IngestError,
@@ -150,6 +149,25 @@ def _area(path: str, crs: str, exclude_field: str | None, exclude: tuple[str, ..
         tie_m=0.0,
         snap_m=AREA_TOLERANCE_M,
     )
+
+
+def resolve_data_dir(explicit: str | Path | None) -> Path | None:
+    """``data_dir``, else ``$PATROL_DATA_DIR``, else ``../shared/data`` (DESIGN.md "Paths").
+
+    The same rule as ``experiments.paths.data_dir``, restated here because
+    ``forecasting`` does not depend on ``experiments``.
+    """
+    import os
+
+    if explicit:
+        return Path(explicit)
+    if os.environ.get("PATROL_DATA_DIR"):
+        return Path(os.environ["PATROL_DATA_DIR"])
+    repo = Path(__file__).resolve().parents[2]
+    for cand in (Path.cwd().parent / "shared" / "data", repo.parent / "shared" / "data"):
+        if cand.is_dir():
+            return cand
+    return None
 
 
 def _need(root: Path | None, rel: str, city: str) -> str:
