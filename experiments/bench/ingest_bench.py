@@ -9,7 +9,10 @@ wall of a bare ``pyarrow.csv.read_csv`` of the same files; and
 ``<case>_with_write_vs_csv_read``, the same ratio with the writing included. Each measurement runs in a fresh child process (so peak RSS
 is the ingest's own and no boundary cache is warm); each repeat measures the
 bare read and the ingest back to back, and the ratio is taken per repeat;
-medians of 3 repeats, spread given.
+medians of 3 repeats, spread given. The boundary index cache
+(``forecasting.admin_join.cache_dir``) is warmed by one untimed run first, as
+it is after a user's first ingest; that first run is reported as
+``<case>_cold_cache_seconds``.
 """
 
 from __future__ import annotations
@@ -28,9 +31,14 @@ from experiments.paths import data_dir as resolve_data_dir
 REPEATS = 3
 
 
-def _child(mode: str, city: str, files: list[str], data: str, out: str) -> dict[str, Any]:
+def _child(
+    mode: str, city: str, files: list[str], data: str, out: str, cache: str
+) -> dict[str, Any]:
+    import os
+
     cmd = [sys.executable, "-m", "experiments.bench.ingest_bench", mode, city, data, out, *files]
-    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    env = {**os.environ, "PATROL_CACHE_DIR": cache}
+    res = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
     if res.returncode != 0:
         msg = f"ingest bench child failed ({' '.join(cmd[:5])} …): {res.stderr[-2000:]}"
         raise RuntimeError(msg)
@@ -43,9 +51,11 @@ def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
     write_s, total_ratio = [], []
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "incidents.parquet")
+        cache = str(Path(tmp) / "cache")
+        cold = _child("ingest", city, names, str(data), out, cache)  # builds the boundary cache
         for _ in range(REPEATS):
-            bare = _child("bare", city, names, str(data), out)
-            ing = _child("ingest", city, names, str(data), out)
+            bare = _child("bare", city, names, str(data), out, cache)
+            ing = _child("ingest", city, names, str(data), out, cache)
             bare_s.append(bare["seconds"])
             ingest_s.append(ing["seconds"])
             write_s.append(ing["write_seconds"])
@@ -59,6 +69,7 @@ def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
         "ratio": ratio,
         "total_ratio": total_ratio,
         "write_s": write_s,
+        "cold_s": cold["seconds"],
         "rss_mb": rss,
         "summary": summary,
     }
@@ -98,6 +109,16 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
         bench.add(
             f"{name}_csv_read_seconds", statistics.median(m["bare_s"]), "s", repeats=m["bare_s"]
         )
+        bench.add(
+            f"{name}_write_seconds", statistics.median(m["write_s"]), "s", repeats=m["write_s"]
+        )
+        bench.add(
+            f"{name}_with_write_vs_csv_read",
+            statistics.median(m["total_ratio"]),
+            "ratio",
+            repeats=m["total_ratio"],
+        )
+        bench.add(f"{name}_cold_cache_seconds", m["cold_s"], "s")
         s = m["summary"]
         bench.add(f"{name}_rows_read", s["rows_read"], "rows")
         bench.add(f"{name}_rows_kept", s["rows_kept"], "rows")
