@@ -66,6 +66,7 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         env.close()
     write_rows(rows, out)
-    write_run_info(out, config=vars(args) | {"env": cfg}, seed=args.seed, inputs=[sdir])
+    settings = {k: v for k, v in vars(args).items() if k != "func"}
+    write_run_info(out, config=settings | {"env": cfg}, seed=args.seed, inputs=[sdir])
     print(f"wrote {out}")
     return 0
