@@ -48,6 +48,8 @@ def _risk_stage(sdir: Path, data: Path, seed: int) -> Path | None:
         return None  # forecasting not installed: keep the planted risk
     import yaml
 
+    from experiments.commands.nets import load_recipe
+
     window = yaml.safe_load((sdir / "scenario.yaml").read_text())["date_window"]
     paths = synthetic_incidents_for_scenario(
         sdir,
@@ -56,6 +58,7 @@ def _risk_stage(sdir: Path, data: Path, seed: int) -> Path | None:
         seed=seed,
         out_csv=data / "synthetic_crime_incidents_2024.csv",
         incidents_parquet=data / "incidents.parquet",
+        planted_hotspots=load_recipe("synthetic")["hotspots"],  # the log matches the planted risk
     )
     risk_from_incidents(sdir, paths["incidents"], fit_start="2024-01-01", fit_end="2024-09-30")
     return paths["incidents"]
