@@ -118,6 +118,21 @@ class Forecaster(abc.ABC):
         return {"name": self.name, "target": self.target}
 
 
+class Frozen(Forecaster):
+    """An already fitted forecaster (e.g. a loaded checkpoint): ``fit`` keeps it as it is."""
+
+    def __init__(self, inner: Forecaster) -> None:
+        super().__init__(target=inner.target)
+        self.inner = inner
+        self.name = inner.name
+
+    def predict(self, history: HourlyTensor, *, horizon: int = 24) -> np.ndarray:
+        return self.inner.predict(history, horizon=horizon)
+
+    def describe(self) -> dict[str, Any]:
+        return {**self.inner.describe(), "frozen": True}
+
+
 class _RateTimesProfile(Forecaster):
     """A per-zone rate spread over the coming hours by the city hour-of-week profile."""
 

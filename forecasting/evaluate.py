@@ -194,7 +194,7 @@ def score(
         rows.append(row)
         for shift in SHIFTS:
             m = shift_of == shift
-            sr = {"model": name, "shift": shift}
+            sr: dict[str, Any] = {"model": name, "shift": shift}
             sr["mae"] = mae(pred[m], rf.actual[m])
             sr.update(
                 daily_ranking_scores(_daily(pred, days, m), _daily(rf.actual, days, m), area_km2)
@@ -338,7 +338,7 @@ def plot_curves(rf: RollingForecast, area_km2: np.ndarray, out_dir: Path) -> Pat
         tot = actual.sum()
         for d in range(len(days)):
             if actual[d].sum() > 0:
-                hr += coverage_curve(p[d], actual[d], area_km2, coverages=CURVE_COVERAGES) * (
+                hr += coverage_curve(p[d], actual[d], area_km2, coverages=list(CURVE_COVERAGES)) * (
                     actual[d].sum() / tot
                 )
         style = "-" if name == "stgcn" else "--"

@@ -184,7 +184,7 @@ class STGCN(nn.Module):
         # weights of the baseline blend (softmax; equal at the start)
         self.mix_logits = nn.Parameter(torch.zeros(max(cfg.base_components, 1)))
         last = self.head[-1]
-        assert isinstance(last, nn.Conv2d)
+        assert isinstance(last, nn.Conv2d) and last.bias is not None
         nn.init.zeros_(last.weight)
         nn.init.zeros_(last.bias)
 

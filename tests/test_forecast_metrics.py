@@ -64,6 +64,7 @@ def test_errors_and_deviance() -> None:
     assert math.isfinite(poisson_deviance(np.zeros(2), np.ones(2)))
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_train_and_evaluate_cli_on_dc(tmp_path) -> None:
     """`patrol forecast train` then `evaluate --checkpoint`: leaderboard, plots, summary."""

@@ -26,7 +26,7 @@ H3_RES = 8
 
 def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
     from experiments.paths import data_dir as resolve
-    from forecasting.baselines import history_view, zone_areas_km2
+    from forecasting.baselines import Frozen, history_view, zone_areas_km2
     from forecasting.evaluate import (
         SPLITS,
         baseline_models,
@@ -69,7 +69,7 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
             t_inf.append(time.perf_counter() - t1)
         infer_s.append(float(np.median(t_inf)))
         rf = rolling_forecasts(
-            [_Fitted(model)], tensor, incidents=incidents, log=lambda *_: None, **split
+            [Frozen(model)], tensor, incidents=incidents, log=lambda *_: None, **split
         )
         board, _ = score(rf, area_km2=area)
         p = float(board.loc[board["model"] == "stgcn", "pai@5%"].iloc[0])
@@ -96,20 +96,3 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
         res.add(f"pai5[{row['model']}]", float(row["pai@5%"]), "PAI")
     res.add("zones", float(tensor.n_zones), "count")
     return res.write(runs_dir)
-
-
-class _Fitted:
-    """An already trained model inside ``rolling_forecasts`` (its fit is a no-op)."""
-
-    def __init__(self, inner) -> None:  # type: ignore[no-untyped-def]
-        self.inner = inner
-        self.name = inner.name
-
-    def fit(self, train, *, incidents=None):  # type: ignore[no-untyped-def]
-        return self
-
-    def predict(self, history, *, horizon: int = 24):  # type: ignore[no-untyped-def]
-        return self.inner.predict(history, horizon=horizon)
-
-    def describe(self):  # type: ignore[no-untyped-def]
-        return self.inner.describe()

@@ -136,36 +136,20 @@ def _crime_files(city: str) -> list[str]:
 
 
 def _models(args: argparse.Namespace) -> list[Any]:
+    from forecasting.baselines import Frozen
     from forecasting.evaluate import baseline_models
     from forecasting.train import STGCNForecaster
 
-    chosen = []
+    chosen: list[Any] = []
     for m in baseline_models(target=args.target):
         if m.name in args.models:
             chosen.append(m)
     if "stgcn" in args.models:
         if args.checkpoint:
-            chosen.append(_Frozen(STGCNForecaster.load(args.checkpoint)))
+            chosen.append(Frozen(STGCNForecaster.load(args.checkpoint)))
         else:
             chosen.append(_stgcn(args))
     return chosen
-
-
-class _Frozen:
-    """A loaded checkpoint: ``fit`` does nothing (it was trained on the training months)."""
-
-    def __init__(self, inner: Any) -> None:
-        self.inner = inner
-        self.name = inner.name
-
-    def fit(self, train: Any, *, incidents: Any = None) -> Any:
-        return self
-
-    def predict(self, history: Any, *, horizon: int = 24) -> Any:
-        return self.inner.predict(history, horizon=horizon)
-
-    def describe(self) -> dict[str, Any]:
-        return {**self.inner.describe(), "checkpoint": True}
 
 
 def _evaluate(args: argparse.Namespace) -> int:
