@@ -317,13 +317,13 @@ def ingest_frames(
     reason_names = np.array([None, *REASONS], dtype=object)[reason]
     lap("admin_join")
     quarantine = _quarantine_table(raws, files, pos, reason_names, detail)
+    lap("quarantine")
     rows_read = sum(r.n_rows for r in raws)
     counts = np.bincount(reason, minlength=len(REASONS) + 1)
     by_reason = {r: int(counts[i + 1]) for i, r in enumerate(REASONS)}
     by_reason["malformed_row"] = sum(len(r.bad_rows) for r in raws)
-    src_names, src_counts = np.unique(
-        pd.Series(coord_src[keep]).fillna("none").to_numpy(str), return_counts=True
-    )
+    src_counts = np.bincount(coord_src[keep], minlength=len(COORD_SOURCES))
+    src_names = COORD_SOURCES
     summary: dict[str, Any] = {
         "city": city,
         "timezone": tz,
@@ -358,7 +358,7 @@ def ingest_frames(
             "rule": "repeated hour -> earlier (daylight) instant; skipped hour -> +1 h",
         },
         "time_basis": time_basis,
-        "coordinate_source": {str(k): int(v) for k, v in zip(src_names, src_counts, strict=True)},
+        "coordinate_source": {k: int(v) for k, v in zip(src_names, src_counts, strict=True) if v},
         "admin_join": admin_stats,
         "max_report_lag_days": max_report_lag_days,
         "seconds": round(_time.perf_counter() - t0, 3),
@@ -374,6 +374,14 @@ def ingest_frames(
 
 
 _SHIFT_CODES = {"DAY": 0, "EVENING": 1, "MIDNIGHT": 2}
+COORD_SOURCES = [
+    "none",
+    "latlon",
+    "xblock_state_plane",
+    "xblock_lonlat",
+    "x_state_plane",
+    "x_lonlat",
+]
 
 
 def _shift_of_hours(hours: np.ndarray) -> np.ndarray:
@@ -470,8 +478,8 @@ def _coordinates(
     lat, plat = num("lat")
     lon, plon = num("lon")
     present = plat & plon
-    src = np.full(len(lat), None, dtype=object)
-    src[present] = "latlon"
+    # Where the coordinates came from, as codes into COORD_SOURCES.
+    src = np.where(present, 1, 0).astype(np.int8)
     with np.errstate(invalid="ignore"):
         bad = present & (np.isnan(lat) | np.isnan(lon) | (np.abs(lat) > 90) | (np.abs(lon) > 180))
     if city != "seattle":
@@ -493,7 +501,9 @@ def _coordinates(
                 plon[sel], plat2[sel] = unproject(xv[sel], yv[sel], dc_src.STATE_PLANE)
             lon = np.where(ok, np.where(is_deg, xv, plon), lon)
             lat = np.where(ok, np.where(is_deg, yv, plat2), lat)
-            src = np.where(ok, np.where(is_deg, f"{xs}_lonlat", f"{xs}_state_plane"), src)
+            deg_code = COORD_SOURCES.index(f"{xs}_lonlat")
+            plane_code = COORD_SOURCES.index(f"{xs}_state_plane")
+            src = np.where(ok, np.where(is_deg, deg_code, plane_code), src).astype(np.int8)
             present = present | ok
             bad = bad & ~ok
             need = need & ~ok
