@@ -28,6 +28,7 @@ from forecasting.baselines import (
     Forecaster,
     ForecastInputError,
     future_hours,
+    history_view,
     hour_of_week,
     hour_of_week_profile,
     target_array,
@@ -183,16 +184,26 @@ class MohlerGrid(Forecaster):
     name = "mohler"
 
     def __init__(
-        self, *, target: str = "severity", diurnal: bool = True, max_lag_days: float = 60.0
+        self,
+        *,
+        target: str = "severity",
+        diurnal: bool = True,
+        max_lag_days: float = 30.0,
+        fit_days: int | None = 365,
     ) -> None:
         super().__init__(target=target)
         self.diurnal = diurnal
         self.max_lag_days = max_lag_days
+        self.fit_days = fit_days  # EM on the last this-many training days (None: all)
         self.params: MohlerFit | None = None
         self._profile = np.ones(168)
         self._severity_per_event: np.ndarray | None = None
 
     def fit(self, train: HourlyTensor, *, incidents: pd.DataFrame | None = None) -> MohlerGrid:
+        if self.fit_days is not None and len(train.hours) > 24 * self.fit_days:
+            train = history_view(
+                train, len(train.hours), start=len(train.hours) - 24 * self.fit_days
+            )
         cells, times = events_from_counts(train.counts)
         how = hour_of_week(train.hours)
         if self.diurnal:
@@ -238,6 +249,7 @@ class MohlerGrid(Forecaster):
         return {
             **super().describe(),
             "diurnal": self.diurnal,
+            "fit_days": self.fit_days,
             "theta": None if p is None else p.theta,
             "omega_per_day": None if p is None else p.omega,
             "em_iterations": None if p is None else p.iterations,
