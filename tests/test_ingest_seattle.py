@@ -187,3 +187,27 @@ def test_all_seattle_files(data: Path, tmp_path: Path) -> None:
     assert s["rows_read"] == 720821 == s["rows_kept"] + s["rows_quarantined"]
     assert s["quarantined_by_reason"].get("duplicate", 0) == 0
     assert res.incidents.column("severity").null_count == 0
+
+
+def test_renamed_later_portal_columns_map_cleanly(
+    data: Path, tmp_path: Path, y2018: tuple[list[str], list[list[str]]]
+) -> None:
+    """The later tazs-3rd5 export renamed columns (Offense Date, NIBRS_offense_code, …)."""
+    header, rows = y2018
+    renamed = {
+        "Offense Start DateTime": "Offense Date",
+        "Offense Code": "NIBRS_offense_code",
+        "Offense": "NIBRS Offense Code Description",
+        "Offense Parent Group": "Offense Category",
+        "Crime Against Category": "NIBRS Crime Against Category",
+        "Group A B": "NIBRS Group AB",
+        "MCPP": "Neighborhood",
+        "100 Block Address": "Block Address",
+    }
+    keep = [j for j, h in enumerate(header) if h != "Offense End DateTime"]
+    new_header = [renamed.get(header[j], header[j]) for j in keep]
+    new_rows = [[r[j] for j in keep] for r in rows[:400]]
+    a = ingest("seattle", [write_rows(tmp_path / "old.csv", header, rows[:400])], data_dir=data)
+    b = ingest("seattle", [write_rows(tmp_path / "new.csv", new_header, new_rows)], data_dir=data)
+    assert a.incidents.select(CORE_COLUMNS[5:]).equals(b.incidents.select(CORE_COLUMNS[5:]))
+    assert b.incidents.column("src_mcpp").equals(a.incidents.column("src_mcpp"))
