@@ -7,6 +7,7 @@ order of ``REASONS``), so rows read = rows kept + rows quarantined, always.
 from __future__ import annotations
 
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -162,8 +163,14 @@ def ingest_frames(
     lap("read")
     # Times (UTC instants).
     local_tz = tz if city == "seattle" else None
-    occ = parse_times(cols["occurred"], local_tz=local_tz)
-    rep = parse_times(cols["reported"], local_tz=local_tz)
+    # The two time columns and the coordinates are independent: parse them side by side
+    # (arrow and numpy release the GIL for the heavy parts).
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        f_occ = pool.submit(parse_times, cols["occurred"], local_tz=local_tz)
+        f_rep = pool.submit(parse_times, cols["reported"], local_tz=local_tz)
+        f_xy = pool.submit(_coordinates, city, cols)
+        occ, rep = f_occ.result(), f_rep.result()
+        lat, lon, coord_src, coord_present, coord_bad = f_xy.result()
     time_basis: dict[str, Any] = {}
     if city != "seattle":
         time_basis = _fix_mislabelled_local_times(cols, files, raws, occ, rep, tz)
@@ -179,8 +186,6 @@ def ingest_frames(
         nibrs = [None if v is None else sev.DC_OFFENSE_TO_NIBRS.get(v) for v in norm]
     entries = [sev.NIBRS.get(c) if c else None for c in nibrs]
     known = np.array([e is not None for e in entries] + [False])[codes]
-    # Coordinates.
-    lat, lon, coord_src, coord_present, coord_bad = _coordinates(city, cols)
 
     ids = pc.utf8_trim_whitespace(cols["id"])
     lap("offenses_coordinates")
