@@ -56,13 +56,19 @@ def random_trips(
     peak_density: float,
     seed: int,
     min_distance_m: float = 300.0,
+    max_distance_m: float | None = None,
     fringe_factor: float = 5.0,
+    routed: bool = True,
     prefix: str = "bg",
 ) -> int:
     """Write seeded random background routes; return the number of vehicles.
 
     ``peak_density``: vehicles inserted per hour per lane-km of road in the
     busiest hour; the other hours get ``peak_density × share(h) / max share``.
+    ``max_distance_m`` caps the straight-line trip length (city-wide nets:
+    urban trips are a few km, and routing time grows with it).
+    ``routed=False`` writes trips that SUMO routes when each vehicle departs
+    (for city-wide nets, where routing all 32 h up front takes many minutes).
     """
     if peak_density <= 0:
         msg = f"peak_density must be > 0 vehicles/h/lane-km, got {peak_density}"
@@ -73,13 +79,15 @@ def random_trips(
     net_file = Path(net_file).resolve()  # the tools run in a temporary folder
     out_routes = Path(out_routes).resolve()
     with tempfile.TemporaryDirectory(prefix="patrol-trips-") as tmp:
-        trips = Path(tmp) / "trips.trips.xml"
+        trips = Path(tmp) / "trips.trips.xml" if routed else out_routes
+        route_args = ["-r", str(out_routes), "--validate"] if routed else ["--no-validate"]
+        route_args += ["--duarouter-routing-algorithm", "astar"] if routed else []
         run_tool(
             [
                 tool("randomTrips.py"),
                 "-n", str(net_file),
                 "-o", str(trips),
-                "-r", str(out_routes),
+                *route_args,
                 "-b", "0",
                 "-e", str(DEMAND_END_S),
                 "--insertion-density", *densities,
@@ -90,7 +98,7 @@ def random_trips(
                 "--fringe-factor", str(fringe_factor),
                 "--trip-attributes", TRIP_ATTRIBUTES,
                 "--remove-loops",
-                "--validate",
+                *(["--max-distance", str(max_distance_m)] if max_distance_m else []),
             ],
             what="randomTrips.py (background traffic)",
             cwd=tmp,
@@ -106,7 +114,7 @@ def _drop_alt_file(out_routes: Path) -> None:
 
 
 def _count_vehicles(routes: Path) -> int:
-    return sum(1 for _, el in ET.iterparse(routes) if el.tag == "vehicle")
+    return sum(1 for _, el in ET.iterparse(routes) if el.tag in ("vehicle", "trip"))
 
 
 # --- calibration to counts -------------------------------------------------

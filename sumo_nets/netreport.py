@@ -73,7 +73,7 @@ def network_report(net_file: str | Path, *, routes: str | Path | None = None) ->
         "zero_length_edges": sum(1 for e in edges if e.getLength() < 0.1),
     }
     if routes is not None and Path(routes).exists():
-        n = sum(1 for _, el in ET.iterparse(routes) if el.tag == "vehicle")
+        n = sum(1 for _, el in ET.iterparse(routes) if el.tag in ("vehicle", "trip"))
         report["vehicles"] = n
     return report
 

@@ -548,11 +548,17 @@ def assemble_scenario(
         )
     else:
         n = demand.random_trips(
-            net_file, routes, peak_density=float(traffic.get("peak_density", 6.0)), seed=seed
+            net_file,
+            routes,
+            peak_density=float(traffic.get("peak_density", 6.0)),
+            max_distance_m=traffic.get("max_trip_m"),
+            routed=bool(traffic.get("routed", True)),
+            seed=seed,
         )
         traffic_line = (
             f"randomTrips at {traffic.get('peak_density', 6.0)} vehicles/h per lane-km in the "
             f"peak hour, hourly profile of sumo_nets.demand: {n} vehicles"
+            + ("" if traffic.get("routed", True) else " (trips, routed by SUMO at departure)")
         )
 
     window = recipe.get("date_window") or {}

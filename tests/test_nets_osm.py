@@ -176,7 +176,8 @@ def test_buildings_roundabouts_and_real_fuel_stations(tmp_path: Path) -> None:
     rb = osm.build_from_file(
         data / OSM_DIR / "seattle_osm_montlake_roundabout.osm",
         name="montlake", bbox=None, out_dir=tmp_path / "montlake", data_dir=data, seed=0,
-        recipe={"traffic": {"mode": "random", "peak_density": 2.0}, "min_scc_share": 0.3},
+        recipe={"traffic": {"mode": "random", "peak_density": 2.0, "routed": False},
+                "min_scc_share": 0.3},
     )  # fmt: skip
     folder = rb.parent
     doc = yaml.safe_load(rb.read_text())
@@ -184,6 +185,10 @@ def test_buildings_roundabouts_and_real_fuel_stations(tmp_path: Path) -> None:
     assert len(ET.parse(folder / "buildings.poly.xml").getroot().findall("poly")) > 10
     cfg = (folder / "montlake.sumocfg").read_text()
     assert "buildings.poly.xml" in cfg and "zones.poly.xml" in cfg
+    # routed: false writes trips that SUMO routes at departure (the dc-city setting).
+    rou = (folder / "montlake.rou.xml").read_text()
+    assert "<trip " in rou and "<vehicle " not in rou
+    assert json.loads((folder / "network_report.json").read_text())["vehicles"] > 10
 
     fuel = osm.build_from_file(
         data / OSM_DIR / "seattle_osm_slip_lane.osm",

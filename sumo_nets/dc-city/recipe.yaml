@@ -12,7 +12,11 @@ bbox: null              # citywide
 min_scc_share: 0.9
 traffic:
   mode: random          # counts exist only downtown: randomTrips at a documented density
-  peak_density: 3.0     # vehicles inserted per hour per lane-km in the peak hour
+  peak_density: 1.0     # vehicles inserted per hour per lane-km in the peak hour
+  max_trip_m: 5000      # straight-line trip length cap: urban trips are a few km
+  # Trips, routed by SUMO as each vehicle departs: routing all 32 h up front (57 k trips
+  # on 27 k edges) took 8.5 min here; an 8 h shift routes only its own third.
+  routed: false
 stations:
   count: 6              # placed by the grid rule
 start_edges: 16
