@@ -238,8 +238,15 @@ class PolygonLayer:
         """Rows whose own label names one of their point's candidate units: (rows, unit)."""
         ulabels, poly_code = np.unique(self.labels.astype(str), return_inverse=True)
         n_lab = len(ulabels)
-        code = pc.index_in(hint.take(pa.array(rows)), value_set=pa.array(ulabels.tolist()))
-        code = pc.fill_null(code, -1).to_numpy(zero_copy_only=False).astype(np.int64)
+        value_set = pa.array(ulabels.tolist(), pa.string())
+        if isinstance(hint, pa.DictionaryArray):  # look up each distinct label once
+            per_value = pc.index_in(hint.dictionary.cast(pa.string()), value_set=value_set)
+            per_value = pc.fill_null(per_value, -1).to_numpy(zero_copy_only=False)
+            ind = pc.fill_null(hint.indices.take(pa.array(rows)), -1).to_numpy(zero_copy_only=False)
+            code = np.where(ind >= 0, np.append(per_value, -1)[ind], -1).astype(np.int64)
+        else:
+            code = pc.index_in(hint.take(pa.array(rows)), value_set=value_set)
+            code = pc.fill_null(code, -1).to_numpy(zero_copy_only=False).astype(np.int64)
         pkey = pairs[:, 0] * n_lab + poly_code[pairs[:, 1]]
         order = np.argsort(pkey, kind="stable")
         sorted_keys = pkey[order]
@@ -385,8 +392,12 @@ def _json_dumps(obj: Any) -> str:
 
 def _as_arrow(values: Any) -> pa.Array:
     """A string column (arrow, pandas or numpy) as one arrow string array."""
+    if isinstance(values, pa.DictionaryArray):
+        return values
     if isinstance(values, pa.ChunkedArray):
-        return values.combine_chunks().cast(pa.string())
+        values = values.combine_chunks()
+    if isinstance(values, pa.DictionaryArray):
+        return values
     if isinstance(values, pa.Array):
         return values.cast(pa.string())
     if isinstance(values, pd.Series):

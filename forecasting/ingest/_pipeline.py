@@ -570,21 +570,39 @@ def _incident_ids(city: str, source_id: pa.Array, *, known_unique: bool = False)
     return pc.binary_join_element_wise(base, suffix, "")
 
 
-def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pa.ChunkedArray:
+def _dict_normalised(col: pa.ChunkedArray, fn: Any) -> pa.DictionaryArray:
+    """``fn`` applied to each distinct value only (labels repeat): a dictionary array."""
+    d = pc.dictionary_encode(col).combine_chunks()
+    return pa.DictionaryArray.from_arrays(d.indices, fn(d.dictionary))
+
+
+def _upper_trim(arr: pa.Array) -> pa.Array:
+    return pc.utf8_upper(pc.utf8_trim_whitespace(arr))
+
+
+def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pa.DictionaryArray:
     """The row's own label for layer ``name`` (normalised as the polygons' labels are)."""
     if city == "seattle":
-        arr = pc.utf8_upper(pc.utf8_trim_whitespace(cols[name].take(pa.array(rows))))
+        d = _dict_normalised(cols[name], _upper_trim)
     elif name == "block_group":
-        arr = pc.replace_substring_regex(
-            pc.utf8_trim_whitespace(cols[name].take(pa.array(rows))),
-            r"^(\d{6}) (\d)$",
-            r"11001\1\2",
+        d = _dict_normalised(
+            cols[name],
+            lambda a: pc.replace_substring_regex(
+                pc.utf8_trim_whitespace(a), r"^(\d{6}) (\d)$", r"11001\1\2"
+            ),
         )
     else:
-        col = cols["ward" if name.startswith("ward") else name].take(pa.array(rows))
-        arr = _strip_float(col) if name.startswith("ward") or name in dc_src.INTEGER_LIKE else col
-        arr = pc.utf8_trim_whitespace(arr)
-    return arr
+        src = cols["ward" if name.startswith("ward") else name]
+        numeric = name.startswith("ward") or name in dc_src.INTEGER_LIKE
+        d = _dict_normalised(src, _strip_float if numeric else pc.utf8_trim_whitespace)
+    return pa.DictionaryArray.from_arrays(d.indices.take(pa.array(rows)), d.dictionary)
+
+
+def _positions(sub: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
+    """Index in ``sub`` of each of ``rows`` (rows a subset of sub; both row numbers < n)."""
+    at = np.full(n, -1, dtype=np.int64)
+    at[sub] = np.arange(len(sub))
+    return at[rows]
 
 
 def _admin_columns(
@@ -606,7 +624,7 @@ def _admin_columns(
     points = None
     if "_points" in joined:  # reuse the distinct points of the area check
         cand, cp = joined["_points"]
-        points = UniquePoints(cp.geoms, cp.inverse[np.searchsorted(cand, keep)])
+        points = UniquePoints(cp.geoms, cp.inverse[_positions(cand, keep, len(cols["id"]))])
     elif layers and n:
         points = unique_points(x, y)
 
@@ -615,7 +633,7 @@ def _admin_columns(
         if name in joined and rows is None:  # already joined for the area check
             cand, idx, st = joined[name]
             stats[name] = st.as_dict()
-            return idx[np.searchsorted(cand, keep)]
+            return idx[_positions(cand, keep, len(cols["id"]))]
         sel = keep if rows is None else keep[rows]
         hint = _hint(city, name, cols, sel)
         if rows is None:
@@ -637,8 +655,11 @@ def _admin_columns(
         out["precinct"] = pc.coalesce(*precincts) if precincts else none
         upper = ("beat", "mcpp", "precinct", "sector")
         for k in sea_src.SOURCE_ADMIN:
-            col = cols[k].filter(kmask)
-            out[f"src_{k}"] = pc.utf8_upper(pc.utf8_trim_whitespace(col)) if k in upper else col
+            if k in upper:  # normalised once per distinct value
+                d = _dict_normalised(cols[k], _upper_trim)
+                out[f"src_{k}"] = d.filter(kmask).cast(pa.string())
+            else:
+                out[f"src_{k}"] = cols[k].filter(kmask)
         return out, stats
     if city == "dc" and layers:
         new = np.asarray(local >= DC_WARDS_2022_FROM)
