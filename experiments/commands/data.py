@@ -94,9 +94,25 @@ def _ingest(args: argparse.Namespace) -> int:
         _print_summary(exc.result.summary, paths)  # type: ignore[attr-defined]
         print(f"patrol data ingest: error: {exc}")
         return 3
+    result.summary["provenance"] = _provenance(result.summary)
     paths = write_outputs(result, args.out)
     _print_summary(result.summary, paths)
     return 0
+
+
+def _provenance(summary: dict) -> dict:
+    """What a run folder keeps (DESIGN.md): command, code version, packages, input hashes."""
+    import sys
+
+    from experiments.runinfo import git_sha, package_versions, sha256_file
+
+    files = [f["path"] for f in summary.get("files", [])]
+    return {
+        "command": sys.argv,
+        "git_sha": git_sha(),
+        "versions": package_versions(),
+        "inputs_sha256": {f: sha256_file(f) for f in files},
+    }
 
 
 def _download(args: argparse.Namespace) -> int:
