@@ -74,3 +74,10 @@ forecast-train: $(STAMP)
 
 clean:
 	rm -rf build $(RUNS_DIR)
+
+# Real-city networks (docs/networks.md): report + PNG of a built scenario; OSM download.
+nets-report: $(STAMP)
+	$(PATROL) nets report --scenario $(SCENARIO) --runs-dir $(RUNS_DIR)
+
+nets-download: $(STAMP)
+	$(PATROL) nets download --bbox=$(BBOX) --out $(OUT)
