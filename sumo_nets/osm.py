@@ -255,7 +255,7 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
         out_dir=out_dir,
         data_dir=data_dir,
         seed=seed,
-        recipe=recipe,
+        recipe={"build_command": f"patrol nets build --scenario {recipe['name']}", **recipe},
     )
 
 
