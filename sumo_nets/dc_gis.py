@@ -475,7 +475,8 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
         rel.append((AADT_FILE, "DDOT 2024 AADT traffic counts per segment: the demand targets"))
     lic = (
         "Government of the District of Columbia, DC Open Data (opendata.dc.gov / DC GIS); "
-        "DC Open Data publishes under CC BY 4.0 — credit the District of Columbia"
+        "generally CC BY 4.0 (check the portal entry before redistribution) — credit the "
+        "District of Columbia"
     )
     sources = [{"file": f, "what": w, "licence": lic} for f, w in rel]
     box_txt = ",".join(f"{v:.6f}" for v in bbox) if bbox else "citywide"
