@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import gzip
 import io
+import itertools
 from datetime import datetime
 from pathlib import Path
 
@@ -55,11 +56,20 @@ def us_format(iso: str) -> str:
     return datetime.fromisoformat(iso).strftime("%m/%d/%Y %I:%M:%S %p")
 
 
-@pytest.mark.parametrize("year", [2012, 2016, 2020, 2022])
+def head_rows(path: Path, n: int) -> tuple[list[str], list[list[str]]]:
+    """Header and the first ``n`` data rows (csv module, independent of the ingest's reader)."""
+    with gzip.open(path, "rt", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        return header, list(itertools.islice(reader, n))
+
+
+@pytest.mark.parametrize("year", range(2012, 2023))
 def test_rows_in_equal_kept_plus_quarantined(data: Path, tmp_path: Path, year: int) -> None:
-    header, rows = read_rows(data / SEA.format(year))
-    part = write_rows(tmp_path / f"s{year}.csv.gz", header, rows[:: max(1, len(rows) // 2000)])
-    n_in = len(rows[:: max(1, len(rows) // 2000)])
+    """Every yearly file: a 3 000-row slice, each row kept or quarantined with a reason."""
+    header, rows = head_rows(data / SEA.format(year), 3000)
+    part = write_rows(tmp_path / f"s{year}.csv.gz", header, rows)
+    n_in = len(rows)
     res = ingest("seattle", [part], data_dir=data)
     s = res.summary
     assert s["rows_read"] == n_in == s["rows_kept"] + s["rows_quarantined"]
