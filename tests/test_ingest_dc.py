@@ -274,3 +274,14 @@ def test_boundary_index_cache_gives_the_same_joins(
     assert warm.incidents.equals(cold.incidents)
     assert warm.summary["admin_join"] == cold.summary["admin_join"]
     ing._layer.cache_clear()
+
+
+def test_admin_columns_constant_matches_output(data: Path, tmp_path: Path) -> None:
+    from forecasting.ingest import ADMIN_COLUMNS
+
+    header, rows, _ = read_rows(data / DC_FILES["2024"])
+    part = write_rows(tmp_path / "s.csv", header, rows[:50])
+    res = ingest("dc", [part], data_dir=data)
+    assert res.incidents.column_names == CORE_COLUMNS + ADMIN_COLUMNS["dc"]
+    syn = ingest("synthetic", [part])
+    assert syn.incidents.column_names == CORE_COLUMNS + ADMIN_COLUMNS["synthetic"]

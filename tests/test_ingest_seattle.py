@@ -221,3 +221,13 @@ def test_renamed_later_portal_columns_map_cleanly(
     b = ingest("seattle", [write_rows(tmp_path / "new.csv", new_header, new_rows)], data_dir=data)
     assert a.incidents.select(CORE_COLUMNS[5:]).equals(b.incidents.select(CORE_COLUMNS[5:]))
     assert b.incidents.column("src_mcpp").equals(a.incidents.column("src_mcpp"))
+
+
+def test_admin_columns_constant_matches_output(
+    data: Path, tmp_path: Path, y2018: tuple[list[str], list[list[str]]]
+) -> None:
+    from forecasting.ingest import ADMIN_COLUMNS
+
+    header, rows = y2018
+    res = ingest("seattle", [write_rows(tmp_path / "s.csv", header, rows[:50])], data_dir=data)
+    assert res.incidents.column_names == CORE_COLUMNS + ADMIN_COLUMNS["seattle"]

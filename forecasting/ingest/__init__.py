@@ -27,6 +27,8 @@ import pyarrow.parquet as pq
 import shapely
 
 from forecasting.admin_join import PolygonLayer, read_polygons, utm_crs
+from forecasting.ingest import dc as dc_src
+from forecasting.ingest import seattle as sea_src
 from forecasting.ingest._errors import (
     IngestError,
     MalformedFileError,
@@ -43,6 +45,7 @@ from forecasting.ingest._pipeline import (
 )
 
 __all__ = [
+    "ADMIN_COLUMNS",
     "CITIES",
     "REASONS",
     "IngestError",
@@ -74,6 +77,14 @@ SEATTLE_BOUNDARIES = {
     "mcpp": ("seattle/boundaries/seattle_mcpp_boundaries.geojson", "NEIGHBORHOOD"),
 }
 SEATTLE_OUTSIDE_BEAT = "99"  # SPD's beat for water / outside the city
+
+# The columns after CORE_FIELDS, per city (all strings): joined units, then the row's own.
+_DC_ADMIN = ["ward", "ward_version", "psa", "district", "neighborhood_cluster", "block_group"]
+ADMIN_COLUMNS: dict[str, list[str]] = {
+    "dc": _DC_ADMIN + [f"src_{k}" for k in dc_src.SOURCE_ADMIN],
+    "synthetic": _DC_ADMIN + [f"src_{k}" for k in dc_src.SOURCE_ADMIN],
+    "seattle": ["beat", "mcpp", "precinct"] + [f"src_{k}" for k in sea_src.SOURCE_ADMIN],
+}
 
 
 def expand_inputs(
