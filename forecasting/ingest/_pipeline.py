@@ -250,8 +250,7 @@ def ingest_frames(
 
     # Assemble kept rows.
     k_utc = chosen[keep]
-    local = pd.DatetimeIndex(k_utc).tz_localize("UTC").tz_convert(tz)
-    hours = np.asarray(local.hour)
+    hours = local_hours(k_utc, tz)
     shift_code = _shift_of_hours(hours).astype(np.int8)
     k_codes = codes[keep]
 
@@ -312,7 +311,7 @@ def ingest_frames(
     arrays: list[Any] = [core[f.name] for f in schema_fields]
     lap("assemble")
     admin, admin_stats = _admin_columns(
-        city, cols, keep, kmask, x[keep], y[keep], local, layers, joined
+        city, cols, keep, kmask, x[keep], y[keep], k_utc, layers, joined
     )
     for name, values in admin.items():
         schema_fields.append(pa.field(name, pa.string()))
@@ -598,6 +597,16 @@ def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pa.Dictionar
     return pa.DictionaryArray.from_arrays(d.indices.take(pa.array(rows)), d.dictionary)
 
 
+def local_hours(utc: np.ndarray, tz: str) -> np.ndarray:
+    """Local hour of day of UTC instants; the offset is looked up once per distinct UTC hour."""
+    us = utc.astype("datetime64[us]").astype(np.int64)
+    hour_us = np.int64(3_600_000_000)
+    codes, uniq = pd.factorize(us // hour_us)
+    local = pd.DatetimeIndex((uniq * hour_us).astype("datetime64[us]")).tz_localize("UTC")
+    offset = local.tz_convert(tz).tz_localize(None).as_unit("us").asi8 - local.as_unit("us").asi8
+    return ((us + offset[codes]) // hour_us) % 24
+
+
 def _positions(sub: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
     """Index in ``sub`` of each of ``rows`` (rows a subset of sub; both row numbers < n)."""
     at = np.full(n, -1, dtype=np.int64)
@@ -612,7 +621,7 @@ def _admin_columns(
     kmask: pa.Array,
     x: np.ndarray,
     y: np.ndarray,
-    local: pd.DatetimeIndex,
+    utc: np.ndarray,
     layers: dict[str, Any],
     joined: dict[str, Any],
 ) -> tuple[dict[str, pa.Array], dict[str, Any]]:
@@ -662,7 +671,7 @@ def _admin_columns(
                 out[f"src_{k}"] = cols[k].filter(kmask)
         return out, stats
     if city == "dc" and layers:
-        new = np.asarray(local >= DC_WARDS_2022_FROM)
+        new = utc >= np.datetime64(DC_WARDS_2022_FROM.tz_convert("UTC").tz_localize(None), "us")
         ward = np.full(n, None, dtype=object)
         for ver, mask in (("2022", new), ("2012", ~new)):
             if mask.any():
