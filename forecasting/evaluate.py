@@ -258,34 +258,51 @@ def edge_evaluation(
 
     scenario_dir = Path(scenario_dir)
     spec = read_scenario(scenario_dir)
-    ez_path = scenario_dir / str(
-        (spec.get("risk") or {}).get("edge_zone", "risk/edge_zone.parquet")
-    )
-    if not ez_path.is_file():
-        msg = f"{ez_path}: no edge_zone table; run `patrol data snap` for this scenario"
-        raise EvaluationError(msg)
-    ez = pd.read_parquet(ez_path)
     net = read_net(scenario_dir / str(spec["net"]))
     edges = net.edges.reset_index(drop=True)
     e_index = pd.Index(edges["edge_id"].astype(str))
     z_index = pd.Index(tensor.zone_ids)
-    ok = z_index.get_indexer(ez["zone_id"].astype(str)) >= 0
-    ok &= e_index.get_indexer(ez["edge_id"].astype(str)) >= 0
-    ez = ez[ok]
-    share = sp.csr_matrix(
-        (
-            ez["share"].to_numpy(float),
-            (e_index.get_indexer(ez["edge_id"].astype(str)), z_index.get_indexer(ez["zone_id"])),
-        ),
-        shape=(len(e_index), len(z_index)),
+    ez_path = scenario_dir / str(
+        (spec.get("risk") or {}).get("edge_zone", "risk/edge_zone.parquet")
     )
+    ez = pd.read_parquet(ez_path) if ez_path.is_file() else None
+    if ez is not None and (z_index.get_indexer(ez["zone_id"].astype(str)) >= 0).mean() > 0.9:
+        ok = z_index.get_indexer(ez["zone_id"].astype(str)) >= 0
+        ok &= e_index.get_indexer(ez["edge_id"].astype(str)) >= 0
+        ez = ez[ok]
+        rows = e_index.get_indexer(ez["edge_id"].astype(str))
+        cols = z_index.get_indexer(ez["zone_id"].astype(str))
+        vals = ez["share"].to_numpy(float)
+    else:
+        # the scenario's edge_zone is on other zones: give each edge to the zone of its
+        # midpoint, sharing the zone's risk in proportion to road length
+        from scipy.spatial import cKDTree
+
+        from forecasting.baselines import project_m, zone_areas_km2, zone_centroids
+
+        mx, my = net.edge_midpoints_xy()
+        lon, lat = net.xy_to_lonlat(mx, my)
+        zlat, zlon = zone_centroids(tensor)
+        lat0, lon0 = float(np.mean(zlat)), float(np.mean(zlon))
+        dist, zi = cKDTree(project_m(zlat, zlon, lat0, lon0)).query(project_m(lat, lon, lat0, lon0))
+        radius = 1.2 * np.sqrt(zone_areas_km2(tensor) * 1e6 / np.pi)
+        inside = dist <= radius[zi]
+        length = edges["length_m"].to_numpy(float)
+        zone_len = np.bincount(zi[inside], weights=length[inside], minlength=len(z_index))
+        rows = np.flatnonzero(inside)
+        cols = zi[inside]
+        vals = length[inside] / zone_len[cols]
+    share = sp.csr_matrix((vals, (rows, cols)), shape=(len(e_index), len(z_index)))
     t = pd.DatetimeIndex(pd.to_datetime(incidents["time"], utc=True)).tz_convert(rf.hours.tz)
     in_test = np.asarray((t >= rf.hours[0]) & (t < rf.hours[-1] + pd.Timedelta(hours=1)))
     test_inc = incidents.loc[in_test].reset_index(drop=True)
     snapped = snap_incidents(test_inc, net)
     st = snapped.table
-    good = (st["status"] == "snapped").to_numpy()
-    hour = rf.hours.get_indexer(pd.DatetimeIndex(t[in_test]).floor("h"))
+    good = (st["status"] == "snapped").to_numpy().copy()
+    # floor in UTC: local hours are ambiguous on the DST fall-back day
+    hour = rf.hours.get_indexer(
+        pd.DatetimeIndex(t[in_test]).tz_convert("UTC").floor("h").tz_convert(rf.hours.tz)
+    )
     ei = e_index.get_indexer(st["edge_id"].astype(str))
     good &= (hour >= 0) & (ei >= 0)
     w = test_inc["severity"].to_numpy(float) if target == "severity" else np.ones(len(test_inc))

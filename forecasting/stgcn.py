@@ -44,7 +44,8 @@ class STGCNConfig:
     cheb_k: int = 3  # Chebyshev order (terms T_0 .. T_{K-1})
     dropout: float = 0.2
     residual_blocks: int = 4  # departures from the baseline per block of the horizon (24: hourly)
-    base_components: int = 3  # classic rate estimators the baseline blends (0: given baseline)
+    base_components: int = 5  # classic rate estimators the baseline blends (train.py)
+    network: bool = True  # False: the learned blend alone (the ablation of the ST-Conv blocks)
 
     def __post_init__(self) -> None:
         problems = []
@@ -211,6 +212,8 @@ class STGCN(nn.Module):
         h = self.out_norm(h.permute(0, 2, 3, 1)).permute(0, 3, 1, 2)
         h = torch.cat([h, s.expand(b, -1, 1, z)], dim=1)
         residual = self.head(h)[:, :, 0, :][:, self.block_of_hour, :]  # [B, H, Z]
+        if not self.cfg.network:
+            residual = torch.zeros_like(residual)
         if components is not None:
             w = torch.softmax(self.mix_logits, dim=0).view(1, -1, 1)
             blend = (w * components).sum(dim=1, keepdim=True)  # [B, 1, Z]

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import scipy.sparse as sp
 import torch
 
 from forecasting.baselines import (
@@ -51,6 +52,7 @@ class TrainConfig:
     warmup_days: int = 28  # first origins need this much history for the trailing features
     loss: str = "poisson"  # "poisson" | "negbin"
     weight_decay: float = 1e-4
+    blend_lr_factor: float = 30.0  # learning rate of the baseline blend's weights ÷ lr
     seed: int = 0
     threads: int = 1  # 2 threads on a shared 2-core box ran 20x slower (OpenMP spinning)
     target: str = "severity"
@@ -202,18 +204,44 @@ def log_profile(sc: FeatureScaler, hours: pd.DatetimeIndex) -> np.ndarray:
     return np.log(np.maximum(sc.profile[hour_of_week(hours)], 1e-3)).astype(np.float32)
 
 
-def base_components(cs: np.ndarray, origins: np.ndarray, sc: FeatureScaler) -> np.ndarray:
-    """``[B, 3, Z]`` rates per hour at each origin: training long-term, last 28 and 91 days.
+def neighbour_mean_operator(adjacency: Any) -> sp.csr_matrix:
+    """Row-normalised adjacency (a zone with no neighbours keeps its own value)."""
+    a = sp.csr_matrix(adjacency, dtype=np.float64)
+    a = ((a + a.T) > 0).astype(np.float64)
+    deg = np.asarray(a.sum(axis=1)).ravel()
+    a = a + sp.diags((deg == 0).astype(np.float64))
+    deg = np.asarray(a.sum(axis=1)).ravel()
+    return sp.csr_matrix(sp.diags(1.0 / deg) @ a)
 
-    The last two read only hours before the origin (shorter windows at the data start).
+
+BASE_COMPONENTS = (
+    "training long-term",
+    "all history",
+    "last 28 days",
+    "last 91 days",
+    "neighbours' history",
+)
+
+
+def base_components(
+    cs: np.ndarray, origins: np.ndarray, sc: FeatureScaler, neighbours: sp.csr_matrix
+) -> np.ndarray:
+    """``[B, 5, Z]`` rates per hour at each origin, the estimators of ``BASE_COMPONENTS``.
+
+    ``cs`` is the cumulative target of the whole history; everything but the
+    training long-term rate reads only hours before the origin (shorter
+    windows at the data start).
     """
     origins = np.asarray(origins, np.int64)
-    out = np.empty((len(origins), 1 + len(TRAILING_DAYS), cs.shape[1]), np.float32)
+    out = np.empty((len(origins), len(BASE_COMPONENTS), cs.shape[1]), np.float32)
     out[:, 0] = sc.base_rate[None, :]
+    expanding = cs[origins] / np.maximum(origins, 1)[:, None]
+    out[:, 1] = expanding
     for i, days in enumerate(TRAILING_DAYS):
         lo = np.maximum(origins - 24 * days, 0)
         span = np.maximum(origins - lo, 1)[:, None].astype(np.float64)
-        out[:, 1 + i] = (cs[origins] - cs[lo]) / span
+        out[:, 2 + i] = (cs[origins] - cs[lo]) / span
+    out[:, 4] = (neighbours @ expanding.T).T
     return out
 
 
@@ -286,6 +314,7 @@ class STGCNForecaster(Forecaster):
         lp_all = torch.from_numpy(log_profile(sc, hours))  # profile of each hour as a target
         static = torch.from_numpy(sc.static)
         op = graph_operator(train.adjacency, cfg.graph_conv)
+        neighbours = neighbour_mean_operator(train.adjacency)
         lo = max(cfg.input_steps * 24, tc.warmup_days * 24)
         train_origins = np.arange(lo, split - cfg.horizon + 1)
         if tc.origin_hour is not None:
@@ -301,18 +330,23 @@ class STGCNForecaster(Forecaster):
             )
             raise ForecastInputError(msg)
         model = STGCN(cfg)
-        params = list(model.parameters())
+        net_params = [p for n, p in model.named_parameters() if n != "mix_logits"]
+        groups: list[dict[str, Any]] = [
+            {"params": net_params},
+            # the blend has a handful of weights: let it settle within a few epochs
+            {"params": [model.mix_logits], "lr": tc.lr * tc.blend_lr_factor, "weight_decay": 0.0},
+        ]
         log_r = None
         if tc.loss == "negbin":
             log_r = torch.nn.Parameter(torch.tensor(0.0))
-            params.append(log_r)
-        opt = torch.optim.Adam(params, lr=tc.lr, weight_decay=tc.weight_decay)
+            groups.append({"params": [log_r], "weight_decay": 0.0})
+        opt = torch.optim.Adam(groups, lr=tc.lr, weight_decay=tc.weight_decay)
         ahead = torch.arange(cfg.horizon)
 
         def batch(origins: np.ndarray) -> tuple[torch.Tensor, ...]:
             x = torch.from_numpy(step_features(cs, weekday, origins, cfg.input_steps, sc))
             tgt = torch.from_numpy(origins)[:, None] + ahead
-            comp = torch.from_numpy(base_components(cs, origins, sc))
+            comp = torch.from_numpy(base_components(cs, origins, sc, neighbours))
             return x, y_all[tgt], lp_all[tgt].unsqueeze(-1), comp
 
         def loss_of(out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -400,8 +434,14 @@ class STGCNForecaster(Forecaster):
         x = torch.from_numpy(feats)
         target_hours = future_hours(history, cfg.horizon)
         lp = torch.from_numpy(log_profile(self.scaler, target_hours)).view(1, -1, 1)
+        full = target_array(history, self.target)
         comp = torch.from_numpy(
-            base_components(cumulative(values), np.array([len(values)]), self.scaler)
+            base_components(
+                cumulative(full),
+                np.array([len(full)]),
+                self.scaler,
+                neighbour_mean_operator(history.adjacency),
+            )
         )
         with torch.no_grad():
             out = self.model(
