@@ -67,6 +67,13 @@ def _print_summary(summary: dict, paths: dict[str, Path]) -> None:
     gap = dst["nonexistent_occurred"] + dst["nonexistent_reported"]
     if amb or gap:
         print(f"  DST: {amb} times in a repeated hour, {gap} in a skipped hour ({dst['rule']})")
+    for path, basis in summary.get("time_basis", {}).items():
+        if basis.get("basis", "utc") != "utc":
+            print(
+                f"  {path}: times read as local time (SHIFT agrees "
+                f"{basis['shift_agreement_if_local']:.1%} that way, "
+                f"{basis['shift_agreement_if_utc']:.1%} as UTC)"
+            )
     for skipped in summary.get("skipped_files", []):
         print(f"  skipped {skipped['path']}: not a crime file of this city")
     for name, path in paths.items():
