@@ -451,6 +451,9 @@ CRIME_FILES: dict[str, list[str]] = {
 }
 
 
+MAX_CATEGORIES = 8
+
+
 def load_city(
     city: str,
     *,
@@ -487,6 +490,11 @@ def load_city(
     result = ingest(city, files, data_dir=root)
     cols = ["incident_id", "time", "lat", "lon", "severity", "offense_group"]
     incidents = result.incidents.select(cols).to_pandas()
+    # category arrays are [T, Z] each: keep the main offense groups, pool the rest
+    top = incidents["offense_group"].value_counts().index[:MAX_CATEGORIES]
+    incidents["offense_group"] = incidents["offense_group"].where(
+        incidents["offense_group"].isin(top), "other"
+    )
     tz = TIMEZONES[city]
     split = SPLITS[city]
     zones = zones_for(city=city, level="h3", h3_res=h3_res, data_dir=root)

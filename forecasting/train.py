@@ -29,6 +29,7 @@ from forecasting.baselines import (
     Forecaster,
     ForecastInputError,
     future_hours,
+    history_view,
     hour_of_week,
     hour_of_week_profile,
     target_array,
@@ -305,7 +306,9 @@ class STGCNForecaster(Forecaster):
         hours = train.hours
         t_end = hours[-1] + pd.Timedelta(hours=1)
         split = int(np.searchsorted(hours, t_end - pd.Timedelta(days=tc.validation_days)))
-        sc = fit_scaler(train, self.target)
+        # scales, static features and the long-term rate from the months before the
+        # validation split, so early stopping judges them on days they have not seen
+        sc = fit_scaler(history_view(train, split), self.target)
         cfg = STGCNConfig(**{**cfg.to_dict(), "static_features": sc.static.shape[1]})
         self.scaler, self.zone_ids = sc, list(train.zone_ids)
         cs = cumulative(values)
