@@ -152,6 +152,7 @@ def run(
     scenario = str(sdir)
 
     env = PatrolEnv(scenario)
+    _episode(env, seed=99)  # warm-up: first start, page cache, allocator
     ratios, resets, dps = [], [], []
     for k in range(REPEATS):
         t_reset, wall, n, edges = _episode(env, seed=k)
