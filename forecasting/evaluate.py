@@ -205,7 +205,7 @@ def score(
 
 
 def best_baseline(board: pd.DataFrame, *, metric: str = "pai@5%", model: str = "stgcn") -> str:
-    others = board[board["model"] != model]
+    others = board[~board["model"].astype(str).str.startswith(model)]  # stgcn and its ablations
     return str(others.loc[others[metric].idxmax(), "model"])
 
 

@@ -33,7 +33,9 @@ from forecasting.baselines import (
     hour_of_week,
     hour_of_week_profile,
     target_array,
+    zone_areas_km2,
 )
+from forecasting.metrics import daily_ranking_scores
 from forecasting.stgcn import STGCN, STGCNConfig, graph_operator
 from forecasting.tensors import HourlyTensor
 
@@ -53,15 +55,20 @@ class TrainConfig:
     warmup_days: int = 28  # first origins need this much history for the trailing features
     loss: str = "poisson"  # "poisson" | "negbin"
     weight_decay: float = 1e-4
+    early_stopping: str = "loss"  # "loss" (validation NLL) | "pai5" (−PAI at 5 % of area)
     blend_lr_factor: float = 30.0  # learning rate of the baseline blend's weights ÷ lr
     seed: int = 0
     threads: int = 1  # 2 threads on a shared 2-core box ran 20x slower (OpenMP spinning)
     target: str = "severity"
 
     def __post_init__(self) -> None:
+        problems = []
         if self.loss not in LOSSES:
-            msg = f"TrainConfig: loss {self.loss!r} not in {LOSSES}"
-            raise ValueError(msg)
+            problems.append(f"loss {self.loss!r} not in {LOSSES}")
+        if self.early_stopping not in ("loss", "pai5"):
+            problems.append(f"early_stopping {self.early_stopping!r} not in ('loss', 'pai5')")
+        if problems:
+            raise ValueError("TrainConfig: " + "; ".join(problems))
 
 
 @dataclass
@@ -357,15 +364,25 @@ class STGCNForecaster(Forecaster):
                 return negbin_nll(out, y, log_r)
             return poisson_nll(out, y)
 
+        areas = zone_areas_km2(train)
+
         def validation_loss() -> float:
+            """Mean NLL on the validation days, or −PAI@5 % of their daily forecasts."""
             if len(val_origins) == 0:
                 return float("nan")
             model.eval()
+            total, preds, actual = 0.0, [], []
             with torch.no_grad():
-                total = 0.0
                 for i in range(0, len(val_origins), tc.batch_size):
                     x, y, b, comp = batch(val_origins[i : i + tc.batch_size])
-                    total += loss_of(model(x, static, b, op, comp), y).item() * len(y)
+                    out = model(x, static, b, op, comp)
+                    total += loss_of(out, y).item() * len(y)
+                    preds.append(torch.exp(out).sum(dim=1).numpy())
+                    actual.append(y.sum(dim=1).numpy())
+            if tc.early_stopping == "pai5":
+                pred_d, act_d = np.concatenate(preds), np.concatenate(actual)
+                scores = daily_ranking_scores(pred_d, act_d, areas, coverages=(0.05,))
+                return -scores["pai@5%"]
             return total / len(val_origins)
 
         hist = TrainHistory()

@@ -9,6 +9,7 @@ from typing import Any
 
 MODEL_NAMES = (
     "stgcn",
+    "stgcn_blend",  # ablation: the ST-GCN's learned baseline blend without the network
     "long_term",
     "last_4_weeks",
     "hour_of_week",
@@ -34,6 +35,12 @@ def _add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--loss", choices=["poisson", "negbin"], default="poisson")
     p.add_argument("--graph-conv", choices=["cheb", "first_order"], default="cheb")
+    p.add_argument(
+        "--early-stopping",
+        choices=["loss", "pai5"],
+        default="loss",
+        help="validation criterion: Poisson NLL, or PAI at 5 %% of area",
+    )
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -48,7 +55,12 @@ def register(verbs: argparse._SubParsersAction) -> None:
     )
     _add_data_args(p)
     _add_train_args(p)
-    p.add_argument("--models", nargs="*", choices=MODEL_NAMES, default=list(MODEL_NAMES))
+    p.add_argument(
+        "--models",
+        nargs="*",
+        choices=MODEL_NAMES,
+        default=[m for m in MODEL_NAMES if m != "stgcn_blend"],
+    )
     p.add_argument("--checkpoint", default=None, help="use this trained ST-GCN (no training)")
     p.add_argument("--scenario", default=None, help="built scenario for road-length PAI")
     p.add_argument("--build-dir", default=None)
@@ -81,6 +93,7 @@ def _train_config(args: argparse.Namespace) -> Any:
         seed=args.seed,
         loss=args.loss,
         target=args.target,
+        early_stopping=args.early_stopping,
     )
 
 
@@ -144,6 +157,14 @@ def _models(args: argparse.Namespace) -> list[Any]:
     for m in baseline_models(target=args.target):
         if m.name in args.models:
             chosen.append(m)
+    if "stgcn_blend" in args.models:
+        blend = STGCNForecaster(
+            target=args.target,
+            model={"graph_conv": args.graph_conv, "network": False},
+            train=_train_config(args),
+        )
+        blend.name = "stgcn_blend"
+        chosen.append(blend)
     if "stgcn" in args.models:
         if args.checkpoint:
             chosen.append(Frozen(STGCNForecaster.load(args.checkpoint)))
