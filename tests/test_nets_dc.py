@@ -182,11 +182,14 @@ def test_full_dc_downtown(tmp_path: Path) -> None:
     env = PatrolEnv(path.parent, dates=["2024-11-05"], shift="DAY", incidents="none", k_slots=8)
     try:
         obs, _ = env.reset(seed=0)
-        for _ in range(60):
+        trunc = False
+        for _ in range(100_000):  # the whole 8 h DAY shift, in the calibrated traffic
             obs, _, term, trunc, _ = env.step(int(np.flatnonzero(obs["action_mask"])[0]))
             if term or trunc:
                 break
-        assert env.episode_metrics()["km"] > 1.0
+        metrics = env.episode_metrics()
+        assert trunc, metrics
+        assert metrics["decisions"] >= 100 and metrics["km"] > 20 and metrics["teleports"] <= 2
     finally:
         env.close()
 

@@ -60,6 +60,7 @@ def run_short_episode(folder: Path, date: str, *, decisions: int, shift: str = "
         obs, info = env.reset(seed=0)
         steps = 0
         elapsed = 0.0
+        ended = False
         for _ in range(decisions):
             mask = obs["action_mask"]
             action = int(np.flatnonzero(mask)[0])
@@ -67,8 +68,9 @@ def run_short_episode(folder: Path, date: str, *, decisions: int, shift: str = "
             steps += 1
             elapsed += info["elapsed_s"]
             if terminated or truncated:
+                ended = bool(truncated)
                 break
-        return {"steps": steps, "elapsed_s": elapsed, **env.episode_metrics()}
+        return {"steps": steps, "elapsed_s": elapsed, "shift_ended": ended, **env.episode_metrics()}
     finally:
         env.close()
 
@@ -246,5 +248,6 @@ def test_full_seattle_downtown(tmp_path: Path) -> None:
     assert 4000 <= scc["edges_before"] <= 6000  # netconvert makes ~5 400 edges of it
     assert report["junctions"] > 2000
     write_uniform_risk(path.parent, "2021-06-01")
-    res = run_short_episode(path.parent, "2021-06-01", decisions=60, shift="EVENING")
-    assert res["steps"] >= 30 and res["km"] > 1.0
+    res = run_short_episode(path.parent, "2021-06-01", decisions=100_000, shift="EVENING")
+    assert res["shift_ended"], res  # the whole 8 h shift, in its background traffic
+    assert res["steps"] >= 100 and res["km"] > 20 and res["teleports"] <= 2

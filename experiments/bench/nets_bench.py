@@ -2,7 +2,9 @@
 
 Build seconds: one full ``patrol nets build`` of each scenario (a build is
 minutes, so one run each unless ``PATROL_BENCH_BUILD_REPEATS`` asks for
-more). Env decisions/s: ``PatrolEnv`` stepping a seeded random valid policy
+more). Env decisions/s: ``PatrolEnv`` stepping a seeded random policy over the
+open *direction* slots (no dwell: a 5-min Koper stop is 300 simulated
+seconds in one decision and would make the figure a measure of the policy)
 for a fixed number of decisions on dc-downtown and seattle-downtown (with
 their background traffic) and on the synthetic city, in this one run,
 median of 3 repeats, so the ratios compare like with like.
@@ -26,7 +28,7 @@ REAL = ("seattle-downtown", "dc-downtown")
 CITY = ("dc-city",)
 # A date inside each scenario's date window.
 DATES = {"seattle-downtown": "2021-06-01", "dc-downtown": "2024-11-05", "synthetic": "2024-10-08"}
-DECISIONS = 150
+DECISIONS = 60
 REPEATS = 3
 
 
@@ -65,7 +67,8 @@ def _decisions_per_s(folder: Path, date: str, *, seed: int) -> tuple[float, int,
         sim = 0.0
         for _ in range(DECISIONS):
             valid = np.flatnonzero(obs["action_mask"])
-            obs, _, term, trunc, info = env.step(int(rng.choice(valid)))
+            drive = valid[valid // 2 < env.K]  # direction slots, scan on or off
+            obs, _, term, trunc, info = env.step(int(rng.choice(drive if drive.size else valid)))
             steps += 1
             sim += info["elapsed_s"]
             if term or trunc:
