@@ -44,7 +44,7 @@ class STGCNConfig:
     cheb_k: int = 3  # Chebyshev order (terms T_0 .. T_{K-1})
     dropout: float = 0.2
     residual_blocks: int = 4  # departures from the baseline per block of the horizon (24: hourly)
-    base_components: int = 5  # classic rate estimators the baseline blends (train.py)
+    base_components: int = 4  # classic rate estimators the baseline blends (train.py)
     network: bool = True  # False: the learned blend alone (the ablation of the ST-Conv blocks)
 
     def __post_init__(self) -> None:

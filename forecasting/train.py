@@ -223,7 +223,6 @@ def neighbour_mean_operator(adjacency: Any) -> sp.csr_matrix:
 
 
 BASE_COMPONENTS = (
-    "training long-term",
     "all history",
     "last 28 days",
     "last 91 days",
@@ -234,22 +233,23 @@ BASE_COMPONENTS = (
 def base_components(
     cs: np.ndarray, origins: np.ndarray, sc: FeatureScaler, neighbours: sp.csr_matrix
 ) -> np.ndarray:
-    """``[B, 5, Z]`` rates per hour at each origin, the estimators of ``BASE_COMPONENTS``.
+    """``[B, 4, Z]`` rates per hour at each origin, the estimators of ``BASE_COMPONENTS``.
 
-    ``cs`` is the cumulative target of the whole history; everything but the
-    training long-term rate reads only hours before the origin (shorter
-    windows at the data start).
+    ``cs`` is the cumulative target of the whole history; each reads only hours
+    before the origin (shorter windows at the data start). None is a rate fitted
+    on the training months as a whole: a blend learned on training days would
+    favour such an in-sample rate over the out-of-sample ones it meets later.
     """
+    del sc  # the static rates are inputs (features), not part of the blend
     origins = np.asarray(origins, np.int64)
     out = np.empty((len(origins), len(BASE_COMPONENTS), cs.shape[1]), np.float32)
-    out[:, 0] = sc.base_rate[None, :]
     expanding = cs[origins] / np.maximum(origins, 1)[:, None]
-    out[:, 1] = expanding
+    out[:, 0] = expanding
     for i, days in enumerate(TRAILING_DAYS):
         lo = np.maximum(origins - 24 * days, 0)
         span = np.maximum(origins - lo, 1)[:, None].astype(np.float64)
-        out[:, 2 + i] = (cs[origins] - cs[lo]) / span
-    out[:, 4] = (neighbours @ expanding.T).T
+        out[:, 1 + i] = (cs[origins] - cs[lo]) / span
+    out[:, 3] = (neighbours @ expanding.T).T
     return out
 
 
