@@ -436,8 +436,9 @@ def write_summary(board: pd.DataFrame, rf: RollingForecast, out_dir: Path, **ext
         summary["best_baseline"] = best
         for c in COVERAGES:
             k = f"pai@{round(c * 100)}%"
-            summary[f"stgcn_{k}_vs_best_baseline"] = float(st.loc["stgcn", k] / st.loc[best, k])
-        summary["best_baseline_by_pai5"] = best
+            best_k = best_baseline(board, metric=k)
+            summary[f"stgcn_{k}_vs_best_baseline"] = float(st.loc["stgcn", k] / st.loc[best_k, k])
+            summary[f"best_baseline_{k}"] = best_k
     path = out_dir / "summary.json"
     path.write_text(json.dumps(summary, indent=2, default=str))
     return path

@@ -72,7 +72,9 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--build-dir", default=None)
     p.add_argument("--tensor", required=True, help="HourlyTensor .npz on the scenario's zones")
     p.add_argument("--incidents", default=None, help="incidents.parquet (KDE at point level)")
-    p.add_argument("--model", choices=MODEL_NAMES, default="hour_of_week")
+    p.add_argument(
+        "--model", choices=[m for m in MODEL_NAMES if m != "stgcn_blend"], default="hour_of_week"
+    )
     p.add_argument("--checkpoint", default=None, help="ST-GCN checkpoint (for --model stgcn)")
     p.add_argument("--start", default=None, help="first date (default: the scenario's window)")
     p.add_argument("--end", default=None, help="last date, inclusive")
