@@ -491,7 +491,10 @@ class PatrolEnv(gym.Env):
             sim_res = simulation.getSubscriptionResults()
             if PATROL_ID in sim_res.get(VAR_TELEPORT_STARTING_VEHICLES_IDS, ()):
                 self.stats["teleports"] += 1
-            if not res or PATROL_ID in sim_res.get(VAR_ARRIVED_VEHICLES_IDS, ()):
+            road = res[VAR_ROAD_ID] if res else ""
+            # gone (arrived, removed) or pushed onto an edge the patrol may not drive
+            lost = not res or PATROL_ID in sim_res.get(VAR_ARRIVED_VEHICLES_IDS, ())
+            if lost or (road and road[0] != ":" and road not in index):
                 due = self._reinsert(acct)
                 if due is None:
                     return True, False
@@ -499,7 +502,6 @@ class PatrolEnv(gym.Env):
                     return False, False
                 cur_id = road_ids[self.cur]
                 continue
-            road = res[VAR_ROAD_ID]
             if not road:  # teleporting: not on the network this step
                 continue
             fuel = res[VAR_FUELCONSUMPTION] * dt_s / 1000.0 / density  # mg/s -> l
@@ -556,15 +558,7 @@ class PatrolEnv(gym.Env):
                     self.cur = index[road]
                     return False, False
             if road != cur_id and road[0] != ":":
-                j = index.get(road)
-                if j is None:  # pushed onto a non-drivable edge: re-insert
-                    due = self._reinsert(acct)
-                    if due is None:
-                        return True, False
-                    if due:
-                        return False, False
-                    cur_id = road_ids[self.cur]
-                    continue
+                j = index[road]
                 self.cur = j
                 cur_id = road
                 self._enter_edge(j, acct)
