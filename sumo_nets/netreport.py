@@ -71,6 +71,8 @@ def network_report(net_file: str | Path, *, routes: str | Path | None = None) ->
         "extent_km": [round((xmax - xmin) / 1000, 2), round((ymax - ymin) / 1000, 2)],
         "edge_types": dict(sorted(types.items())),
         "zero_length_edges": sum(1 for e in edges if e.getLength() < 0.1),
+        # Shorter than a car: the patrol can drive through but not be inserted on one.
+        "edges_shorter_than_5m": sum(1 for e in edges if e.getLength() < 5.0),
     }
     if routes is not None and Path(routes).exists():
         n = sum(1 for _, el in ET.iterparse(routes) if el.tag in ("vehicle", "trip"))

@@ -3,7 +3,7 @@
 The recipe (:data:`NETCONVERT_OSM_OPTIONS`, see docs/networks.md):
 passenger and authority roads only, junction clusters joined (dual
 carriageways, circles), OSM signals kept and more guessed, ramps and
-roundabouts guessed, isolated edges removed (OSM way ids kept in edge ids);
+roundabouts guessed, geometry-only nodes removed, isolated edges removed;
 then the largest strongly connected part is kept (:mod:`sumo_nets.prune`),
 so the patrol can't be trapped. ``polyconvert`` adds buildings/POIs when the
 extract has them; ``amenity=fuel`` becomes the patrol's fuel stations.
@@ -41,6 +41,7 @@ NETCONVERT_OSM_OPTIONS: tuple[str, ...] = (
     "--tls.guess",
     "--ramps.guess",
     "--roundabouts.guess",
+    "--geometry.remove",
     "--output.street-names",
     "--output.original-names",
 )  # fmt: skip

@@ -167,7 +167,7 @@ def test_pbf_gives_the_same_network_as_osm_xml(tmp_path: Path) -> None:
         net = tmp_path / f"{label}.net.xml"
         osm.netconvert_osm(xml, net, bbox=SMALL_BBOX)
         nets[label], _ = prune.largest_scc(net, vclass="authority")
-    assert nets["gz"] == nets["pbf"] and len(nets["gz"]) > 50
+    assert nets["gz"] == nets["pbf"] and len(nets["gz"]) > 25
 
 
 def test_buildings_roundabouts_and_real_fuel_stations(tmp_path: Path) -> None:
@@ -245,8 +245,10 @@ def test_full_seattle_downtown(tmp_path: Path) -> None:
     report = json.loads((path.parent / "network_report.json").read_text())
     scc = report["scc_before_pruning"]
     assert scc["share"] >= 0.95, scc
-    assert 4000 <= scc["edges_before"] <= 6000  # netconvert makes ~5 400 edges of it
-    assert report["junctions"] > 2000
+    # Junction-to-junction edges (--geometry.remove, no motorways): ~1 700; plain
+    # netconvert cuts the same streets into 5 465 edges, a fifth of them under 1 m.
+    assert 1400 <= scc["edges_before"] <= 2200
+    assert report["junctions"] > 1200 and report["edges_shorter_than_5m"] < 100
     write_uniform_risk(path.parent, "2021-06-01")
     res = run_short_episode(path.parent, "2021-06-01", decisions=100_000, shift="EVENING")
     assert res["shift_ended"], res  # the whole 8 h shift, in its background traffic

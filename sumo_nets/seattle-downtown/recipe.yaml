@@ -10,6 +10,10 @@ source:
 # W,S,E,N: the extract's core (98 % of its nodes); long ways running out of it are cut.
 bbox: [-122.3500, 47.5870, -122.3160, 47.6180]
 min_scc_share: 0.9
+# No motorways: a downtown patrol does not patrol I-5 / SR 99, and in this box their
+# pieces are cut at both ends (they leave the box), so they were dead ends: 32 of the
+# 35 km that keeping the largest strongly connected part removed before.
+netconvert_extra: ["--remove-edges.by-type", "highway.motorway,highway.motorway_link"]
 traffic:
   mode: random          # no public counts here: randomTrips at a documented density
   peak_density: 6.0     # vehicles inserted per hour per lane-km in the peak hour (17:00)
