@@ -168,6 +168,7 @@ def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # a build and a whole 8 h shift
 def test_full_dc_downtown(tmp_path: Path) -> None:
     from experiments.commands.nets import build_scenario
     from patrol_sim.env import PatrolEnv
@@ -195,6 +196,7 @@ def test_full_dc_downtown(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # a build and a whole 8 h shift
 def test_dc_city_builds(tmp_path: Path) -> None:
     from experiments.commands.nets import build_scenario
 
