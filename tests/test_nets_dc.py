@@ -196,7 +196,7 @@ def test_full_dc_downtown(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1800)  # a build and a whole 8 h shift
+@pytest.mark.timeout(1800)  # a city-wide build
 def test_dc_city_builds(tmp_path: Path) -> None:
     from experiments.commands.nets import build_scenario
 
