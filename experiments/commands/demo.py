@@ -18,6 +18,7 @@ from experiments.commands.nets import build_scenario
 from experiments.figures import plot_patrol_map, plot_policy_bars
 from experiments.paths import scenario_dir
 from experiments.patrol_runs import run_policies, write_rows
+from experiments.report import write_report
 from experiments.runinfo import write_run_info
 from patrol_sim.env import EnvConfig, PatrolEnv
 
@@ -111,6 +112,22 @@ def _run(args: argparse.Namespace) -> int:
         inputs=[sdir / "scenario.yaml", sdir / "risk"],
         extra={"wall_s": time.perf_counter() - t_all},
     )
+    page = write_report(
+        out,
+        title=f"Patrol demo — {args.scenario}, {date} {args.shift}",
+        intro=(
+            "Baseline patrol policies for one shift in SUMO traffic; risk fitted on Jan–Sep "
+            "2024 of the synthetic incident log, the day's incidents replayed."
+        ),
+        rows=rows,
+        columns=["policy", "reward", "risk_covered", "risk_covered_per_km", "intercepted",
+                 "incidents", "idleness_top_avg_min", "idleness_top_worst_min", "km",
+                 "fuel_l", "decisions", "wall_s"],
+        figures=[("policies.png", "metrics by policy")]
+        + [(f"path_{p}.png", f"{p}: patrol path over the risk map") for p in DEMO_POLICIES],
+        notes=["episodes.csv and metrics.json hold these numbers; run.json the provenance."],
+    )  # fmt: skip
+    print(f"[demo] report: {page}")
     summary = {
         r["policy"]: {k: r[k] for k in ("reward", "risk_covered", "intercepted", "incidents", "km")}
         for r in rows
