@@ -1,0 +1,30 @@
+"""`patrol demo run` (what `make run` calls), end to end: slow, CI runs `make run` itself."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+@pytest.mark.slow
+def test_demo_writes_metrics_maps_and_report(tmp_path: Path) -> None:
+    res = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", "demo", "run", "--runs-dir", str(tmp_path / "runs"),
+         "--build-dir", str(tmp_path / "build")],
+        capture_output=True, text=True, check=False, timeout=900,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = tmp_path / "runs" / "demo"
+    rows = json.loads((out / "metrics.json").read_text())
+    assert {r["policy"] for r in rows} == {"greedy", "idleness", "fixed-loop", "random"}
+    assert all(r["sim_hours"] == pytest.approx(8.0, abs=0.01) for r in rows)
+    for policy in ("greedy", "idleness", "fixed-loop", "random"):
+        assert (out / f"path_{policy}.png").stat().st_size > 10_000
+    page = (out / "index.html").read_text()
+    assert "path_greedy.png" in page and "<table>" in page and "http" not in page
+    risk = tmp_path / "build" / "scenarios" / "synthetic" / "risk" / "summary.json"
+    assert risk.exists()  # the risk tables came from the incident pipeline
