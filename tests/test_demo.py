@@ -26,5 +26,5 @@ def test_demo_writes_metrics_maps_and_report(tmp_path: Path) -> None:
         assert (out / f"path_{policy}.png").stat().st_size > 10_000
     page = (out / "index.html").read_text()
     assert "path_greedy.png" in page and "<table>" in page and "http" not in page
-    risk = tmp_path / "build" / "scenarios" / "synthetic" / "risk" / "summary.json"
+    risk = tmp_path / "build" / "scenarios" / "synthetic" / "risk" / "risk_summary.json"
     assert risk.exists()  # the risk tables came from the incident pipeline
