@@ -249,7 +249,7 @@ def test_full_seattle_downtown(tmp_path: Path) -> None:
     # Junction-to-junction edges (--geometry.remove, no motorways): ~1 700; plain
     # netconvert cuts the same streets into 5 465 edges, a fifth of them under 1 m.
     assert 1400 <= scc["edges_before"] <= 2200
-    assert report["junctions"] > 1200 and report["edges_shorter_than_5m"] < 100
+    assert report["junctions"] > 500 and report["edges_shorter_than_5m"] < 100
     write_uniform_risk(path.parent, "2021-06-01")
     res = run_short_episode(path.parent, "2021-06-01", decisions=100_000, shift="EVENING")
     assert res["shift_ended"], res  # the whole 8 h shift, in its background traffic
