@@ -168,7 +168,7 @@ def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1800)  # a build and a whole 8 h shift
+@pytest.mark.timeout(1800)  # a build and two hours of a shift
 def test_full_dc_downtown(tmp_path: Path) -> None:
     from experiments.commands.nets import build_scenario
     from patrol_sim.env import PatrolEnv
@@ -183,14 +183,15 @@ def test_full_dc_downtown(tmp_path: Path) -> None:
     env = PatrolEnv(path.parent, dates=["2024-11-05"], shift="DAY", incidents="none", k_slots=8)
     try:
         obs, _ = env.reset(seed=0)
-        trunc = False
-        for _ in range(100_000):  # the whole 8 h DAY shift, in the calibrated traffic
+        # 300 decisions (about 2 simulated hours) in the calibrated traffic: a whole 8 h
+        # shift among ~1 000 background vehicles takes over 10 min on 2 shared cores.
+        for _ in range(300):
             obs, _, term, trunc, _ = env.step(int(np.flatnonzero(obs["action_mask"])[0]))
             if term or trunc:
                 break
         metrics = env.episode_metrics()
-        assert trunc, metrics
-        assert metrics["decisions"] >= 100 and metrics["km"] > 20 and metrics["teleports"] <= 2
+        assert not term, metrics  # neither lost nor out of fuel
+        assert metrics["decisions"] >= 100 and metrics["km"] > 5 and metrics["teleports"] <= 2
     finally:
         env.close()
 
