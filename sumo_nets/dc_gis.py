@@ -14,7 +14,6 @@ is matched to DDOT's 2024 AADT counts.
 
 from __future__ import annotations
 
-import json
 import tempfile
 from collections import Counter
 from dataclasses import dataclass
@@ -537,7 +536,3 @@ def edge_params(net_file: str | Path) -> dict[str, dict[str, str]]:
                 out[el.get("id", "")] = params
             el.clear()
     return out
-
-
-def _dump(obj: Any) -> str:
-    return json.dumps(obj, indent=1, sort_keys=True)
