@@ -1,7 +1,8 @@
 """`patrol demo run` — what `make run` does on a fresh machine, with no data.
 
 synthetic city → synthetic incident log (DC MPD schema, Hawkes) → ingest →
-risk tables (fitted on Jan–Sep, for the scenario's October window) →
+zones, snapping, edge shares → ST-GCN forecast fitted on Jan–Sep → zone and
+edge risk for the scenario's October window →
 baseline policies for one shift each, replaying the held-out October
 incidents → metrics, maps and a bar chart under runs/demo/.
 """
@@ -65,6 +66,32 @@ def _risk_stage(sdir: Path, data: Path, seed: int) -> Path | None:
     return paths["incidents"]
 
 
+def _forecast_stage(sdir: Path, incidents: Path, data: Path, seed: int) -> dict[str, Path]:
+    """ST-GCN fitted on Jan–Sep → zone_risk and edge_risk of the scenario's window (risk/)."""
+    import yaml
+
+    from forecasting.baselines import history_view
+    from forecasting.evaluate import local_index
+    from forecasting.export import export_risk
+    from forecasting.pipeline import tensors_from_incidents
+    from forecasting.tensors import HourlyTensor
+    from forecasting.train import STGCNForecaster, TrainConfig
+
+    window = yaml.safe_load((sdir / "scenario.yaml").read_text())["date_window"]
+    start, end = str(window["start"]), str(window["end"])
+    tpath = tensors_from_incidents(
+        incidents, out=data / "tensor.npz", start="2024-01-01", end=end, scenario_dir=sdir
+    )
+    tensor = HourlyTensor.load(tpath)
+    model = STGCNForecaster(train=TrainConfig(seed=seed))
+    model.fit(history_view(tensor, local_index(tensor, start)))
+    model.save(data / "stgcn.pt")
+    return export_risk(
+        model, tensor, start=start, end=end, edge_zone=sdir / "risk" / "edge_zone.parquet",
+        out_dir=sdir / "risk", extra={"checkpoint": str(data / "stgcn.pt")},
+    )  # fmt: skip
+
+
 def _run(args: argparse.Namespace) -> int:
     t_all = time.perf_counter()
     out = Path(args.runs_dir) / "demo"
@@ -79,6 +106,10 @@ def _run(args: argparse.Namespace) -> int:
         t = _stage("synthetic incidents → ingest → risk tables (fit Jan–Sep 2024)")
         incidents = _risk_stage(sdir, out / "data", args.seed)
         print(f"[demo]   done in {time.perf_counter() - t:.1f} s")
+        if incidents is not None:
+            t = _stage("ST-GCN forecast (fit Jan–Sep) → zone and edge risk for the window")
+            _forecast_stage(sdir, incidents, out / "data", args.seed)
+            print(f"[demo]   done in {time.perf_counter() - t:.1f} s")
     cfg = EnvConfig(
         shift=args.shift,
         incidents="replay" if incidents else "sample",
@@ -116,8 +147,9 @@ def _run(args: argparse.Namespace) -> int:
         out,
         title=f"Patrol demo — {args.scenario}, {date} {args.shift}",
         intro=(
-            "Baseline patrol policies for one shift in SUMO traffic; risk fitted on Jan–Sep "
-            "2024 of the synthetic incident log, the day's incidents replayed."
+            "Baseline patrol policies for one shift in SUMO traffic; risk forecast by the "
+            "ST-GCN fitted on Jan–Sep 2024 of the synthetic incident log; the day's "
+            "incidents replayed."
         ),
         rows=rows,
         columns=["policy", "reward", "risk_covered", "risk_covered_per_km", "intercepted",
