@@ -22,6 +22,7 @@ Semantics (DESIGN.md "The environment"; formulas in docs/environment.md):
 from __future__ import annotations
 
 import datetime as dt
+from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -635,14 +636,32 @@ class PatrolEnv(gym.Env):
                 return True
         return False
 
+    def _reinsert_candidates(self, n: int = 4, min_length_m: float = 20.0) -> list[str]:
+        """The current edge and the next ones ahead, long enough to insert a car on.
+
+        (An edge shorter than a car is left in the first step: the patrol would
+        arrive at once and be lost again.)
+        """
+        out: list[str] = []
+        seen = {self.cur}
+        queue = deque([self.cur])
+        while queue and len(out) < n:
+            j = queue.popleft()
+            if self.road.length[j] >= min_length_m:
+                out.append(self.road.ids[j])
+            for k in self.road.succ[j]:
+                if k not in seen:
+                    seen.add(k)
+                    queue.append(k)
+        return out or [self.road.ids[self.cur]]
+
     def _reinsert(self, acct: StepAccount) -> bool | None:
         """SUMO removed the patrol (teleport to route end, collision): put it back.
 
         Returns whether a decision is due, or None when it could not be re-inserted.
         """
         self.stats["reinsertions"] += 1
-        edge = self.road.ids[self.cur]
-        candidates = [edge] + [self.road.ids[j] for j in self.road.succ[self.cur]]
+        candidates = self._reinsert_candidates()
         self.mode = MODE_DRIVE
         for cand in candidates:
             try:
@@ -672,7 +691,7 @@ class PatrolEnv(gym.Env):
             speed=speed, scan=self.scan,
         )  # fmt: skip
         gamma = float(tel[0])
-        mask = self.action_masks()
+        mask = self._mask = self.action_masks()
         if self.cfg.obs_mode == "local":
             vec = self._local_features(gamma, rng)
             tod = 2 * np.pi * hod / 24.0
@@ -739,7 +758,7 @@ class PatrolEnv(gym.Env):
             "elapsed_s": elapsed,
             "sim_time": self.t,
             "edge": self.road.ids[self.cur],
-            "action_mask": self.action_masks(),
+            "action_mask": self._mask,
             "invalid_action": invalid,
             "fuel_l": self.fuel_l,
             "covered": acct.covered,

@@ -79,17 +79,16 @@ class Telemetry:
         scan: bool,
     ) -> np.ndarray:
         c = self.cfg
-        gamma = min(c.gnss_base, float(self.edge_conf[edge])) - abs(rng.normal(0, c.gnss_noise))
-        phi = 0.2 + 0.6 * darkness(hour_of_day) + rng.normal(0, c.visual_noise)
-        fuel = fuel_frac + rng.normal(0, c.fuel_noise) if c.fuel_noise else fuel_frac
-        spd = (speed + rng.normal(0, c.speed_noise)) / c.speed_scale
+        # one draw for the four noisy channels (GNSS, visual, fuel, speed)
+        z = rng.standard_normal(4)
+        gamma = min(c.gnss_base, float(self.edge_conf[edge])) - abs(z[0] * c.gnss_noise)
+        phi = 0.2 + 0.6 * darkness(hour_of_day) + z[1] * c.visual_noise
+        fuel = fuel_frac + z[2] * c.fuel_noise
+        spd = (speed + z[3] * c.speed_noise) / c.speed_scale
         return np.array(
-            [
-                np.clip(gamma, 0, 1),
-                np.clip(phi, 0, 1),
-                np.clip(fuel, 0, 1),
-                max(spd, 0.0),
-                float(scan),
-            ],
-            dtype=np.float32,
+            [_unit(gamma), _unit(phi), _unit(fuel), max(spd, 0.0), float(scan)], dtype=np.float32
         )
+
+
+def _unit(v: float) -> float:
+    return 0.0 if v < 0.0 else 1.0 if v > 1.0 else float(v)
