@@ -76,18 +76,18 @@ class HourlyTensor:
         }
         if self.calendar is not None:
             extra.update({f"cal__{k}": self.calendar[k].to_numpy() for k in self.calendar.columns})
-        np.savez_compressed(
-            path,
-            zone_ids=np.array(self.zone_ids, dtype=str),
-            hours_utc_ns=self.hours.tz_convert("UTC").as_unit("ns").asi8,  # ns whatever the unit
-            tz=np.array(str(self.hours.tz)),
-            counts=self.counts,
-            severity=self.severity,
-            adj_row=adj.row,
-            adj_col=adj.col,
+        arrays: dict[str, np.ndarray] = {
+            "zone_ids": np.array(self.zone_ids, dtype=str),
+            "hours_utc_ns": self.hours.tz_convert("UTC").as_unit("ns").asi8,  # ns whatever the unit
+            "tz": np.array(str(self.hours.tz)),
+            "counts": self.counts,
+            "severity": self.severity,
+            "adj_row": adj.row,
+            "adj_col": adj.col,
             **opt,
             **extra,
-        )
+        }
+        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
         return path
 
     @classmethod
