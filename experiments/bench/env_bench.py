@@ -110,23 +110,32 @@ def _parallel_decisions_per_s(scenario: str, n: int, seed: int) -> float:
 
 
 def _torchrl_parallel_decisions_per_s(scenario: str, n: int) -> tuple[float, float]:
-    """(TorchRL env in-process, TorchRL ParallelEnv with 2 workers) decisions/s."""
+    """(TorchRL env in-process, TorchRL ParallelEnv with 2 workers) decisions/s, same policy."""
+    import torch
     from torchrl.envs import ParallelEnv
 
     from patrol_sim.torchrl_env import TorchPatrolEnv
+
+    gen = torch.Generator().manual_seed(0)
+
+    def drive(td):  # noqa: ANN001, ANN202 - a random exit, as _drive
+        mask = td["action_mask"].clone()
+        mask[..., -2:] = False
+        td["action"] = torch.multinomial(mask.float(), 1, generator=gen).squeeze(-1)
+        return td
 
     single = TorchPatrolEnv(scenario)
     single.set_seed(0)
     single.reset()
     t0 = time.perf_counter()
-    single.rollout(n, break_when_any_done=False)
+    single.rollout(n, policy=drive, break_when_any_done=False)
     rate1 = n / (time.perf_counter() - t0)
     single.close()
     par = ParallelEnv(2, _TorchFactory(scenario))
     par.set_seed(0)
     par.reset()
     t0 = time.perf_counter()
-    par.rollout(n // 2, break_when_any_done=False)
+    par.rollout(n // 2, policy=drive, break_when_any_done=False)
     rate2 = n / (time.perf_counter() - t0)
     par.close()
     return rate1, rate2
@@ -194,5 +203,6 @@ def run(
     t1, t2 = _torchrl_parallel_decisions_per_s(scenario, 150)
     res.add("torchrl_env_decisions_per_s", t1, "decisions/s")
     res.add("torchrl_parallelenv_2_decisions_per_s", t2, "decisions/s")
+    res.add("torchrl_parallelenv_2_vs_torchrl_inprocess", t2 / t1, "ratio")
     res.add("torchrl_parallelenv_2_vs_inprocess", t2 / statistics.median(inproc), "ratio")
     return res.write(runs_dir)
