@@ -107,7 +107,8 @@ class EnvConfig:
 
 
 class PatrolEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    # watching a policy is sumo-gui's job (backend="traci", gui=True), not render()
+    metadata = {"render_modes": []}
 
     def __init__(
         self,
@@ -283,6 +284,7 @@ class PatrolEnv(gym.Env):
         self._next_record = self.t0
         self.visits: list[tuple[float, int]] = []
         self._stopped_since: float | None = None
+        self._dwell_started = self.t0
 
         self._insert_patrol(start_edge)
         acct = StepAccount()
@@ -602,7 +604,7 @@ class PatrolEnv(gym.Env):
         """Credit the risk watched while dwelling; the block counts as patrolled."""
         if self.mode != MODE_DWELLING:
             return
-        started = getattr(self, "_dwell_started", self.t)
+        started = self._dwell_started
         h = min(int((self.t - self.t0) // 3600), len(self.risk_hours) - 1)
         watched = float(self.risk_hours[h, self.cur]) * (self.t - started) / 3600.0
         acct.covered += watched
@@ -684,7 +686,7 @@ class PatrolEnv(gym.Env):
     def _observe(self) -> dict[str, np.ndarray]:
         rng = self.np_random
         hod = (self.t / 3600.0) % 24.0
-        res = self._conn.vehicle.getSubscriptionResults(PATROL_ID) if self._episode_alive() else {}
+        res = self._conn.vehicle.getSubscriptionResults(PATROL_ID)
         speed = float(res.get(VAR_SPEED, 0.0)) if res else 0.0
         tel = self.telemetry.read(
             rng, edge=self.cur, hour_of_day=hod, fuel_frac=self.fuel_l / self.tank_l,
@@ -701,9 +703,6 @@ class PatrolEnv(gym.Env):
             obs = self._paper_features(gamma, rng, tel)
         obs = np.clip(obs, -1.0, OBS_HIGH).astype(np.float32)
         return {"observation": obs, "action_mask": mask.astype(np.int8)}
-
-    def _episode_alive(self) -> bool:
-        return self.backend.conn is not None
 
     def _local_features(self, gamma: float, rng: np.random.Generator) -> np.ndarray:
         """Per slot: valid, risk ahead, idleness, expected travel time (all ~[0, 1])."""

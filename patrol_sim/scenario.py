@@ -141,7 +141,6 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
     routes = [root / r for r in doc["routes"]]
     additional = [root / a for a in doc.get("additional", ["patrol.add.xml"])]
     _parse_xml(sumocfg, problems)
-    net_root = None
     if net.exists():
         _check_wellformed(net, problems)
     else:
@@ -241,7 +240,6 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
         demand_end_s=float(doc.get("demand_end_s", 32 * 3600)),
         raw=doc,
     )
-    del net_root
     if check_reachability:
         from patrol_sim.network import RoadNetwork
 
