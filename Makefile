@@ -10,7 +10,8 @@ SEEDS    ?= 0
 RUNS_DIR ?= runs
 STAMP    := $(VENV)/.installed
 
-.PHONY: setup run test test-slow smoke lint type format bench nets data forecast clean
+.PHONY: setup run test test-slow smoke lint type format bench nets sim ingest risk explore \
+	forecast forecast-train nets-report nets-download clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -54,6 +55,11 @@ ingest: $(STAMP)
 
 nets: $(STAMP)
 	$(PATROL) nets build --scenario $(SCENARIO)
+
+# Baseline policies (ALGO=random|greedy|idleness|fixed-loop) through seeded shifts.
+EPISODES ?= 5
+sim: $(STAMP)
+	$(PATROL) sim run --scenario $(SCENARIO) --policy $(ALGO) --episodes $(EPISODES) --seed $(firstword $(SEEDS)) --runs-dir $(RUNS_DIR)
 
 # Incidents -> risk tables of a built scenario (docs/risk.md); FIT_* are inclusive local dates.
 INCIDENTS ?= $(RUNS_DIR)/data/$(CITY)/incidents.parquet
