@@ -11,10 +11,11 @@ from experiments.paths import data_dir
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
+def data() -> Path:
+    """The real data folder (../shared/data or $PATROL_DATA_DIR); skips the test without it."""
     path = data_dir()
     if path is None:
-        pytest.skip("real data (../shared/data or $PATROL_DATA_DIR) not available")
+        pytest.skip("shared data not available (set PATROL_DATA_DIR)")
     return path
 
 

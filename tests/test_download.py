@@ -24,7 +24,6 @@ from typing import Any
 import pytest
 
 from experiments.cli import main
-from experiments.paths import data_dir
 from forecasting.download import SEATTLE_API_TO_PORTAL, DownloadError, download_dc
 from forecasting.ingest import ingest
 
@@ -33,14 +32,6 @@ pytestmark = pytest.mark.realdata
 DC_NUMERIC = {"X", "Y", "XBLOCK", "YBLOCK", "LATITUDE", "LONGITUDE"}
 DC_DATES = {"REPORT_DAT", "START_DATE", "END_DATE"}
 COMPARE = ["incident_id", "time", "occurred", "reported", "offense_code", "severity", "lat", "lon"]
-
-
-@pytest.fixture(scope="module")
-def data() -> Path:
-    root = data_dir()
-    if root is None:
-        pytest.skip("shared data not available (set PATROL_DATA_DIR)")
-    return root
 
 
 def read_rows(path: Path, n: int) -> tuple[list[str], list[list[str]]]:

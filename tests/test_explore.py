@@ -87,13 +87,13 @@ def test_explore_writes_figures_and_tables(synthetic_build: Path, tmp_path: Path
 
 
 @pytest.mark.realdata
-def test_dc_claims_from_the_real_file(shared_data: Path, tmp_path: Path) -> None:
+def test_dc_claims_from_the_real_file(data: Path, tmp_path: Path) -> None:
     """`patrol data explore --city dc` ingests DC 2024 itself; its numbers match the raw file."""
-    rc = patrol(["data", "explore", "--city", "dc", "--data-dir", str(shared_data), "--out",
+    rc = patrol(["data", "explore", "--city", "dc", "--data-dir", str(data), "--out",
                  str(tmp_path)])  # fmt: skip
     assert rc == 0
     claims = pd.read_csv(tmp_path / "claims.csv").set_index("claim")
-    raw = pd.read_csv(shared_data / "dc/crime/dc_crime_incidents_2024.csv.gz", dtype=str)
+    raw = pd.read_csv(data / "dc/crime/dc_crime_incidents_2024.csv.gz", dtype=str)
     theft = raw["OFFENSE"].isin(["THEFT/OTHER", "THEFT F/AUTO"]).mean()
     assert float(claims.loc["theft share", "value"]) == pytest.approx(theft, abs=2e-3)
     top3 = "; ".join(raw["OFFENSE"].value_counts().index[:3])

@@ -13,7 +13,6 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from experiments.paths import data_dir
 from forecasting.ingest import REASONS, ingest, write_outputs
 from forecasting.schema import CORE_COLUMNS
 
@@ -27,14 +26,6 @@ DC_FILES = {
     "burglary": "dc/crime/dc_crime_burglary_2019-2024.csv.gz",
     "homicide": "dc/crime/dc_crime_homicide_2019-2024.csv.gz",
 }
-
-
-@pytest.fixture(scope="module")
-def data() -> Path:
-    root = data_dir()
-    if root is None:
-        pytest.skip("shared data not available (set PATROL_DATA_DIR)")
-    return root
 
 
 def read_rows(path: Path) -> tuple[list[str], list[list[str]], str]:

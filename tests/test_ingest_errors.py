@@ -18,7 +18,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from experiments.paths import data_dir
 from forecasting.ingest import (
     REASONS,
     IngestError,
@@ -120,14 +119,6 @@ SEA_ROW = [
     "-122.309660884",
     "47.665644330",
 ]
-
-
-@pytest.fixture(scope="module")
-def data() -> Path:
-    root = data_dir()
-    if root is None:
-        pytest.skip("shared data not available (set PATROL_DATA_DIR)")
-    return root
 
 
 def write(path: Path, header: list[str], rows: list[list[str]]) -> Path:

@@ -12,21 +12,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from experiments.paths import data_dir
 from forecasting.ingest import REASONS, SchemaMismatchError, ingest
 from forecasting.schema import CORE_COLUMNS
 
 pytestmark = pytest.mark.realdata
 
 SEA = "seattle/crime/seattle_spd_crime_data_{}.csv.gz"
-
-
-@pytest.fixture(scope="module")
-def data() -> Path:
-    root = data_dir()
-    if root is None:
-        pytest.skip("shared data not available (set PATROL_DATA_DIR)")
-    return root
 
 
 def read_rows(path: Path) -> tuple[list[str], list[list[str]]]:

@@ -170,7 +170,7 @@ def test_no_share_uses_incidents_outside_the_fit_range(grid: Path) -> None:
 
 @pytest.mark.realdata
 def test_seattle_incidents_onto_the_downtown_osm_net_in_seconds(
-    shared_data: Path, tmp_path: Path
+    data: Path, tmp_path: Path
 ) -> None:
     """Real block-level locations: most snap within metres; far ones are counted."""
     from forecasting.ingest import ingest
@@ -178,14 +178,14 @@ def test_seattle_incidents_onto_the_downtown_osm_net_in_seconds(
     net_path = tmp_path / "sea.net.xml"
     subprocess.run(
         [binary("netconvert"), "--osm-files",
-         str(shared_data / "seattle/network/osm/seattle_osm_downtown_telenav_2020_clean.osm.gz"),
+         str(data / "seattle/network/osm/seattle_osm_downtown_telenav_2020_clean.osm.gz"),
          "--keep-edges.by-vclass", "passenger", "--remove-edges.isolated", "--proj.utm",
          "-o", str(net_path)],
         check=True, capture_output=True, env=sumo_env(),
     )  # fmt: skip
     net = read_net(net_path)
-    inc = ingest("seattle", [shared_data / "seattle/crime/seattle_spd_crime_data_2021.csv.gz"],
-                 data_dir=shared_data).incidents  # fmt: skip
+    inc = ingest("seattle", [data / "seattle/crime/seattle_spd_crime_data_2021.csv.gz"],
+                 data_dir=data).incidents  # fmt: skip
     inc = inc.to_pandas() if hasattr(inc, "to_pandas") else inc
     t0 = time.perf_counter()
     res = snap_incidents(inc, net)

@@ -32,8 +32,8 @@ def _params(**kw: object) -> SynthParams:
 
 
 @pytest.mark.realdata
-def test_columns_are_those_of_the_dc_2024_file(shared_data: Path) -> None:
-    with gzip.open(shared_data / "dc/crime/dc_crime_incidents_2024.csv.gz", "rt") as fh:
+def test_columns_are_those_of_the_dc_2024_file(data: Path) -> None:
+    with gzip.open(data / "dc/crime/dc_crime_incidents_2024.csv.gz", "rt") as fh:
         header = fh.readline().strip().split(",")
     assert header == MPD_COLUMNS
     assert len(MPD_COLUMNS) == 25

@@ -58,10 +58,10 @@ def test_zones_save_and_load(tmp_path: Path, synthetic_build: Path) -> None:
 
 
 @pytest.mark.realdata
-def test_dc_wards_assign_like_the_files_own_ward_field(shared_data: Path) -> None:
-    wards = admin_zones("dc", "ward", data_dir=shared_data)
+def test_dc_wards_assign_like_the_files_own_ward_field(data: Path) -> None:
+    wards = admin_zones("dc", "ward", data_dir=data)
     assert wards.zone_ids == [str(i) for i in range(1, 9)]
-    rows = pd.read_csv(shared_data / "dc/crime/dc_crime_incidents_2024.csv.gz", dtype=str,
+    rows = pd.read_csv(data / "dc/crime/dc_crime_incidents_2024.csv.gz", dtype=str,
                        keep_default_na=False)  # fmt: skip
     rows = rows[rows["LATITUDE"] != ""]
     got = wards.assign(rows["LONGITUDE"].astype(float), rows["LATITUDE"].astype(float))
@@ -80,8 +80,8 @@ def test_dc_wards_assign_like_the_files_own_ward_field(shared_data: Path) -> Non
     [("dc", "psa", 57), ("dc", "neighborhood_cluster", 46), ("seattle", "beat", 54),
      ("seattle", "mcpp", 58)],
 )  # fmt: skip
-def test_admin_layers(shared_data: Path, city: str, level: str, n: int) -> None:
-    zones = admin_zones(city, level, data_dir=shared_data)
+def test_admin_layers(data: Path, city: str, level: str, n: int) -> None:
+    zones = admin_zones(city, level, data_dir=data)
     assert len(zones.zone_ids) == n
     adj = zones.adjacency()
     assert (adj != adj.T).nnz == 0 and adj.diagonal().sum() == 0
@@ -89,8 +89,8 @@ def test_admin_layers(shared_data: Path, city: str, level: str, n: int) -> None:
 
 
 @pytest.mark.realdata
-def test_h3_over_the_dc_outline(shared_data: Path) -> None:
-    outline = city_outline("dc", data_dir=shared_data)
+def test_h3_over_the_dc_outline(data: Path) -> None:
+    outline = city_outline("dc", data_dir=data)
     zones = h3_zones_for_polygon(outline, res=8)
     assert 177 < zones.gdf["area_km2"].sum() < 1.3 * 177  # DC is about 177 km²; cells overlap it
     # every point of the outline lies in some cell: no incident in DC is left out
