@@ -73,8 +73,11 @@ class HourlyRisk:
             keys = [str(c) for c in cat.categories]
             col = cat.codes.astype(np.int64)
         hours, row = np.unique(epoch, return_inverse=True)
-        risk = np.zeros((len(hours), len(keys)), dtype=np.float32)
-        np.add.at(risk, (row, col), df["risk"].to_numpy(dtype=np.float32))
+        # summed per (hour, key): an edge listed under two zones adds up
+        flat = np.bincount(
+            row * len(keys) + col, weights=df["risk"].to_numpy(), minlength=len(hours) * len(keys)
+        )
+        risk = flat.reshape(len(hours), len(keys)).astype(np.float32)
         return cls(keys=keys, hours=hours, risk=risk, path=path)
 
     def hour_rows(self, start_epoch: int, n_hours: int, *, what: str) -> np.ndarray:
@@ -97,3 +100,33 @@ class HourlyRisk:
 
 def _fmt(epoch: int) -> str:
     return dt.datetime.fromtimestamp(int(epoch), dt.UTC).strftime("%Y-%m-%d %H:%M")
+
+
+def write_uniform_edge_risk(
+    scenario_dir: str | Path, date: str, *, hours: int = 48, risk: float = 0.01
+) -> Path:
+    """A flat ``edge_risk`` table over ``hours`` from local midnight of ``date``.
+
+    For running episodes on a scenario whose risk stage has not run (benches,
+    network tests): every drivable edge gets the same risk.
+    """
+    import yaml
+
+    from patrol_sim.network import RoadNetwork
+
+    folder = Path(scenario_dir)
+    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
+    road = RoadNetwork.load(folder / doc["net"])
+    index = pd.date_range(pd.Timestamp(date), periods=hours, freq="h", tz=doc["timezone"])
+    ids = list(road.index)
+    df = pd.DataFrame(
+        {
+            "edge_id": np.repeat(ids, len(index)),
+            "hour_start": np.tile(index, len(ids)),
+            "risk": np.full(len(ids) * len(index), risk),
+        }
+    )
+    target = folder / "risk" / "edge_risk.parquet"
+    target.parent.mkdir(exist_ok=True)
+    df.to_parquet(target)
+    return target

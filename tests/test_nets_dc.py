@@ -7,11 +7,11 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 import yaml
 
 from experiments.paths import data_dir
+from patrol_sim.risk import write_uniform_edge_risk
 
 DATA = data_dir()
 # Farragut Square / K-H-I streets NW: one-way H and I St, two-way K St, 16th and 17th.
@@ -46,24 +46,6 @@ def small_dc(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("dc") / "dc-small"
     dc_gis.build(recipe, out_dir=out, data_dir=data, seed=1)
     return out
-
-
-def write_uniform_risk(folder: Path, date: str) -> None:
-    from patrol_sim.network import RoadNetwork
-
-    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
-    road = RoadNetwork.load(folder / doc["net"])
-    hours = pd.date_range(pd.Timestamp(date), periods=48, freq="h", tz=doc["timezone"])
-    ids = list(road.index)
-    df = pd.DataFrame(
-        {
-            "edge_id": np.repeat(ids, len(hours)),
-            "hour_start": np.tile(hours, len(ids)),
-            "risk": np.full(len(ids) * len(hours), 0.01),
-        }
-    )
-    (folder / "risk").mkdir(exist_ok=True)
-    df.to_parquet(folder / "risk" / "edge_risk.parquet")
 
 
 def test_one_way_major_segment_is_one_edge_two_way_is_two(small_dc: Path) -> None:
@@ -152,7 +134,7 @@ def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None
 
     folder = tmp_path / "dc"
     shutil.copytree(small_dc, folder)
-    write_uniform_risk(folder, "2024-10-08")
+    write_uniform_edge_risk(folder, "2024-10-08")
     env = PatrolEnv(folder, dates=["2024-10-08"], shift="EVENING", incidents="none", k_slots=8)
     try:
         obs, _ = env.reset(seed=0)
@@ -179,7 +161,7 @@ def test_full_dc_downtown(tmp_path: Path) -> None:
     assert report["scc_before_pruning"]["share"] >= 0.95
     assert report["junctions"] > 500 and report["traffic_lights"] > 100
     assert report["count_fit"]["geh_lt5_share"] >= 0.85
-    write_uniform_risk(path.parent, "2024-11-05")
+    write_uniform_edge_risk(path.parent, "2024-11-05")
     env = PatrolEnv(path.parent, dates=["2024-11-05"], shift="DAY", incidents="none", k_slots=8)
     try:
         obs, _ = env.reset(seed=0)

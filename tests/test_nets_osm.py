@@ -10,11 +10,11 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 import yaml
 
 from experiments.paths import data_dir
+from patrol_sim.risk import write_uniform_edge_risk
 
 DATA = data_dir()
 OSM_DIR = "seattle/network/osm"
@@ -30,25 +30,6 @@ def _need_data() -> Path:
     if DATA is None or not (DATA / DOWNTOWN_GZ).exists():
         pytest.skip("shared data (../shared/data) not present")
     return DATA
-
-
-def write_uniform_risk(folder: Path, date: str) -> None:
-    """A flat edge_risk table over two days from ``date``, so the env can run an episode."""
-    from patrol_sim.network import RoadNetwork
-
-    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
-    road = RoadNetwork.load(folder / doc["net"])
-    hours = pd.date_range(pd.Timestamp(date), periods=48, freq="h", tz=doc["timezone"])
-    ids = list(road.index)
-    df = pd.DataFrame(
-        {
-            "edge_id": np.repeat(ids, len(hours)),
-            "hour_start": np.tile(hours, len(ids)),
-            "risk": np.full(len(ids) * len(hours), 0.01),
-        }
-    )
-    (folder / "risk").mkdir(exist_ok=True)
-    df.to_parquet(folder / "risk" / "edge_risk.parquet")
 
 
 def run_short_episode(folder: Path, date: str, *, decisions: int, shift: str = "DAY") -> dict:
@@ -206,7 +187,7 @@ def test_patrol_episode_runs_on_small_seattle(small_seattle: Path, tmp_path: Pat
 
     folder = tmp_path / "sea"
     shutil.copytree(small_seattle, folder)
-    write_uniform_risk(folder, "2021-03-02")
+    write_uniform_edge_risk(folder, "2021-03-02")
     res = run_short_episode(folder, "2021-03-02", decisions=25)
     assert res["steps"] >= 10 and res["km"] > 0.5 and res["elapsed_s"] > 30
 
@@ -250,7 +231,7 @@ def test_full_seattle_downtown(tmp_path: Path) -> None:
     # netconvert cuts the same streets into 5 465 edges, a fifth of them under 1 m.
     assert 1400 <= scc["edges_before"] <= 2200
     assert report["junctions"] > 500 and report["edges_shorter_than_5m"] < 100
-    write_uniform_risk(path.parent, "2021-06-01")
+    write_uniform_edge_risk(path.parent, "2021-06-01")
     res = run_short_episode(path.parent, "2021-06-01", decisions=100_000, shift="EVENING")
     assert res["shift_ended"], res  # the whole 8 h shift, in its background traffic
     assert res["steps"] >= 100 and res["km"] > 20 and res["teleports"] <= 2

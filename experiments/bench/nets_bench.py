@@ -19,10 +19,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
-import yaml
 
 from experiments.bench._common import BenchResult
+from patrol_sim.risk import write_uniform_edge_risk
 
 REAL = ("seattle-downtown", "dc-downtown")
 CITY = ("dc-city",)
@@ -34,24 +33,8 @@ REPEATS = 3
 
 def _uniform_risk(folder: Path, date: str) -> None:
     """A flat risk table over the bench date when the risk stage has not written one."""
-    from patrol_sim.network import RoadNetwork
-
-    target = folder / "risk" / "edge_risk.parquet"
-    if target.exists():
-        return
-    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
-    road = RoadNetwork.load(folder / doc["net"])
-    hours = pd.date_range(pd.Timestamp(date), periods=48, freq="h", tz=doc["timezone"])
-    ids = list(road.index)
-    df = pd.DataFrame(
-        {
-            "edge_id": np.repeat(ids, len(hours)),
-            "hour_start": np.tile(hours, len(ids)),
-            "risk": np.full(len(ids) * len(hours), 0.01),
-        }
-    )
-    target.parent.mkdir(exist_ok=True)
-    df.to_parquet(target)
+    if not (folder / "risk" / "edge_risk.parquet").exists():
+        write_uniform_edge_risk(folder, date)
 
 
 def _decisions_per_s(folder: Path, date: str, *, seed: int) -> tuple[float, int, float]:
