@@ -36,3 +36,18 @@ def build_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
 
 def scenario_dir(name: str, build: str | os.PathLike[str] | None = None) -> Path:
     return build_dir(build) / "scenarios" / name
+
+
+def resolve_scenario(
+    name_or_dir: str | os.PathLike[str], build: str | os.PathLike[str] | None = None
+) -> Path:
+    """A built scenario folder from a folder path or a scenario name (build/scenarios/<name>)."""
+    p = Path(name_or_dir)
+    folder = p if (p / "scenario.yaml").exists() else scenario_dir(str(name_or_dir), build)
+    if not (folder / "scenario.yaml").exists():
+        msg = (
+            f"no built scenario at {folder} (scenario.yaml missing): run "
+            f"`patrol nets build --scenario {p.name}` first"
+        )
+        raise FileNotFoundError(msg)
+    return folder

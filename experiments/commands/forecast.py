@@ -176,7 +176,7 @@ def _models(args: argparse.Namespace) -> list[Any]:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from experiments.paths import scenario_dir
+    from experiments.paths import resolve_scenario
     from experiments.runinfo import write_run_info
     from forecasting.evaluate import (
         SPLITS,
@@ -197,9 +197,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     rf = rolling_forecasts(models, tensor, incidents=incidents, target=args.target, **split)
     edge = None
     if args.scenario:
-        sdir = Path(args.scenario)
-        if not sdir.is_dir():
-            sdir = scenario_dir(args.scenario, args.build_dir)
+        sdir = resolve_scenario(args.scenario, args.build_dir)
         edge = edge_evaluation(sdir, tensor, incidents, rf, target=args.target)
     board, shifts = score(rf, area_km2=_areas(tensor), edge_eval=edge)
     paths = write_leaderboard(board, shifts, out)
@@ -241,7 +239,7 @@ def _areas(tensor: Any) -> Any:
 def _export(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from experiments.paths import scenario_dir
+    from experiments.paths import resolve_scenario
     from experiments.runinfo import write_run_info
     from forecasting.baselines import history_view
     from forecasting.evaluate import baseline_models, local_index
@@ -250,9 +248,7 @@ def _export(args: argparse.Namespace) -> int:
     from forecasting.tensors import HourlyTensor
     from forecasting.train import STGCNForecaster
 
-    sdir = Path(args.scenario)
-    if not sdir.is_dir():
-        sdir = scenario_dir(args.scenario, args.build_dir)
+    sdir = resolve_scenario(args.scenario, args.build_dir)
     spec = read_scenario(sdir)
     window = spec.get("date_window") or {}
     start = str(args.start or window.get("start", ""))

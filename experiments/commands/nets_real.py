@@ -15,7 +15,7 @@ import json
 import time
 from pathlib import Path
 
-from experiments.paths import data_dir, scenario_dir
+from experiments.paths import data_dir, resolve_scenario, scenario_dir
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -79,25 +79,13 @@ def _build_osm(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenario_folder(name: str, build: str | None) -> Path:
-    p = Path(name)
-    folder = p if (p / "scenario.yaml").exists() else scenario_dir(name, build)
-    if not (folder / "scenario.yaml").exists():
-        msg = (
-            f"no built scenario at {folder} (scenario.yaml missing): run "
-            f"`patrol nets build --scenario {name}` first"
-        )
-        raise FileNotFoundError(msg)
-    return folder
-
-
 def _report(args: argparse.Namespace) -> int:
     import yaml
 
     from experiments.runinfo import write_run_info
     from sumo_nets import netreport
 
-    folder = _scenario_folder(args.scenario, args.build_dir)
+    folder = resolve_scenario(args.scenario, args.build_dir)
     doc = yaml.safe_load((folder / "scenario.yaml").read_text())
     name = str(doc["name"])
     net = folder / doc["net"]

@@ -7,19 +7,10 @@ from pathlib import Path
 
 from agents.baselines import POLICIES, make_policy
 from experiments.figures import plot_patrol_map
-from experiments.paths import scenario_dir
+from experiments.paths import resolve_scenario
 from experiments.patrol_runs import run_policies, write_rows
 from experiments.runinfo import write_run_info
 from patrol_sim.env import EnvConfig, PatrolEnv
-
-
-def resolve_scenario(name_or_dir: str, build_dir: str | None = None) -> Path:
-    p = Path(name_or_dir)
-    return (
-        p
-        if (p / "scenario.yaml").exists() or p.suffix == ".yaml"
-        else scenario_dir(name_or_dir, build_dir)
-    )
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
