@@ -591,7 +591,7 @@ class PatrolEnv(gym.Env):
     def _enter_edge(self, j: int, acct: StepAccount) -> None:
         idle = self.idle.visit(j, self.t)
         self.cur_entry_idle = idle
-        h = min(int((self.t - self.t0) // 3600), len(self.risk_hours) - 1)
+        h = self._hour()
         risk = float(self.risk_hours[h, j])
         before = acct.covered
         acct.traversal(self.cfg.reward, risk, idle)
@@ -605,7 +605,7 @@ class PatrolEnv(gym.Env):
         if self.mode != MODE_DWELLING:
             return
         started = self._dwell_started
-        h = min(int((self.t - self.t0) // 3600), len(self.risk_hours) - 1)
+        h = self._hour()
         watched = float(self.risk_hours[h, self.cur]) * (self.t - started) / 3600.0
         acct.covered += watched
         self.stats["risk_covered"] += float(watched)
