@@ -7,8 +7,11 @@ where the point lies within ``tie_m`` of more than one unit the join is
 ambiguous and the row's own field breaks the tie when it names one of the
 candidates (else the containing unit); a point outside every unit but within
 ``snap_m`` of one takes the nearest. Points are joined once per distinct
-coordinate (crime repeats at exactly the same block centroids), against
-polygons cut into tiles so that each point-in-polygon test is cheap.
+coordinate (crime repeats at exactly the same block centroids). A grid over
+the layer answers most points by one array lookup: a cell farther than
+``tie_m`` from every boundary lies inside one unit, one farther than ``snap_m``
+outside all lies outside; only points in the cells along boundaries are tested
+exactly, against polygons cut into tiles so that each test is cheap.
 """
 
 from __future__ import annotations
@@ -61,12 +64,13 @@ class PolygonLayer:
     _segs: shapely.STRtree | None = field(default=None, repr=False)
     _seg_owner: np.ndarray | None = field(default=None, repr=False)
     _poly_tree: shapely.STRtree | None = field(default=None, repr=False)
+    _grid: CellGrid | None = field(default=None, repr=False)
 
     @classmethod
     def from_file(
         cls,
         path: str | Path,
-        label_field: str,
+        label_field: str | None,
         *,
         crs: str,
         name: str | None = None,
@@ -74,18 +78,22 @@ class PolygonLayer:
         keep: tuple[str, ...] = (),
         tie_m: float = 5.0,
         snap_m: float = 50.0,
+        dissolve: str | None = None,
         cache: bool = True,
     ) -> PolygonLayer:
         """Read a polygon GeoJSON/GPKG; ``label_field`` names each unit; ``exclude`` drops labels.
 
-        The built index (tiles, boundary runs) is cached on disk, keyed by the
-        file's sha256 and these options (``cache_dir()``), so later runs skip
-        parsing the GeoJSON and cutting the polygons.
+        ``dissolve``: merge all polygons into one unit of that label (a city's
+        outline for the out-of-area check). The built index (tiles, boundary
+        runs, lookup grid) is cached on disk, keyed by the file's sha256 and
+        these options (``cache_dir()``), so later runs skip parsing the GeoJSON,
+        cutting the polygons and classifying the grid.
         """
         path = Path(path)
         key = None
         if cache and path.is_file():
-            key = _cache_key(path, label_field, crs, exclude, keep)
+            options = (label_field, crs, exclude, keep, tie_m, snap_m, dissolve)
+            key = _cache_key(path, options)
             hit = _load_cached(key, name or path.stem, crs, tie_m=tie_m, snap_m=snap_m)
             if hit is not None:
                 return hit
@@ -94,49 +102,40 @@ class PolygonLayer:
         except (OSError, ValueError) as exc:
             msg = f"{path}: cannot read boundary file ({exc}); check the path or re-download it"
             raise BoundaryFileError(msg) from exc
-        missing = [c for c in (label_field, *keep) if c not in gdf.columns]
+        fields = [*([label_field] if label_field else []), *keep]
+        missing = [c for c in fields if c not in gdf.columns]
         if missing:
             msg = (
                 f"{path}: boundary file has no field(s) {missing} "
                 f"(fields: {sorted(c for c in gdf.columns if c != 'geometry')})"
             )
             raise BoundaryFileError(msg)
-        labels = gdf[label_field].map(_label_str)
+        labels = gdf[label_field].map(_label_str) if label_field else pd.Series("", gdf.index)
         ok = labels.notna() & ~labels.isin(list(exclude)) & gdf.geometry.notna()
         gdf, labels = gdf[ok], labels[ok]
-        geoms = gdf.geometry.to_crs(crs).make_valid().values
+        geoms = np.asarray(gdf.geometry.to_crs(crs).make_valid().values, dtype=object)
         attrs = {k: gdf[k].map(_label_str).to_numpy(dtype=object) for k in keep}
+        label_arr = labels.to_numpy(dtype=object)
+        if dissolve is not None:
+            geoms = np.asarray([shapely.union_all(geoms)], dtype=object)
+            label_arr = np.asarray([dissolve], dtype=object)
+            attrs = {}
         layer = cls(
-            name or path.stem,
-            labels.to_numpy(dtype=object),
-            np.asarray(geoms, dtype=object),
-            crs,
-            tie_m=tie_m,
-            snap_m=snap_m,
-            attrs=attrs,
+            name or path.stem, label_arr, geoms, crs, tie_m=tie_m, snap_m=snap_m, attrs=attrs
         )
         layer._build()
         if key is not None:
             _store_cached(key, layer)
         return layer
 
-    @classmethod
-    def from_geoms(
-        cls, name: str, labels: list[str], geoms: list[shapely.Geometry], *, crs: str, **kw: float
-    ) -> PolygonLayer:
-        layer = cls(name, np.asarray(labels, dtype=object), np.asarray(geoms, dtype=object), crs)
-        for k, v in kw.items():
-            setattr(layer, k, v)
-        layer._build()
-        return layer
-
-    def _build(self, prebuilt: dict[str, np.ndarray] | None = None) -> None:
+    def _build(self, prebuilt: dict[str, Any] | None = None) -> None:
         if prebuilt is not None:  # from the disk cache
             self._tiles = shapely.STRtree(prebuilt["tiles"])
             self._tile_owner = prebuilt["tile_owner"]
             self._segs = shapely.STRtree(prebuilt["segs"])
             self._seg_owner = prebuilt["seg_owner"]
             self._poly_tree = shapely.STRtree(self.geoms)
+            self._grid = prebuilt["grid"]
             return
         tiles, owners = [], []
         for i, g in enumerate(self.geoms):
@@ -162,75 +161,109 @@ class PolygonLayer:
         self._segs = shapely.STRtree(lines)
         self._seg_owner = np.asarray(owner, dtype=np.int64)
         self._poly_tree = shapely.STRtree(self.geoms)
+        self._grid = self._classify_grid()
 
-    def assign(
-        self,
-        x: np.ndarray,
-        y: np.ndarray,
-        *,
-        hint: Any = None,
-        points: UniquePoints | None = None,
-    ) -> tuple[np.ndarray, JoinStats]:
-        """Polygon index per point (-1 where none) and the join statistics.
+    def _classify_grid(self) -> CellGrid:
+        """Each cell: the one unit it lies in, FAR (outside all, beyond snap_m) or EXACT.
 
-        ``x``/``y`` are in the layer's CRS; ``hint`` is the row's own label (str or
-        None); ``points`` the distinct points of x/y when the caller has them already.
+        A cell inside a unit and farther than ``tie_m`` from every boundary can
+        hold only points that the exact test gives to that unit with no tie; a
+        cell outside every unit and farther than ``snap_m`` from every boundary
+        only points that stay unassigned. Every other cell is left to the test.
         """
-        n = len(x) if points is None else len(points.inverse)
+        assert self._tiles is not None and self._segs is not None
+        assert self._tile_owner is not None
+        x0, y0, x1, y1 = shapely.total_bounds(self.geoms)
+        cell = max(GRID_MIN_CELL_M, float(np.sqrt((x1 - x0) * (y1 - y0) / GRID_CELLS)))
+        nx, ny = int((x1 - x0) // cell) + 1, int((y1 - y0) // cell) + 1
+        jj, ii = np.divmod(np.arange(nx * ny), nx)
+        bx, by = x0 + ii * cell, y0 + jj * cell
+        boxes = shapely.box(bx, by, bx + cell, by + cell)
+        near_tie = np.zeros(nx * ny, dtype=bool)
+        near_tie[self._segs.query(boxes, predicate="dwithin", distance=self.tie_m)[0]] = True
+        near_snap = near_tie.copy()
+        if self.snap_m > self.tie_m:
+            near = self._segs.query(boxes[~near_tie], predicate="dwithin", distance=self.snap_m)[0]
+            near_snap[np.flatnonzero(~near_tie)[near]] = True
+        centres = shapely.points(bx + cell / 2, by + cell / 2)
+        ip, it = self._tiles.query(centres, predicate="intersects")
+        m = len(self.geoms)
+        key = np.unique(ip * m + self._tile_owner[it])
+        n_units = np.bincount(key // m, minlength=nx * ny)
+        unit = np.full(nx * ny, -1, dtype=np.int64)
+        unit[key // m] = key % m
+        value = np.full(nx * ny, EXACT, dtype=np.int32)
+        value[(n_units == 1) & ~near_tie] = unit[(n_units == 1) & ~near_tie]
+        value[(n_units == 0) & ~near_snap] = FAR
+        return CellGrid(float(x0), float(y0), cell, nx, ny, value)
+
+    def assign(self, points: UniquePoints, *, hint: Any = None) -> tuple[np.ndarray, JoinStats]:
+        """Polygon index per row (-1 where none) and the join statistics.
+
+        ``points``: the rows' distinct points in the layer's CRS (``unique_points``);
+        ``hint``: the row's own label per row (str or None), to break ties.
+        """
+        n = len(points.inverse)
         stats = JoinStats(rows=n)
-        out = np.full(n, -1, dtype=np.int64)
         if n == 0:
-            return out, stats
-        if points is None:
-            points = unique_points(x, y)
-        pts, inverse = points.geoms, points.inverse
-        uniq = pts
+            return np.full(0, -1, dtype=np.int64), stats
+        inverse, n_pts = points.inverse, len(points.x)
         assert self._tiles is not None and self._segs is not None and self._poly_tree is not None
         assert self._tile_owner is not None and self._seg_owner is not None
+        # The grid decides most points; the rest (``todo``) are tested exactly.
+        grid = (
+            self._grid.lookup(points.x, points.y)
+            if self._grid is not None
+            else np.full(n_pts, EXACT, dtype=np.int32)
+        )
+        todo = np.flatnonzero(grid == EXACT)
+        pts = shapely.points(points.x[todo], points.y[todo])
         ip, it = self._tiles.query(pts, predicate="intersects")
-        contain = np.full(len(uniq), -1, dtype=np.int64)
-        contain[ip] = self._tile_owner[it]  # last wins where units overlap; ties handled below
+        contain = np.where(grid >= 0, grid, -1).astype(np.int64)
+        contain[todo[ip]] = self._tile_owner[it]  # last wins where units overlap; see ties
         sp, sg = self._segs.query(pts, predicate="dwithin", distance=self.tie_m)
         m = len(self.geoms)
-        key = np.concatenate([ip * m + self._tile_owner[it], sp * m + self._seg_owner[sg]])
+        key = np.concatenate(
+            [todo[ip] * m + self._tile_owner[it], todo[sp] * m + self._seg_owner[sg]]
+        )
         key = np.unique(key)  # 1-D: sorted by point, then unit
         pairs = np.column_stack([key // m, key % m])
-        n_cand = np.bincount(pairs[:, 0], minlength=len(uniq))
+        n_cand = np.bincount(pairs[:, 0], minlength=n_pts) + (grid >= 0)
         # Unambiguous: one candidate unit.
-        single = n_cand == 1
-        first = np.full(len(uniq), -1, dtype=np.int64)
+        first = np.where(grid >= 0, grid, -1).astype(np.int64)
         first[pairs[::-1, 0]] = pairs[::-1, 1]
-        u_choice = np.where(single, first, -1)
+        row_choice = np.where(n_cand == 1, first, -1)[inverse]
         # Ambiguous points: decided per row (the row's own field may break the tie).
-        row_choice = u_choice[inverse]
         amb_u = np.flatnonzero(n_cand > 1)
         if len(amb_u):
-            amb_pairs = pairs[np.isin(pairs[:, 0], amb_u)]
+            is_amb = n_cand > 1
+            amb_pairs = pairs[is_amb[pairs[:, 0]]]
             fallback = contain.copy()
+            at = np.full(n_pts, -1, dtype=np.int64)
+            at[todo] = np.arange(len(todo))
             for u in amb_u[contain[amb_u] < 0]:  # near units but inside none: rare
-                fallback[u] = self._nearest(pts[u], list(amb_pairs[amb_pairs[:, 0] == u, 1]))
-            amb_rows = np.flatnonzero(np.isin(inverse, amb_u))
+                fallback[u] = self._nearest(pts[at[u]], list(amb_pairs[amb_pairs[:, 0] == u, 1]))
+            amb_rows = np.flatnonzero(is_amb[inverse])
             row_choice[amb_rows] = fallback[inverse[amb_rows]]
             if hint is not None:
                 r, g = self._match_hints(_as_arrow(hint), amb_rows, inverse[amb_rows], amb_pairs)
                 stats.tie_by_source = int((row_choice[r] != g).sum())
                 row_choice[r] = g
             stats.ambiguous = len(amb_rows)
-        # Outside every unit: nearest within snap_m.
-        none_u = np.flatnonzero(n_cand == 0)
-        if len(none_u) and self.snap_m > 0:
+        # Outside every unit (and not known to be far): nearest within snap_m.
+        none_t = np.flatnonzero(n_cand[todo] == 0)
+        if len(none_t) and self.snap_m > 0:
             qi, qg = self._poly_tree.query_nearest(
-                pts[none_u], max_distance=self.snap_m, all_matches=False
+                pts[none_t], max_distance=self.snap_m, all_matches=False
             )
-            snapped = np.full(len(uniq), -1, dtype=np.int64)
-            snapped[none_u[qi]] = qg
+            snapped = np.full(n_pts, -1, dtype=np.int64)
+            snapped[todo[none_t[qi]]] = qg
             snap_rows = snapped[inverse] >= 0
             row_choice = np.where(snap_rows, snapped[inverse], row_choice)
             stats.snapped = int(snap_rows.sum())
-        out[:] = row_choice
         stats.contained = int((contain[inverse] >= 0).sum())
-        stats.unassigned = int((out < 0).sum())
-        return out, stats
+        stats.unassigned = int((row_choice < 0).sum())
+        return row_choice, stats
 
     def _match_hints(
         self, hint: pa.Array, rows: np.ndarray, row_u: np.ndarray, pairs: np.ndarray
@@ -270,8 +303,13 @@ class PolygonLayer:
 class UniquePoints:
     """The distinct points of a coordinate array (joins run once per distinct point)."""
 
-    geoms: np.ndarray  # shapely points
-    inverse: np.ndarray  # row -> index into geoms
+    x: np.ndarray  # coordinates of the distinct points (a layer's CRS)
+    y: np.ndarray
+    inverse: np.ndarray  # row -> index into x / y
+
+    def rows(self, rows: np.ndarray) -> UniquePoints:
+        """The same distinct points for a subset of the rows."""
+        return UniquePoints(self.x, self.y, self.inverse[rows])
 
 
 def unique_points(x: np.ndarray, y: np.ndarray) -> UniquePoints:
@@ -281,7 +319,50 @@ def unique_points(x: np.ndarray, y: np.ndarray) -> UniquePoints:
     iy = np.clip(np.round(np.nan_to_num(y) * 100), -lim, lim).astype(np.int64) + (1 << 31)
     key = (ix.astype(np.uint64) << np.uint64(32)) | iy.astype(np.uint64)
     codes, first = _first_index(key)
-    return UniquePoints(shapely.points(x[first], y[first]), codes)
+    return UniquePoints(x[first], y[first], codes)
+
+
+def project_distinct(lon: np.ndarray, lat: np.ndarray, crs: str) -> UniquePoints:
+    """Project each distinct lon/lat once (block centroids repeat): the distinct points in ``crs``."""
+    if len(lon) == 0:
+        return UniquePoints(lon.copy(), lat.copy(), np.zeros(0, dtype=np.int64))
+    key = lon.view(np.uint64) * np.uint64(0x9E3779B97F4A7C15) ^ lat.view(np.uint64)
+    codes, first = _first_index(key)
+    # A hash collision would pair different points: such rows get a point of their own.
+    bad = np.flatnonzero((lon[first][codes] != lon) | (lat[first][codes] != lat))
+    if len(bad):
+        codes[bad] = len(first) + np.arange(len(bad))
+        first = np.concatenate([first, bad])
+    ux, uy = project(lon[first], lat[first], crs)
+    return UniquePoints(ux, uy, codes)
+
+
+GRID_CELLS = 250_000  # cells of a layer's lookup grid (bigger cells for bigger areas)
+GRID_MIN_CELL_M = 20.0
+FAR = -1  # grid value: outside every unit and farther than snap_m from all
+EXACT = -2  # grid value: near a boundary, test the point exactly
+
+
+@dataclass
+class CellGrid:
+    """A square grid over a layer; ``value`` per cell: a unit index, FAR or EXACT."""
+
+    x0: float
+    y0: float
+    cell: float
+    nx: int
+    ny: int
+    value: np.ndarray  # int32, row-major (ny, nx)
+
+    def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The cell value per point; EXACT off the grid (or NaN)."""
+        with np.errstate(invalid="ignore"):
+            i = np.floor((x - self.x0) / self.cell)
+            j = np.floor((y - self.y0) / self.cell)
+            on = (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
+        out = np.full(len(x), EXACT, dtype=np.int32)
+        out[on] = self.value[j[on].astype(np.int64) * self.nx + i[on].astype(np.int64)]
+        return out
 
 
 def _first_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,7 +372,7 @@ def _first_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return codes.astype(np.int64), first
 
 
-CACHE_VERSION = "1"
+CACHE_VERSION = "2"
 
 
 def cache_dir() -> Path:
@@ -302,11 +383,11 @@ def cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "patrol-testbed" / "boundaries"
 
 
-def _cache_key(path: Path, label: str, crs: str, exclude: tuple, keep: tuple) -> str:
+def _cache_key(path: Path, options: tuple) -> str:
     import hashlib
 
     h = hashlib.sha256(path.read_bytes())
-    h.update(repr((CACHE_VERSION, label, crs, exclude, keep, 256, 16)).encode())
+    h.update(repr((CACHE_VERSION, options, 256, 16, GRID_CELLS, GRID_MIN_CELL_M)).encode())
     return h.hexdigest()[:32]
 
 
@@ -334,7 +415,21 @@ def _store_cached(key: str, layer: PolygonLayer) -> None:
             "wkb": pa.array(list(shapely.to_wkb([g for _, _, g in kinds])), pa.binary()),
         }
     )
-    meta = {"labels": list(layer.labels), "attrs": {k: list(v) for k, v in layer.attrs.items()}}
+    g = layer._grid
+    assert g is not None
+    meta = {
+        "labels": list(layer.labels),
+        "attrs": {k: list(v) for k, v in layer.attrs.items()},
+        "grid": {"x0": g.x0, "y0": g.y0, "cell": g.cell, "nx": g.nx, "ny": g.ny},
+    }
+    grid_row = pa.table(
+        {
+            "kind": ["grid"],
+            "owner": pa.array([-1], pa.int64()),
+            "wkb": pa.array([g.value.astype("<i4").tobytes()], pa.binary()),
+        }
+    )
+    table = pa.concat_tables([table, grid_row])
     table = table.replace_schema_metadata({"patrol.layer": _json_dumps(meta)})
     try:
         out = cache_dir() / f"{key}.parquet"
@@ -363,7 +458,12 @@ def _load_cached(
         return None
     kind = np.asarray(table.column("kind").to_pylist(), dtype=object)
     owner = table.column("owner").to_numpy()
-    geoms = shapely.from_wkb(table.column("wkb").to_numpy(zero_copy_only=False))
+    blobs = table.column("wkb").to_numpy(zero_copy_only=False)
+    grid = CellGrid(
+        **meta["grid"], value=np.frombuffer(blobs[kind == "grid"][0], dtype="<i4").copy()
+    )
+    geoms = np.full(len(kind), None, dtype=object)
+    geoms[kind != "grid"] = shapely.from_wkb(blobs[kind != "grid"])
     layer = PolygonLayer(
         name,
         np.asarray(meta["labels"], dtype=object),
@@ -379,6 +479,7 @@ def _load_cached(
             "tile_owner": owner[kind == "tile"],
             "segs": geoms[kind == "seg"],
             "seg_owner": owner[kind == "seg"],
+            "grid": grid,
         }
     )
     return layer

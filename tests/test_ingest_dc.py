@@ -258,13 +258,17 @@ def test_boundary_index_cache_gives_the_same_joins(
     part = write_rows(tmp_path / "slice.csv", header, rows[::40])
     monkeypatch.setenv("PATROL_CACHE_DIR", str(tmp_path / "cache"))
     ing._layer.cache_clear()
+    ing._area.cache_clear()
     cold = ingest("dc", [part], data_dir=data)
-    assert len(list((tmp_path / "cache").glob("*.parquet"))) == 6  # one per join layer
+    # One per join layer, and the city outline of the out-of-area check.
+    assert len(list((tmp_path / "cache").glob("*.parquet"))) == 7
     ing._layer.cache_clear()
+    ing._area.cache_clear()
     warm = ingest("dc", [part], data_dir=data)
     assert warm.incidents.equals(cold.incidents)
     assert warm.summary["admin_join"] == cold.summary["admin_join"]
     ing._layer.cache_clear()
+    ing._area.cache_clear()
 
 
 def test_admin_columns_constant_matches_output(data: Path, tmp_path: Path) -> None:

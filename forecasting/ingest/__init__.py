@@ -24,7 +24,6 @@ from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
-import shapely
 
 from forecasting.admin_join import PolygonLayer, read_polygons, utm_crs
 from forecasting.ingest import dc as dc_src
@@ -147,16 +146,14 @@ def _layer(
 
 
 @lru_cache(maxsize=8)
-def _area(path: str, crs: str, exclude_field: str | None, exclude: tuple[str, ...]) -> PolygonLayer:
-    gdf = read_polygons(Path(path))
-    if exclude_field is not None:
-        gdf = gdf[~gdf[exclude_field].astype(str).isin(exclude)]
-    geom = shapely.union_all(gdf.geometry.to_crs(crs).make_valid().values)
-    return PolygonLayer.from_geoms(
-        f"the area of {Path(path).name}",
-        ["inside"],
-        [geom],
+def _area(path: str, crs: str) -> PolygonLayer:
+    """The file's polygons dissolved into one outline, for the out-of-area check."""
+    return PolygonLayer.from_file(
+        path,
+        None,
         crs=crs,
+        name=f"the area of {Path(path).name}",
+        dissolve="inside",
         tie_m=0.0,
         snap_m=AREA_TOLERANCE_M,
     )
@@ -220,7 +217,7 @@ def ingest(
         for name, (rel, label) in DC_BOUNDARIES.items():
             path = _need(root, rel, city)
             if name == "area":
-                area = _area(str(boundary or path), crs, None, ())
+                area = _area(str(boundary or path), crs)
             else:
                 layers[name] = _layer(path, label, crs, (), ())
     elif city == "seattle":
@@ -234,14 +231,14 @@ def ingest(
         )
         mcpp = _need(root, SEATTLE_BOUNDARIES["mcpp"][0], city)
         layers["mcpp"] = _layer(mcpp, "NEIGHBORHOOD", crs, (), ("PRECINCT",))
-        area = _area(str(boundary), crs, None, ()) if boundary else "beat"
+        area = _area(str(boundary), crs) if boundary else "beat"
     elif city == "synthetic":
         crs = "EPSG:32618"
         if boundary:
             gdf = read_polygons(Path(boundary))
             c = gdf.geometry.to_crs(4326).union_all().centroid
             crs = utm_crs(c.x, c.y)
-            area = _area(str(boundary), crs, None, ())
+            area = _area(str(boundary), crs)
     else:
         msg = f"unknown city {city!r}: choose one of {', '.join(CITIES)}"
         raise IngestError(msg)

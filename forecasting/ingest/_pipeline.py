@@ -21,8 +21,7 @@ from forecasting import severity as sev
 from forecasting.admin_join import (
     PolygonLayer,
     UniquePoints,
-    project,
-    unique_points,
+    project_distinct,
     unproject,
 )
 from forecasting.ingest import dc as dc_src
@@ -223,22 +222,18 @@ def ingest_frames(
     flag((lat == 0) | (lon == 0), "zero_coordinates")
     lap("checks")
     cand = np.flatnonzero(reason == 0)
-    x = np.zeros(n)
-    y = np.zeros(n)
-    x[cand], y[cand] = _project_distinct(lon[cand], lat[cand], crs)
+    cand_points = project_distinct(lon[cand], lat[cand], crs)
     joined: dict[str, tuple[np.ndarray, Any]] = {}  # layer -> (index per candidate row, stats)
     if area is not None:
         inside = np.zeros(n, dtype=bool)
         if isinstance(area, str):  # the area is a join layer's (e.g. Seattle's beats)
             layer = layers[area]
             hint = _hint(city, area, cols, cand)
-            cand_points = unique_points(x[cand], y[cand])
-            idx, st = layer.assign(x[cand], y[cand], hint=hint, points=cand_points)
-            joined["_points"] = (cand, cand_points)
-            joined[area] = (cand, idx, st)  # type: ignore[assignment]
+            idx, st = layer.assign(cand_points, hint=hint)
+            joined[area] = (idx, st)
             where = f"more than {layer.snap_m:g} m from any {area}"
         else:
-            idx, _ = area.assign(x[cand], y[cand])
+            idx, _ = area.assign(cand_points)
             where = f"more than {area.snap_m:g} m outside {area.name}"
         inside[cand] = idx >= 0
         flag(~inside, "out_of_area", where)
@@ -247,6 +242,8 @@ def ingest_frames(
     keep = np.flatnonzero(keep_mask)
     kmask = pa.array(keep_mask)
     nk = len(keep)
+    in_cand = _positions(cand, keep, n)  # keep is a subset of cand
+    keep_points = cand_points.rows(in_cand)
 
     # Assemble kept rows.
     k_utc = chosen[keep]
@@ -310,9 +307,8 @@ def ingest_frames(
     schema_fields = list(CORE_FIELDS)
     arrays: list[Any] = [core[f.name] for f in schema_fields]
     lap("assemble")
-    admin, admin_stats = _admin_columns(
-        city, cols, keep, kmask, x[keep], y[keep], k_utc, layers, joined
-    )
+    joined = {k: (idx[in_cand], st) for k, (idx, st) in joined.items()}
+    admin, admin_stats = _admin_columns(city, cols, keep, kmask, keep_points, k_utc, layers, joined)
     for name, values in admin.items():
         schema_fields.append(pa.field(name, pa.string()))
         arrays.append(values)
@@ -442,23 +438,6 @@ def _fix_mislabelled_local_times(
             entry["basis"] = "utc"
         out[str(raw.path)] = entry
     return out
-
-
-def _project_distinct(lon: np.ndarray, lat: np.ndarray, crs: str) -> tuple[np.ndarray, np.ndarray]:
-    """Project each distinct coordinate once (block centroids repeat)."""
-    if len(lon) == 0:
-        return lon.copy(), lat.copy()
-    key = lon.view(np.uint64) * np.uint64(0x9E3779B97F4A7C15) ^ lat.view(np.uint64)
-    codes, uniq = pd.factorize(key)
-    first = np.full(len(uniq), -1, dtype=np.int64)
-    first[codes[::-1]] = np.arange(len(codes) - 1, -1, -1)
-    ux, uy = project(lon[first], lat[first], crs)
-    # A hash collision would pair different points: verify, and project those rows directly.
-    bad = (lon[first][codes] != lon) | (lat[first][codes] != lat)
-    x, y = ux[codes], uy[codes]
-    if bad.any():
-        x[bad], y[bad] = project(lon[bad], lat[bad], crs)
-    return x, y
 
 
 def _ts(values: np.ndarray) -> pa.Array:
@@ -619,36 +598,31 @@ def _admin_columns(
     cols: Columns,
     keep: np.ndarray,
     kmask: pa.Array,
-    x: np.ndarray,
-    y: np.ndarray,
+    points: UniquePoints,
     utc: np.ndarray,
     layers: dict[str, Any],
     joined: dict[str, Any],
 ) -> tuple[dict[str, pa.Array], dict[str, Any]]:
-    """Joined units (``ward``, ``beat``…) then the row's own fields (``src_…``)."""
+    """Joined units (``ward``, ``beat``…) then the row's own fields (``src_…``).
+
+    ``points``: the kept rows' distinct points; ``joined``: layers already joined
+    for the area check (index per kept row, stats).
+    """
     n = len(keep)
     out: dict[str, Any] = {}
     stats: dict[str, Any] = {}
     none = pa.nulls(n, pa.string())
-    points = None
-    if "_points" in joined:  # reuse the distinct points of the area check
-        cand, cp = joined["_points"]
-        points = UniquePoints(cp.geoms, cp.inverse[_positions(cand, keep, len(cols["id"]))])
-    elif layers and n:
-        points = unique_points(x, y)
 
     def join(name: str, rows: np.ndarray | None = None) -> np.ndarray:
         layer = layers[name]
         if name in joined and rows is None:  # already joined for the area check
-            cand, idx, st = joined[name]
+            idx, st = joined[name]
             stats[name] = st.as_dict()
-            return idx[_positions(cand, keep, len(cols["id"]))]
+            return idx
         sel = keep if rows is None else keep[rows]
         hint = _hint(city, name, cols, sel)
-        if rows is None:
-            idx, st = layer.assign(x, y, hint=hint, points=points)
-        else:
-            idx, st = layer.assign(x[rows], y[rows], hint=hint)
+        pts = points if rows is None else points.rows(rows)
+        idx, st = layer.assign(pts, hint=hint)
         stats[name] = st.as_dict()
         return idx
 
