@@ -169,9 +169,7 @@ def test_no_share_uses_incidents_outside_the_fit_range(grid: Path) -> None:
 
 
 @pytest.mark.realdata
-def test_seattle_incidents_onto_the_downtown_osm_net_in_seconds(
-    data: Path, tmp_path: Path
-) -> None:
+def test_seattle_incidents_onto_the_downtown_osm_net_in_seconds(data: Path, tmp_path: Path) -> None:
     """Real block-level locations: most snap within metres; far ones are counted."""
     from forecasting.ingest import ingest
 
