@@ -28,7 +28,7 @@ from forecasting.ingest import dc as dc_src
 from forecasting.ingest import seattle as sea_src
 from forecasting.ingest._errors import IngestError
 from forecasting.ingest._read import RawFile, read_raw
-from forecasting.ingest._times import NAT, ParsedTimes, parse_times
+from forecasting.ingest._times import HOUR_US, NAT, ParsedTimes, hour_table, parse_times
 from forecasting.schema import CORE_FIELDS, QUARANTINE_COLUMNS, TS
 
 # Quarantine reasons, in the order they are checked.
@@ -143,7 +143,9 @@ def ingest_frames(
         laps[name] = round(now_ - t_lap[0], 3)
         t_lap[0] = now_
 
-    raws = [read_raw(p) for p in inputs]  # pyarrow parallelises within a file
+    # Two files at a time: one is inflated while the other is parsed.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        raws = list(pool.map(read_raw, inputs))
     cols, files, pos, has_object_id = _stage(city, raws)
     n = len(files)
     reason = np.zeros(n, dtype=np.int8)  # 0 = kept, else 1 + index in REASONS
@@ -579,11 +581,10 @@ def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pa.Dictionar
 def local_hours(utc: np.ndarray, tz: str) -> np.ndarray:
     """Local hour of day of UTC instants; the offset is looked up once per distinct UTC hour."""
     us = utc.astype("datetime64[us]").astype(np.int64)
-    hour_us = np.int64(3_600_000_000)
-    codes, uniq = pd.factorize(us // hour_us)
-    local = pd.DatetimeIndex((uniq * hour_us).astype("datetime64[us]")).tz_localize("UTC")
+    codes, uniq = hour_table(us)
+    local = pd.DatetimeIndex(uniq.astype("datetime64[us]")).tz_localize("UTC")
     offset = local.tz_convert(tz).tz_localize(None).as_unit("us").asi8 - local.as_unit("us").asi8
-    return ((us + offset[codes]) // hour_us) % 24
+    return ((us + offset[codes]) // HOUR_US) % 24
 
 
 def _positions(sub: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:

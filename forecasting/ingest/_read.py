@@ -4,6 +4,9 @@ Every column is read as text (values are parsed later, with the reasons for
 failures kept); rows with the wrong number of fields are not dropped but come
 back as ``bad_rows`` for the quarantine. Compression (gzip), the delimiter
 (comma or tab) and a UTF-8 byte-order mark are detected from the first bytes.
+A gzip file is inflated whole by ISA-L (``isal``, about 3x zlib, which is what
+pyarrow's own gzip stream uses) and parsed from memory by pyarrow's
+multi-threaded reader.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
@@ -82,14 +86,28 @@ def _csv_rows(text: str, delim: str) -> list[list[str]]:
     return list(csv.reader(io.StringIO(text), delimiter=delim))
 
 
+def _contents(path: Path) -> tuple[pa.Buffer, bool]:
+    """The file's bytes, inflated when it is gzip; whether it was."""
+    from isal import igzip
+
+    data = path.read_bytes()
+    if data[:2] != _GZIP_MAGIC:
+        return pa.py_buffer(data), False
+    try:
+        return pa.py_buffer(igzip.decompress(data)), True
+    except (OSError, EOFError, ValueError) as exc:
+        msg = f"{path}: is truncated or corrupt (gzip: {exc}); download it again"
+        raise MalformedFileError(msg) from exc
+
+
 def read_raw(path: str | Path) -> RawFile:
     """Read ``path`` (CSV or TSV, optionally gzip) with every column as string."""
     path = Path(path)
     if not path.is_file():
         msg = f"{path}: no such file; pass the raw crime file(s) with --input"
         raise FileNotFoundError(msg)
-    head, gz = _head_bytes(path)
-    names, delim, _bom = _header(path, head)
+    contents, gz = _contents(path)
+    names, delim, _bom = _header(path, contents[:_SNIFF_BYTES].to_pybytes())
     empty = [i + 1 for i, n in enumerate(names) if not n]
     dup = sorted({n for n in names if names.count(n) > 1})
     if empty or dup:
@@ -105,9 +123,8 @@ def read_raw(path: str | Path) -> RawFile:
         return "skip"
 
     def read(use_threads: bool, newlines: bool) -> pa.Table:
-        stream = pa.input_stream(str(path), compression="gzip" if gz else None)
         return pacsv.read_csv(
-            stream,
+            pa.BufferReader(contents),
             read_options=pacsv.ReadOptions(use_threads=use_threads),
             parse_options=pacsv.ParseOptions(
                 delimiter=delim,
@@ -132,25 +149,19 @@ def read_raw(path: str | Path) -> RawFile:
         if bad:
             bad.clear()
             table = read(False, True)
-    except (pa.ArrowInvalid, OSError, EOFError, zlib.error) as exc:
+    except (pa.ArrowInvalid, OSError) as exc:
         text = str(exc)
         if "UTF8" in text or "utf8" in text.lower() and "invalid" in text.lower():
             what = "is not valid UTF-8 text; re-export it as UTF-8"
-        elif gz:
-            what = "is truncated or corrupt (gzip); download it again"
         else:
-            what = "cannot be parsed as CSV"
+            what = "cannot be parsed as CSV" + (" (after inflating the gzip)" if gz else "")
         msg = f"{path}: {what} ({text.splitlines()[0] if text else type(exc).__name__})"
         raise MalformedFileError(msg) from exc
     # The first header name keeps a BOM in pyarrow's reading when one was present.
     table = table.rename_columns(names)
     bad_rows = [((n or 1) - 1, t) for n, t in bad]
     n_total = table.num_rows + len(bad_rows)
-    bad_set = {r for r, _ in bad_rows}
-    good = [r for r in range(1, n_total + 1) if r not in bad_set] if bad_rows else None
-    source_row = (
-        pa.array(good, pa.int64())
-        if good is not None
-        else pa.array(range(1, n_total + 1), pa.int64())
-    )
-    return RawFile(path, names, table, source_row, bad_rows, delim)
+    rows = np.arange(1, n_total + 1, dtype=np.int64)
+    if bad_rows:
+        rows = np.delete(rows, [r - 1 for r, _ in bad_rows])
+    return RawFile(path, names, table, pa.array(rows), bad_rows, delim)

@@ -64,22 +64,21 @@ def _to_us(values: pa.Array) -> np.ndarray:
 
 def parse_times(values: pa.ChunkedArray | pa.Array, *, local_tz: str | None) -> ParsedTimes:
     """Parse a string column; naive values are local time in ``local_tz`` (None: UTC)."""
-    arr = values.combine_chunks() if isinstance(values, pa.ChunkedArray) else values
-    arr = arr.cast(pa.string())
-    n = len(arr)
-    trimmed = pc.utf8_trim_whitespace(arr)
-    present = pc.fill_null(pc.greater(pc.utf8_length(trimmed), 0), False).to_numpy(
-        zero_copy_only=False
-    )
+    values = values.cast(pa.string())
+    n = len(values)
     aware = np.full(n, NAT)
     naive = np.full(n, NAT)
-    todo = np.flatnonzero(present)
-    # Fast path: the whole column is ISO 8601 without offset (Socrata API).
-    try:
-        naive[todo] = _to_us(pc.take(trimmed, pa.array(todo)).cast(pa.timestamp("us")))
-        todo = todo[:0]
+    try:  # Fast path: every value is ISO 8601 without offset (Socrata API) or blank (null).
+        naive = _to_us(values.cast(pa.timestamp("us")))
+        present = ~np.isnat(naive)
+        todo = np.zeros(0, dtype=np.int64)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-        pass
+        arr = values.combine_chunks() if isinstance(values, pa.ChunkedArray) else values
+        trimmed = pc.utf8_trim_whitespace(arr)
+        present = pc.fill_null(pc.greater(pc.utf8_length(trimmed), 0), False).to_numpy(
+            zero_copy_only=False
+        )
+        todo = np.flatnonzero(present)
     if len(todo):
         norm = _normalise(pc.take(arr, pa.array(todo)))
         for fmt in _AWARE_FORMATS + _NAIVE_FORMATS:
@@ -121,9 +120,7 @@ def localise(naive: np.ndarray, tz: str) -> tuple[np.ndarray, np.ndarray, np.nda
     time in it: 721 k Seattle times fall into ~90 k distinct hours.
     """
     us = naive.astype("datetime64[us]").astype(np.int64)
-    hour_us = np.int64(3_600_000_000)
-    hours = us // hour_us * hour_us
-    codes, uniq = pd.factorize(hours)
+    codes, uniq = hour_table(us)
     idx = pd.DatetimeIndex(uniq.astype("datetime64[us]"))
     ones, zeros = np.ones(len(idx), bool), np.zeros(len(idx), bool)
     shift = pd.Timedelta(hours=1)
@@ -136,6 +133,27 @@ def localise(naive: np.ndarray, tz: str) -> tuple[np.ndarray, np.ndarray, np.nda
     offset = np.where(gap_h, std, dst) - uniq
     utc = (us + offset[codes]).astype("datetime64[us]")
     return utc, amb_h[codes], gap_h[codes]
+
+
+HOUR_US = np.int64(3_600_000_000)
+_DENSE_HOURS = 1_000_000  # ~114 years: a table over the range beats hashing
+
+
+def hour_table(us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The hours (as µs) that ``us`` falls in: (index per value, table of hour starts).
+
+    Offsets change on the hour, so per-hour work (DST lookups) runs once per
+    table entry. Times of a few decades span a small dense range of hours,
+    indexed by subtraction; a wider spread is factorised.
+    """
+    hours = us // HOUR_US
+    if len(hours) == 0:
+        return hours, hours * HOUR_US
+    lo, hi = hours.min(), hours.max()
+    if hi - lo < _DENSE_HOURS:
+        return hours - lo, np.arange(lo, hi + 1, dtype=np.int64) * HOUR_US
+    codes, uniq = pd.factorize(hours)
+    return codes, uniq * HOUR_US
 
 
 def _utc_us(idx: pd.DatetimeIndex) -> np.ndarray:
