@@ -232,11 +232,22 @@ class PolygonLayer:
         # Unambiguous: one candidate unit.
         first = np.where(grid >= 0, grid, -1).astype(np.int64)
         first[pairs[::-1, 0]] = pairs[::-1, 1]
-        row_choice = np.where(n_cand == 1, first, -1)[inverse]
+        u_choice = np.where(n_cand == 1, first, -1)
+        # Outside every unit (and not known to be far): nearest within snap_m.
+        none_t = np.flatnonzero(n_cand[todo] == 0)
+        snapped = np.zeros(n_pts, dtype=bool)
+        if len(none_t) and self.snap_m > 0:
+            qi, qg = self._poly_tree.query_nearest(
+                pts[none_t], max_distance=self.snap_m, all_matches=False
+            )
+            u_choice[todo[none_t[qi]]] = qg
+            snapped[todo[none_t[qi]]] = True
+        row_choice = u_choice[inverse]
         # Ambiguous points: decided per row (the row's own field may break the tie).
-        amb_u = np.flatnonzero(n_cand > 1)
-        if len(amb_u):
-            is_amb = n_cand > 1
+        is_amb = n_cand > 1
+        per_point = np.bincount(inverse, minlength=n_pts)  # rows at each point
+        if is_amb.any():
+            amb_u = np.flatnonzero(is_amb)
             amb_pairs = pairs[is_amb[pairs[:, 0]]]
             fallback = contain.copy()
             at = np.full(n_pts, -1, dtype=np.int64)
@@ -249,20 +260,11 @@ class PolygonLayer:
                 r, g = self._match_hints(_as_arrow(hint), amb_rows, inverse[amb_rows], amb_pairs)
                 stats.tie_by_source = int((row_choice[r] != g).sum())
                 row_choice[r] = g
-            stats.ambiguous = len(amb_rows)
-        # Outside every unit (and not known to be far): nearest within snap_m.
-        none_t = np.flatnonzero(n_cand[todo] == 0)
-        if len(none_t) and self.snap_m > 0:
-            qi, qg = self._poly_tree.query_nearest(
-                pts[none_t], max_distance=self.snap_m, all_matches=False
-            )
-            snapped = np.full(n_pts, -1, dtype=np.int64)
-            snapped[todo[none_t[qi]]] = qg
-            snap_rows = snapped[inverse] >= 0
-            row_choice = np.where(snap_rows, snapped[inverse], row_choice)
-            stats.snapped = int(snap_rows.sum())
-        stats.contained = int((contain[inverse] >= 0).sum())
-        stats.unassigned = int((row_choice < 0).sum())
+            stats.ambiguous = int(per_point[is_amb].sum())
+        stats.snapped = int(per_point[snapped].sum())
+        stats.contained = int(per_point[contain >= 0].sum())
+        # Ambiguous points always get a unit (the containing or the nearest candidate).
+        stats.unassigned = int(per_point[(u_choice < 0) & ~is_amb].sum())
         return row_choice, stats
 
     def _match_hints(

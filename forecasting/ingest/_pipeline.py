@@ -224,13 +224,14 @@ def ingest_frames(
     flag((lat == 0) | (lon == 0), "zero_coordinates")
     lap("checks")
     cand = np.flatnonzero(reason == 0)
+    labels = _Labels(cols)
     cand_points = project_distinct(lon[cand], lat[cand], crs)
     joined: dict[str, tuple[np.ndarray, Any]] = {}  # layer -> (index per candidate row, stats)
     if area is not None:
         inside = np.zeros(n, dtype=bool)
         if isinstance(area, str):  # the area is a join layer's (e.g. Seattle's beats)
             layer = layers[area]
-            hint = _hint(city, area, cols, cand)
+            hint = _hint(city, area, labels, cand)
             idx, st = layer.assign(cand_points, hint=hint)
             joined[area] = (idx, st)
             where = f"more than {layer.snap_m:g} m from any {area}"
@@ -310,7 +311,9 @@ def ingest_frames(
     arrays: list[Any] = [core[f.name] for f in schema_fields]
     lap("assemble")
     joined = {k: (idx[in_cand], st) for k, (idx, st) in joined.items()}
-    admin, admin_stats = _admin_columns(city, cols, keep, kmask, keep_points, k_utc, layers, joined)
+    admin, admin_stats = _admin_columns(
+        city, cols, labels, keep, kmask, keep_points, k_utc, layers, joined
+    )
     for name, values in admin.items():
         schema_fields.append(pa.field(name, pa.string()))
         arrays.append(values)
@@ -550,31 +553,46 @@ def _incident_ids(city: str, source_id: pa.Array, *, known_unique: bool = False)
     return pc.binary_join_element_wise(base, suffix, "")
 
 
-def _dict_normalised(col: pa.ChunkedArray, fn: Any) -> pa.DictionaryArray:
-    """``fn`` applied to each distinct value only (labels repeat): a dictionary array."""
-    d = pc.dictionary_encode(col).combine_chunks()
-    return pa.DictionaryArray.from_arrays(d.indices, fn(d.dictionary))
+class _Labels:
+    """Label columns with ``fn`` applied to each distinct value only (labels repeat).
+
+    Memoised per (column, fn): Seattle's beat is a join hint twice and an output
+    column once, and is encoded once.
+    """
+
+    def __init__(self, cols: Columns) -> None:
+        self.cols = cols
+        self._memo: dict[tuple[str, str], pa.DictionaryArray] = {}
+
+    def get(self, name: str, fn: Any) -> pa.DictionaryArray:
+        key = (name, fn.__name__)
+        if key not in self._memo:
+            d = pc.dictionary_encode(self.cols[name]).combine_chunks()
+            self._memo[key] = pa.DictionaryArray.from_arrays(d.indices, fn(d.dictionary))
+        return self._memo[key]
 
 
 def _upper_trim(arr: pa.Array) -> pa.Array:
     return pc.utf8_upper(pc.utf8_trim_whitespace(arr))
 
 
-def _hint(city: str, name: str, cols: Columns, rows: np.ndarray) -> pa.DictionaryArray:
+def _block_group_geoid(arr: pa.Array) -> pa.Array:
+    """The files' '009803 3' (tract, group) -> the polygons' GEOID '110010098033'."""
+    return pc.replace_substring_regex(
+        pc.utf8_trim_whitespace(arr), r"^(\d{6}) (\d)$", r"11001\1\2"
+    )
+
+
+def _hint(city: str, name: str, labels: _Labels, rows: np.ndarray) -> pa.DictionaryArray:
     """The row's own label for layer ``name`` (normalised as the polygons' labels are)."""
     if city == "seattle":
-        d = _dict_normalised(cols[name], _upper_trim)
+        d = labels.get(name, _upper_trim)
     elif name == "block_group":
-        d = _dict_normalised(
-            cols[name],
-            lambda a: pc.replace_substring_regex(
-                pc.utf8_trim_whitespace(a), r"^(\d{6}) (\d)$", r"11001\1\2"
-            ),
-        )
+        d = labels.get(name, _block_group_geoid)
     else:
-        src = cols["ward" if name.startswith("ward") else name]
+        src = "ward" if name.startswith("ward") else name
         numeric = name.startswith("ward") or name in dc_src.INTEGER_LIKE
-        d = _dict_normalised(src, _strip_float if numeric else pc.utf8_trim_whitespace)
+        d = labels.get(src, _strip_float if numeric else pc.utf8_trim_whitespace)
     return pa.DictionaryArray.from_arrays(d.indices.take(pa.array(rows)), d.dictionary)
 
 
@@ -597,6 +615,7 @@ def _positions(sub: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
 def _admin_columns(
     city: str,
     cols: Columns,
+    labels: _Labels,
     keep: np.ndarray,
     kmask: pa.Array,
     points: UniquePoints,
@@ -621,7 +640,7 @@ def _admin_columns(
             stats[name] = st.as_dict()
             return idx
         sel = keep if rows is None else keep[rows]
-        hint = _hint(city, name, cols, sel)
+        hint = _hint(city, name, labels, sel)
         pts = points if rows is None else points.rows(rows)
         idx, st = layer.assign(pts, hint=hint)
         stats[name] = st.as_dict()
@@ -640,7 +659,7 @@ def _admin_columns(
         upper = ("beat", "mcpp", "precinct", "sector")
         for k in sea_src.SOURCE_ADMIN:
             if k in upper:  # normalised once per distinct value
-                d = _dict_normalised(cols[k], _upper_trim)
+                d = labels.get(k, _upper_trim)
                 out[f"src_{k}"] = d.filter(kmask).cast(pa.string())
             else:
                 out[f"src_{k}"] = cols[k].filter(kmask)
