@@ -170,8 +170,10 @@ def ingest_frames(
         f_occ = pool.submit(parse_times, cols["occurred"], local_tz=local_tz)
         f_rep = pool.submit(parse_times, cols["reported"], local_tz=local_tz)
         f_xy = pool.submit(_coordinates, city, cols)
+        f_ids = pool.submit(_ids, city, cols["id"])
         occ, rep = f_occ.result(), f_rep.result()
         lat, lon, coord_src, coord_present, coord_bad = f_xy.result()
+        ids, id_present, dup = f_ids.result()
     time_basis: dict[str, Any] = {}
     if city != "seattle":
         time_basis = _fix_mislabelled_local_times(cols, files, raws, occ, rep, tz)
@@ -188,11 +190,11 @@ def ingest_frames(
     entries = [sev.NIBRS.get(c) if c else None for c in nibrs]
     known = np.array([e is not None for e in entries] + [False])[codes]
 
-    ids = pc.utf8_trim_whitespace(cols["id"])
     lap("offenses_coordinates")
-    dup = _duplicates(city, cols, ids, files, has_object_id, occ.utc, rep.utc)
+    if dup is None:
+        dup = _dc_duplicates(cols, ids, id_present, files, has_object_id, rep.utc)
     flag(dup, "duplicate")
-    flag(~_present(ids), "missing_id")
+    flag(~id_present, "missing_id")
     flag(~known, "unknown_offense", lambda i: [f"offense {v!r}" for v in raw_values(off_name, i)])
     # The time of the incident (DESIGN.md): occurred when present and plausible, else reported.
     now = now if now is not None else np.datetime64(pd.Timestamp.now("UTC").tz_localize(None), "us")
@@ -224,14 +226,14 @@ def ingest_frames(
     flag((lat == 0) | (lon == 0), "zero_coordinates")
     lap("checks")
     cand = np.flatnonzero(reason == 0)
-    labels = _Labels(cols)
+    label_cols = _Labels(cols)
     cand_points = project_distinct(lon[cand], lat[cand], crs)
     joined: dict[str, tuple[np.ndarray, Any]] = {}  # layer -> (index per candidate row, stats)
     if area is not None:
         inside = np.zeros(n, dtype=bool)
         if isinstance(area, str):  # the area is a join layer's (e.g. Seattle's beats)
             layer = layers[area]
-            hint = _hint(city, area, labels, cand)
+            hint = _hint(city, area, label_cols, cand)
             idx, st = layer.assign(cand_points, hint=hint)
             joined[area] = (idx, st)
             where = f"more than {layer.snap_m:g} m from any {area}"
@@ -247,9 +249,18 @@ def ingest_frames(
     nk = len(keep)
     in_cand = _positions(cand, keep, n)  # keep is a subset of cand
     keep_points = cand_points.rows(in_cand)
+    k_utc = chosen[keep]
+    # The joins and the quarantine run beside the assembly of the core columns
+    # (arrow, numpy and shapely release the GIL for their heavy parts).
+    pool = ThreadPoolExecutor(max_workers=2)
+    joined = {k: (idx[in_cand], st) for k, (idx, st) in joined.items()}
+    f_admin = pool.submit(
+        _admin_columns, city, cols, label_cols, keep, kmask, keep_points, k_utc, layers, joined
+    )
+    f_quarantine = pool.submit(_quarantine_table, raws, reason, detail)
+    pool.shutdown(wait=False)
 
     # Assemble kept rows.
-    k_utc = chosen[keep]
     hours = local_hours(k_utc, tz)
     shift_code = _shift_of_hours(hours).astype(np.int8)
     k_codes = codes[keep]
@@ -310,18 +321,13 @@ def ingest_frames(
     schema_fields = list(CORE_FIELDS)
     arrays: list[Any] = [core[f.name] for f in schema_fields]
     lap("assemble")
-    joined = {k: (idx[in_cand], st) for k, (idx, st) in joined.items()}
-    admin, admin_stats = _admin_columns(
-        city, cols, labels, keep, kmask, keep_points, k_utc, layers, joined
-    )
+    admin, admin_stats = f_admin.result()
     for name, values in admin.items():
         schema_fields.append(pa.field(name, pa.string()))
         arrays.append(values)
     incidents = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields))
-
-    reason_names = np.array([None, *REASONS], dtype=object)[reason]
-    lap("admin_join")
-    quarantine = _quarantine_table(raws, files, pos, reason_names, detail)
+    lap("admin_join")  # what it took beyond the assembly it ran beside
+    quarantine = f_quarantine.result()
     lap("quarantine")
     rows_read = sum(r.n_rows for r in raws)
     counts = np.bincount(reason, minlength=len(REASONS) + 1)
@@ -498,30 +504,39 @@ def _coordinates(
     return lat, lon, src, present, bad
 
 
-def _duplicates(
-    city: str,
+def _ids(city: str, col: pa.ChunkedArray) -> tuple[pa.ChunkedArray, np.ndarray, np.ndarray | None]:
+    """The trimmed source ids, whether each is given, and (Seattle) the duplicates.
+
+    Seattle: a row repeating an earlier row's Offense ID is a duplicate. DC's
+    rule needs the parsed times (``_dc_duplicates``): None here.
+    """
+    ids = pc.utf8_trim_whitespace(col)
+    present = _np_bool(pc.greater(pc.utf8_length(ids), 0))
+    if city != "seattle":
+        return ids, present, None
+    try:  # Offense IDs are integers: hashing int64 is much cheaper than strings
+        keys: pd.Series = pd.Series(pc.cast(ids, pa.int64()).to_numpy(zero_copy_only=False))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        keys = _series(ids)
+    return ids, present, keys.duplicated(keep="first").to_numpy() & present
+
+
+def _dc_duplicates(
     cols: Columns,
     ids: pa.ChunkedArray,
+    present: np.ndarray,
     files: np.ndarray,
     has_object_id: np.ndarray,
-    occ: np.ndarray,
     rep: np.ndarray,
 ) -> np.ndarray:
-    """Rows that repeat an earlier row's incident.
+    """DC rows that repeat an earlier row's incident.
 
-    Seattle: the same Offense ID. DC: the same CCN, offense and report time *and* the same occurrence count within its file — several rows of one
-    CCN in one file are several victims (MPD counts each), while the same row in
-    two files (a yearly file and an offense extract) is one incident. Within a
-    file that has row ids (OBJECTID), a row identical to an earlier one, id
-    included, is a duplicate too.
+    The same CCN, offense and report time *and* the same occurrence count within
+    its file — several rows of one CCN in one file are several victims (MPD
+    counts each), while the same row in two files (a yearly file and an offense
+    extract) is one incident. Within a file that has row ids (OBJECTID), a row
+    identical to an earlier one, id included, is a duplicate too.
     """
-    present = _present(ids)
-    if city == "seattle":
-        try:  # Offense IDs are integers: hashing int64 is much cheaper than strings
-            keys: pd.Series = pd.Series(pc.cast(ids, pa.int64()).to_numpy(zero_copy_only=False))
-        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-            keys = _series(ids)
-        return keys.duplicated(keep="first").to_numpy() & present
     key = pd.DataFrame(
         {
             "file": files,
@@ -690,20 +705,26 @@ def _admin_columns(
     return out, stats
 
 
-def _quarantine_table(
-    raws: list[RawFile], files: np.ndarray, pos: np.ndarray, reason: np.ndarray, detail: np.ndarray
-) -> pa.Table:
-    """The rejected rows as in their file (strings) plus source_file, source_row, reason, detail."""
+def _quarantine_table(raws: list[RawFile], reason: np.ndarray, detail: np.ndarray) -> pa.Table:
+    """The rejected rows as in their file (strings) plus source_file, source_row, reason, detail.
+
+    ``reason`` (0 kept, else 1 + index in REASONS) and ``detail`` run over the
+    files' rows in order, file after file.
+    """
     parts = []
-    rejected = reason != None  # noqa: E711
-    for i, raw in enumerate(raws):
-        sel = np.flatnonzero(rejected & (files == i))
-        if len(sel):
-            t = raw.table.take(pa.array(pos[sel]))
+    names = np.array([None, *REASONS], dtype=object)
+    end = np.cumsum([r.table.num_rows for r in raws])
+    for raw, stop in zip(raws, end, strict=True):
+        start = stop - raw.table.num_rows
+        rejected = reason[start:stop] != 0
+        if rejected.any():
+            mask = pa.array(rejected)
+            sel = np.flatnonzero(rejected) + start
+            t = raw.table.filter(mask)  # chunk by chunk: no concatenation as take would
             extra = {
-                "source_file": pa.array([str(raw.path)] * len(sel), pa.string(), from_pandas=True),
-                "source_row": pc.take(raw.source_row, pa.array(pos[sel])),
-                "reason": pa.array(reason[sel], pa.string(), from_pandas=True),
+                "source_file": pa.repeat(pa.scalar(str(raw.path)), len(sel)),
+                "source_row": raw.source_row.filter(mask),
+                "reason": pa.array(names[reason[sel]], pa.string()),
                 "detail": pa.array(detail[sel], pa.string(), from_pandas=True),
             }
             parts.append(_with_meta(t, extra))
