@@ -110,9 +110,7 @@ def _encode(arr: pa.ChunkedArray) -> tuple[np.ndarray, list[str | None]]:
 
 
 def _const(value: str, n: int) -> pa.Array:
-    return pa.DictionaryArray.from_arrays(
-        pa.array(np.zeros(n, dtype=np.int32)), pa.array([value])
-    ).cast(pa.string())
+    return pa.repeat(pa.scalar(value, pa.string()), n)
 
 
 def _series(arr: pa.ChunkedArray | pa.Array) -> pd.Series:
@@ -662,15 +660,22 @@ def _admin_columns(
         return idx
 
     if city == "seattle":
-        precincts = []
+        # The precinct: the beat's, else the MCPP's (one gather from both tables).
+        prec_values: list[Any] = []
+        prec_idx = np.full(n, -1, dtype=np.int64)
         for name, prec_attr in (("beat", "first_precinct"), ("mcpp", "PRECINCT")):
             if name not in layers:
                 out[name] = none
                 continue
             idx = join(name)
             out[name] = layers[name].label_of(idx)
-            precincts.append(layers[name].label_of(idx, prec_attr))
-        out["precinct"] = pc.coalesce(*precincts) if precincts else none
+            values = list(layers[name].attrs[prec_attr])
+            has = np.array([v is not None for v in values] + [False])[idx]  # idx -1: False
+            fill = (prec_idx < 0) & has
+            prec_idx[fill] = idx[fill] + len(prec_values)
+            prec_values += values
+        prec_table = pa.array(prec_values, pa.string(), from_pandas=True)
+        out["precinct"] = prec_table.take(pa.array(prec_idx, mask=prec_idx < 0))
         upper = ("beat", "mcpp", "precinct", "sector")
         for k in sea_src.SOURCE_ADMIN:
             if k in upper:  # normalised once per distinct value
