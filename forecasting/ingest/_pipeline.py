@@ -459,6 +459,12 @@ def _coordinates(
     """lat, lon (WGS84), where they came from, whether any were given, whether they are bad."""
 
     def num(name: str) -> tuple[np.ndarray, np.ndarray]:
+        try:  # Fast path: every value a plain number or blank (null)
+            vals = pc.cast(cols[name], pa.float64())
+            present = _np_bool(pc.is_valid(vals))
+            return vals.to_numpy(zero_copy_only=False), present
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+            pass
         arr = pc.utf8_trim_whitespace(cols[name])
         present = _present(arr)
         try:
@@ -508,13 +514,19 @@ def _ids(city: str, col: pa.ChunkedArray) -> tuple[pa.ChunkedArray, np.ndarray, 
     Seattle: a row repeating an earlier row's Offense ID is a duplicate. DC's
     rule needs the parsed times (``_dc_duplicates``): None here.
     """
-    ids = pc.utf8_trim_whitespace(col)
-    present = _np_bool(pc.greater(pc.utf8_length(ids), 0))
+    try:  # Fast path: plain integers (no blanks to trim) or nulls
+        as_int: pa.ChunkedArray | None = pc.cast(col, pa.int64())
+        ids, present = col, _np_bool(pc.is_valid(as_int))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        as_int = None
+        ids = pc.utf8_trim_whitespace(col)
+        present = _np_bool(pc.greater(pc.utf8_length(ids), 0))
     if city != "seattle":
         return ids, present, None
-    try:  # Offense IDs are integers: hashing int64 is much cheaper than strings
-        keys: pd.Series = pd.Series(pc.cast(ids, pa.int64()).to_numpy(zero_copy_only=False))
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+    # Offense IDs are integers: hashing int64 is much cheaper than strings.
+    if as_int is not None and as_int.null_count == 0:
+        keys = pd.Series(as_int.to_numpy())
+    else:
         keys = _series(ids)
     return ids, present, keys.duplicated(keep="first").to_numpy() & present
 
