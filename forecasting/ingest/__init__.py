@@ -279,7 +279,10 @@ def write_outputs(
     if incidents:
         meta = {b"patrol.schema_version": b"1", b"patrol.city": result.summary["city"].encode()}
         table = result.incidents.replace_schema_metadata(meta)
-        pq.write_table(table, paths["incidents"], compression="zstd")
+        # Min/max statistics for the numbers and times (a reader filtering by date uses
+        # them); those of the text columns cost a sixth of the writing and prune nothing.
+        stats = [f.name for f in table.schema if not pa.types.is_string(f.type)]
+        pq.write_table(table, paths["incidents"], compression="zstd", write_statistics=stats)
     pq.write_table(result.quarantine, paths["quarantine"], compression="zstd")
     paths["summary"].write_text(json.dumps(result.summary, indent=2))
     return paths
