@@ -102,11 +102,13 @@ def _strip_float(arr: pa.ChunkedArray | pa.Array) -> pa.ChunkedArray | pa.Array:
     return pc.replace_substring_regex(pc.utf8_trim_whitespace(arr), r"^(\d+)\.0+$", r"\1")
 
 
-def _encode(arr: pa.ChunkedArray) -> tuple[np.ndarray, list[str | None]]:
+def _encode(arr: pa.ChunkedArray | pa.Array) -> tuple[np.ndarray, pa.Array]:
     """Distinct values (labels repeat a lot): codes per row (-1 for null) and the values."""
-    d = pc.dictionary_encode(arr).combine_chunks()
+    if isinstance(arr, pa.ChunkedArray):  # one dictionary, not one per chunk to unify
+        arr = arr.combine_chunks()
+    d = pc.dictionary_encode(arr)
     codes = pc.fill_null(d.indices, -1).to_numpy(zero_copy_only=False).astype(np.int64)
-    return codes, d.dictionary.to_pylist()
+    return codes, d.dictionary
 
 
 def _const(value: str, n: int) -> pa.Array:
@@ -178,7 +180,8 @@ def ingest_frames(
     lap("times")
     # Offenses -> NIBRS -> severity entries, once per distinct label.
     off_name = "offense_code" if city == "seattle" else "offense"
-    codes, labels = _encode(cols[off_name])
+    codes, distinct = _encode(cols[off_name])
+    labels = distinct.to_pylist()
     if city == "seattle":
         norm = [None if v is None else sev.normalise_nibrs_code(v) for v in labels]
         nibrs = norm
@@ -547,23 +550,30 @@ def _dc_duplicates(
     extract) is one incident. Within a file that has row ids (OBJECTID), a row
     identical to an earlier one, id included, is a duplicate too.
     """
+    # Integer codes (arrow hashes the strings once) make pandas' group-bys cheap.
     key = pd.DataFrame(
         {
             "file": files,
-            "id": _series(ids),
-            "off": _series(pc.utf8_upper(pc.utf8_trim_whitespace(cols["offense"]))),
+            "id": _encode(ids)[0],
+            "off": _encode(pc.utf8_upper(pc.utf8_trim_whitespace(cols["offense"])))[0],
             "rep": rep.astype("int64"),
         }
     )
     # Not the start time: reduced exports (the 2022 TSV) have none.
-    key["k"] = key.groupby(["file", "id", "off", "rep"], dropna=False).cumcount()
+    key["k"] = key.groupby(["file", "id", "off", "rep"]).cumcount()
     dup = key.drop(columns="file").duplicated(keep="first").to_numpy().copy()
     if has_object_id.any():
-        raw = pd.DataFrame({k: _series(v) for k, v in cols.items()})
-        raw["file"] = files
-        same = raw.duplicated(keep="first").to_numpy() & has_object_id
-        same &= _present(cols["object_id"])
-        dup |= same
+        # Identical rows share file, CCN and OBJECTID: only such rows are compared whole.
+        obj = _encode(cols["object_id"])[0]
+        same_ids = pd.DataFrame({"file": files, "id": key["id"], "obj": obj})
+        maybe = np.flatnonzero(same_ids.duplicated(keep=False).to_numpy() & has_object_id)
+        if len(maybe):
+            raw = pd.DataFrame({k: _series(v.take(pa.array(maybe))) for k, v in cols.items()})
+            raw["file"] = files[maybe]
+            same = raw.duplicated(keep="first").to_numpy() & _present(
+                cols["object_id"].take(pa.array(maybe))
+            )
+            dup[maybe[same]] = True
     return dup & present
 
 
@@ -603,9 +613,7 @@ def _upper_trim(arr: pa.Array) -> pa.Array:
 
 def _block_group_geoid(arr: pa.Array) -> pa.Array:
     """The files' '009803 3' (tract, group) -> the polygons' GEOID '110010098033'."""
-    return pc.replace_substring_regex(
-        pc.utf8_trim_whitespace(arr), r"^(\d{6}) (\d)$", r"11001\1\2"
-    )
+    return pc.replace_substring_regex(pc.utf8_trim_whitespace(arr), r"^(\d{6}) (\d)$", r"11001\1\2")
 
 
 def _hint(city: str, name: str, labels: _Labels, rows: np.ndarray) -> pa.DictionaryArray:

@@ -57,6 +57,34 @@ def _normalise(arr: pa.Array) -> pa.Array:
     return pc.replace_substring_regex(s, r"(?i)\s*([ap])\.?m\.?$", r" \1M")
 
 
+def _parse_formats(
+    text: pa.Array, todo: np.ndarray, formats: list[str], aware: np.ndarray, naive: np.ndarray
+) -> tuple[np.ndarray, pa.Array]:
+    """Parse rows ``todo`` (their ``text``) by each format in turn: the rows left, their text."""
+    for fmt in formats:
+        if not len(todo):
+            break
+        parsed = pc.strptime(text, format=fmt, unit="us", error_is_null=True)
+        ok = pc.is_valid(parsed).to_numpy(zero_copy_only=False)
+        if ok.any():
+            (aware if "%z" in fmt else naive)[todo[ok]] = _to_us(pc.filter(parsed, pa.array(ok)))
+            todo, text = todo[~ok], pc.filter(text, pa.array(~ok))
+    return todo, text
+
+
+def _by_sample(text: pa.Array, size: int = 500) -> list[str]:
+    """All formats, those matching most of an evenly spaced sample of ``text`` first."""
+    formats = _AWARE_FORMATS + _NAIVE_FORMATS
+    step = max(1, len(text) // size)
+    sample = text.take(pa.array(np.arange(0, len(text), step)))
+    hits = [
+        pc.sum(pc.is_valid(pc.strptime(sample, format=f, unit="us", error_is_null=True))).as_py()
+        for f in formats
+    ]
+    order = sorted(range(len(formats)), key=lambda i: -(hits[i] or 0))  # stable: ties keep order
+    return [formats[i] for i in order]
+
+
 def _to_us(values: pa.Array) -> np.ndarray:
     ints = pc.cast(pc.cast(values, pa.timestamp("us")), pa.int64())
     return ints.to_numpy(zero_copy_only=False).astype("datetime64[us]")
@@ -80,16 +108,15 @@ def parse_times(values: pa.ChunkedArray | pa.Array, *, local_tz: str | None) -> 
         )
         todo = np.flatnonzero(present)
     if len(todo):
-        norm = _normalise(pc.take(arr, pa.array(todo)))
-        for fmt in _AWARE_FORMATS + _NAIVE_FORMATS:
-            if not len(todo):
-                break
-            parsed = pc.strptime(norm, format=fmt, unit="us", error_is_null=True)
-            ok = pc.is_valid(parsed).to_numpy(zero_copy_only=False)
-            if ok.any():
-                got = _to_us(pc.filter(parsed, pa.array(ok)))
-                (aware if "%z" in fmt else naive)[todo[ok]] = got
-                todo, norm = todo[~ok], pc.filter(norm, pa.array(~ok))
+        # A file writes one format (or a few): the formats are tried in the order of
+        # their matches in a sample, first on the values as written (most match), then
+        # the rest normalised (``T``, fractions of seconds, ``Z``, ``a.m.``) through all.
+        # The formats exclude one another, so the order changes only the speed.
+        text = pc.take(trimmed, pa.array(todo))
+        todo, text = _parse_formats(text, todo, _by_sample(text)[:1], aware, naive)
+        if len(todo):
+            text = _normalise(text)
+            todo, text = _parse_formats(text, todo, _by_sample(text), aware, naive)
     ambiguous = np.zeros(n, dtype=bool)
     nonexistent = np.zeros(n, dtype=bool)
     has_naive = ~np.isnat(naive)
