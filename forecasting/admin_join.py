@@ -170,32 +170,42 @@ class PolygonLayer:
         hold only points that the exact test gives to that unit with no tie; a
         cell outside every unit and farther than ``snap_m`` from every boundary
         only points that stay unassigned. Every other cell is left to the test.
+        Cells near a boundary are marked by rasterising the boundary (in pieces
+        shorter than a cell, each marking the cells its box, grown by the
+        distance, touches: more than needed, never fewer); the cells left form
+        regions that no boundary crosses, so one point tested per region tells
+        the unit of all its cells.
         """
-        assert self._tiles is not None and self._segs is not None
-        assert self._tile_owner is not None
+        from scipy import ndimage
+
+        assert self._tiles is not None and self._tile_owner is not None
         x0, y0, x1, y1 = shapely.total_bounds(self.geoms)
         cell = max(GRID_MIN_CELL_M, float(np.sqrt((x1 - x0) * (y1 - y0) / GRID_CELLS)))
         nx, ny = int((x1 - x0) // cell) + 1, int((y1 - y0) // cell) + 1
-        jj, ii = np.divmod(np.arange(nx * ny), nx)
-        bx, by = x0 + ii * cell, y0 + jj * cell
-        boxes = shapely.box(bx, by, bx + cell, by + cell)
-        near_tie = np.zeros(nx * ny, dtype=bool)
-        near_tie[self._segs.query(boxes, predicate="dwithin", distance=self.tie_m)[0]] = True
-        near_snap = near_tie.copy()
-        if self.snap_m > self.tie_m:
-            near = self._segs.query(boxes[~near_tie], predicate="dwithin", distance=self.snap_m)[0]
-            near_snap[np.flatnonzero(~near_tie)[near]] = True
-        centres = shapely.points(bx + cell / 2, by + cell / 2)
-        ip, it = self._tiles.query(centres, predicate="intersects")
+        grid = CellGrid(float(x0), float(y0), cell, nx, ny, np.full(nx * ny, EXACT, np.int32))
+        pieces = _boundary_pieces(self.geoms, cell)
+        near_tie = grid.touched(pieces, self.tie_m)
+        regions, n_regions = ndimage.label(~near_tie.reshape(ny, nx))  # 4-connected
+        regions = regions.ravel()
+        # One cell per region: how many units hold its centre (overlaps: left to the test).
+        labels, first = np.unique(regions, return_index=True)
+        first, labels = first[labels > 0], labels[labels > 0]
+        cx = x0 + (first % nx + 0.5) * cell
+        cy = y0 + (first // nx + 0.5) * cell
+        ip, it = self._tiles.query(shapely.points(cx, cy), predicate="intersects")
         m = len(self.geoms)
         key = np.unique(ip * m + self._tile_owner[it])
-        n_units = np.bincount(key // m, minlength=nx * ny)
-        unit = np.full(nx * ny, -1, dtype=np.int64)
-        unit[key // m] = key % m
-        value = np.full(nx * ny, EXACT, dtype=np.int32)
-        value[(n_units == 1) & ~near_tie] = unit[(n_units == 1) & ~near_tie]
-        value[(n_units == 0) & ~near_snap] = FAR
-        return CellGrid(float(x0), float(y0), cell, nx, ny, value)
+        n_units = np.zeros(n_regions + 1, dtype=np.int64)
+        np.add.at(n_units, labels[key // m], 1)
+        unit = np.full(n_regions + 1, -1, dtype=np.int64)
+        unit[labels[key // m]] = key % m
+        inside = (regions > 0) & (n_units[regions] == 1)
+        grid.value[inside] = unit[regions[inside]]
+        outside = (regions > 0) & (n_units[regions] == 0)
+        if self.snap_m > self.tie_m:
+            outside &= ~grid.touched(pieces, self.snap_m)
+        grid.value[outside] = FAR
+        return grid
 
     def assign(self, points: UniquePoints, *, hint: Any = None) -> tuple[np.ndarray, JoinStats]:
         """Polygon index per row (-1 where none) and the join statistics.
@@ -355,6 +365,27 @@ class CellGrid:
     nx: int
     ny: int
     value: np.ndarray  # int32, row-major (ny, nx)
+
+    def touched(self, pieces: np.ndarray, dist: float) -> np.ndarray:
+        """Cells whose box any piece's box, grown by ``dist`` (and 1 mm), touches."""
+        grow = dist + 1e-3
+        lo_x = np.minimum(pieces[:, 0], pieces[:, 2]) - grow
+        hi_x = np.maximum(pieces[:, 0], pieces[:, 2]) + grow
+        lo_y = np.minimum(pieces[:, 1], pieces[:, 3]) - grow
+        hi_y = np.maximum(pieces[:, 1], pieces[:, 3]) + grow
+        i0 = np.clip(np.floor((lo_x - self.x0) / self.cell), 0, self.nx - 1).astype(np.int64)
+        i1 = np.clip(np.floor((hi_x - self.x0) / self.cell), 0, self.nx - 1).astype(np.int64)
+        j0 = np.clip(np.floor((lo_y - self.y0) / self.cell), 0, self.ny - 1).astype(np.int64)
+        j1 = np.clip(np.floor((hi_y - self.y0) / self.cell), 0, self.ny - 1).astype(np.int64)
+        w, h = i1 - i0 + 1, j1 - j0 + 1
+        count = w * h
+        piece = np.repeat(np.arange(len(pieces)), count)
+        k = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        i = i0[piece] + k % w[piece]
+        j = j0[piece] + k // w[piece]
+        mask = np.zeros(self.nx * self.ny, dtype=bool)
+        mask[j * self.nx + i] = True
+        return mask
 
     def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The cell value per point; EXACT off the grid (or NaN)."""
@@ -519,6 +550,21 @@ def read_polygons(path: Path):  # -> geopandas.GeoDataFrame
     if gdf.crs is None:
         gdf = gdf.set_crs("EPSG:4326")
     return gdf
+
+
+def _boundary_pieces(geoms: np.ndarray, length: float) -> np.ndarray:
+    """The polygons' boundary edges cut into pieces no longer than ``length``: (k, 4) x0 y0 x1 y1."""
+    rings = shapely.get_parts(shapely.boundary(geoms))
+    xy, ring = shapely.get_coordinates(rings, return_index=True)
+    same = ring[1:] == ring[:-1]
+    a, b = xy[:-1][same], xy[1:][same]
+    n = np.maximum(1, np.ceil(np.hypot(*(b - a).T) / length)).astype(np.int64)
+    edge = np.repeat(np.arange(len(a)), n)
+    k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+    t0 = (k / n[edge])[:, None]
+    t1 = ((k + 1) / n[edge])[:, None]
+    d = (b - a)[edge]
+    return np.hstack([a[edge] + t0 * d, a[edge] + t1 * d])
 
 
 def _subdivide(geom: shapely.Geometry, max_vertices: int) -> list[shapely.Geometry]:
