@@ -9,10 +9,12 @@ wall of a bare ``pyarrow.csv.read_csv`` of the same files; and
 ``<case>_with_write_vs_csv_read``, the same ratio with the writing included. Each measurement runs in a fresh child process (so peak RSS
 is the ingest's own and no boundary cache is warm); each repeat measures the
 bare read and the ingest back to back, and the ratio is taken per repeat;
-medians of 3 repeats, spread given. The boundary index cache
+medians of 5 repeats, spread given. The boundary index cache
 (``forecasting.admin_join.cache_dir``) is warmed by one untimed run first, as
 it is after a user's first ingest; that first run is reported as
-``<case>_cold_cache_seconds``.
+``<case>_cold_cache_seconds``. ``<case>_boundaries_seconds`` is the part of the
+ingest spent loading the boundary layers (a fixed cost, whatever the rows:
+on DC 2024's 29 k rows it is larger than the whole CSV read).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any
 from experiments.bench._common import BenchResult
 from experiments.paths import data_dir as resolve_data_dir
 
-REPEATS = 3
+REPEATS = 5
 
 
 def _child(
@@ -48,7 +50,7 @@ def _child(
 def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
     names = [str(f) for f in files]
     ingest_s, bare_s, ratio, rss, summary = [], [], [], [], {}
-    write_s, total_ratio = [], []
+    write_s, total_ratio, boundaries_s = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "incidents.parquet")
         cache = str(Path(tmp) / "cache")
@@ -59,6 +61,7 @@ def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
             bare_s.append(bare["seconds"])
             ingest_s.append(ing["seconds"])
             write_s.append(ing["write_seconds"])
+            boundaries_s.append(ing["ingest_seconds"] - ing["summary"]["seconds"])
             rss.append(ing["peak_rss_mb"])
             ratio.append(ing["ingest_seconds"] / bare["seconds"])
             total_ratio.append(ing["seconds"] / bare["seconds"])
@@ -69,6 +72,7 @@ def _measure(city: str, files: list[Path], data: Path) -> dict[str, Any]:
         "ratio": ratio,
         "total_ratio": total_ratio,
         "write_s": write_s,
+        "boundaries_s": boundaries_s,
         "cold_s": cold["seconds"],
         "rss_mb": rss,
         "summary": summary,
@@ -111,6 +115,12 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
         )
         bench.add(
             f"{name}_write_seconds", statistics.median(m["write_s"]), "s", repeats=m["write_s"]
+        )
+        bench.add(
+            f"{name}_boundaries_seconds",
+            statistics.median(m["boundaries_s"]),
+            "s",
+            repeats=m["boundaries_s"],
         )
         bench.add(
             f"{name}_with_write_vs_csv_read",

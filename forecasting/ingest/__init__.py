@@ -1,10 +1,11 @@
 """Crime-data ingest: raw DC MPD / Seattle SPD / synthetic files -> ``incidents.parquet``.
 
 Why pyarrow: it is already the project's Parquet engine, its CSV reader
-decompresses and parses multi-threaded straight into columns, and its compute
-kernels parse timestamps column-wise; pandas is used only for what it does
-best here (time-zone localisation with DST rules, group-bys). No row is
-dropped silently: every rejected row goes to the quarantine with a reason.
+parses multi-threaded straight into columns (gzip inflated by ISA-L), and its
+compute kernels parse timestamps column-wise; pandas is used only for what it
+does best here (time-zone rules, group-bys). No row is dropped silently: every
+rejected row goes to the quarantine with a reason. How it stays near the speed
+of a bare CSV read: docs/incidents.md.
 
 Python API::
 
