@@ -222,3 +222,34 @@ def test_admin_columns_constant_matches_output(
     header, rows = y2018
     res = ingest("seattle", [write_rows(tmp_path / "s.csv", header, rows[:50])], data_dir=data)
     assert res.incidents.column_names == CORE_COLUMNS + ADMIN_COLUMNS["seattle"]
+
+
+def test_localise_same_whether_hours_tabled_or_factorised() -> None:
+    """A column spanning a few years is localised through a dense hour table, one with an
+    outlying year by factorised hours: both give pandas' instants, DST changes included."""
+    import numpy as np
+
+    from forecasting.ingest._times import _DENSE_HOURS, localise
+
+    rng = np.random.default_rng(0)
+    start = np.datetime64("2018-01-01T00:00", "us")
+    span = np.timedelta64(3 * 365 * 24 * 3600, "s").astype("timedelta64[us]")
+    naive = start + (rng.random(5000) * span.astype(np.int64)).astype("timedelta64[us]")
+    naive[:2] = [np.datetime64("2018-11-04T01:30", "us"), np.datetime64("2019-03-10T02:30", "us")]
+    outlier = np.concatenate([naive, [np.datetime64("1901-06-01T12:00", "us")]])
+    assert (naive.max() - naive.min()) / np.timedelta64(1, "h") < _DENSE_HOURS
+    assert (outlier.max() - outlier.min()) / np.timedelta64(1, "h") > _DENSE_HOURS
+    dense, amb_d, gap_d = localise(naive, "America/Los_Angeles")
+    fact, amb_f, gap_f = localise(outlier, "America/Los_Angeles")
+    assert np.array_equal(dense, fact[:-1])
+    assert np.array_equal(amb_d, amb_f[:-1]) and np.array_equal(gap_d, gap_f[:-1])
+    assert amb_d[0] and gap_d[1]  # the repeated and the skipped hour are flagged
+    # Elsewhere (pandas moves a skipped time to 03:00, the ingest by one hour: left out).
+    rest = ~gap_d
+    expected = (
+        pd.DatetimeIndex(naive[rest])
+        .tz_localize("America/Los_Angeles", ambiguous=True, nonexistent="shift_forward")
+        .tz_convert("UTC")
+        .tz_localize(None)
+    )
+    assert np.array_equal(dense[rest], expected.as_unit("us").to_numpy())

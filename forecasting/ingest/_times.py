@@ -163,7 +163,7 @@ def localise(naive: np.ndarray, tz: str) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 HOUR_US = np.int64(3_600_000_000)
-_DENSE_HOURS = 1_000_000  # ~114 years: a table over the range beats hashing
+_DENSE_HOURS = 300_000  # ~34 years: below, a table over the range beats hashing
 
 
 def hour_table(us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
