@@ -76,6 +76,17 @@ def test_malformed_xml_gives_file_and_line(synthetic_copy: Path) -> None:
         load_scenario(synthetic_copy)
 
 
+def test_malformed_routes_give_file_line_and_column(synthetic_copy: Path) -> None:
+    routes = synthetic_copy / "synthetic.rou.xml"
+    text = routes.read_text()
+    line = text[: text.rindex("</routes>")].count("\n") + 1
+    routes.write_text(text.replace("</routes>", "<trip id=></routes>"))
+    with pytest.raises(
+        ScenarioError, match=rf"synthetic\.rou\.xml: malformed XML at line {line}, column \d+: not"
+    ):
+        load_scenario(synthetic_copy)
+
+
 def test_patrol_type_absent(synthetic_copy: Path) -> None:
     _edit(synthetic_copy / "patrol.add.xml", 'id="patrol_av"', 'id="someone_else"')
     with pytest.raises(ScenarioError, match="patrol vehicle type 'patrol_av' not found"):
