@@ -466,6 +466,8 @@ def zones_poly_xml(net: Any, *, resolution: int = ZONE_H3_RESOLUTION) -> str:
     """H3 hexagons over the network's bounding box as SUMO polygons (outlines, for sumo-gui)."""
     import h3
 
+    from sumo_nets.zone_polys import zone_polygons_xml
+
     xmin, ymin, xmax, ymax = net.getBoundary()
     corners = [
         net.convertXY2LonLat(x, y)
@@ -473,22 +475,9 @@ def zones_poly_xml(net: Any, *, resolution: int = ZONE_H3_RESOLUTION) -> str:
     ]
     poly = h3.LatLngPoly([(lat, lon) for lon, lat in corners])
     # Every hexagon that touches the box, not only those whose centre lies in it.
-    cells = sorted(h3.h3shape_to_cells_experimental(poly, resolution, contain="overlap"))
-    lines = [
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        f"<!-- H3 zones (resolution {resolution}) over the network, for display only -->",
-        "<additional>",
-    ]
-    for cell in cells:
-        ring = [net.convertLonLat2XY(lon, lat) for lat, lon in h3.cell_to_boundary(cell)]
-        ring.append(ring[0])
-        shape = " ".join(f"{x:.2f},{y:.2f}" for x, y in ring)
-        lines.append(
-            f'    <poly id="zone_{cell}" type="zone" color="128,128,128" fill="0" layer="-1"'
-            f' lineWidth="2" shape="{shape}"/>'
-        )
-    lines.append("</additional>")
-    return "\n".join(lines) + "\n"
+    cells = h3.h3shape_to_cells_experimental(poly, resolution, contain="overlap")
+    note = f"H3 zones (resolution {resolution}) over the network"
+    return zone_polygons_xml(net, cells, note=note)[0]
 
 
 def _date(value: Any) -> dt.date:

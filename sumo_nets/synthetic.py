@@ -19,7 +19,8 @@ from pyproj import Transformer
 
 from patrol_sim.sumo_home import binary, run_tool, tool
 from sumo_nets.common import DEMAND_END_S, PatrolType, ScenarioSpec, Station, write_scenario
-from sumo_nets.synthetic_risk import write_planted_risk, write_zone_polygons
+from sumo_nets.synthetic_risk import write_planted_risk
+from sumo_nets.zone_polys import refresh_zone_polygons
 
 # Relative background demand by hour of day (0-23): morning and evening peaks.
 HOURLY_DEMAND = [
@@ -273,7 +274,6 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
     start = dt.date.fromisoformat(str(window["start"]))
     end = dt.date.fromisoformat(str(window["end"]))
     write_planted_risk(recipe, net, out_dir / "risk", start=start, end=end)
-    write_zone_polygons(net, out_dir / "risk" / "edge_zone.parquet", out_dir / "zones.poly.xml")
     grid = recipe["grid"]
     spec = ScenarioSpec(
         name=recipe["name"],
@@ -299,4 +299,6 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
             stations=recipe.get("stations", 2),
         ),
     )
-    return write_scenario(out_dir, spec)
+    path = write_scenario(out_dir, spec)
+    refresh_zone_polygons(out_dir)  # the planted zones, filled by their risk
+    return path

@@ -124,25 +124,3 @@ def write_planted_risk(
         }
     ).to_parquet(paths["edge_risk"], index=False)
     return paths
-
-
-def write_zone_polygons(net_path: Path, edge_zone_path: Path, out: Path) -> Path:
-    """H3 zone outlines as SUMO polygons, for display in sumo-gui."""
-    import sumolib
-
-    net = sumolib.net.readNet(str(net_path))
-    zones = sorted(pd.read_parquet(edge_zone_path)["zone_id"].unique())
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<additional>"]
-    for zid in zones:
-        boundary = h3.cell_to_boundary(zid)  # (lat, lon) pairs
-        xs, ys = net.convertLonLat2XY(
-            np.array([p[1] for p in boundary]), np.array([p[0] for p in boundary])
-        )
-        shape = " ".join(f"{x:.2f},{y:.2f}" for x, y in zip(xs, ys, strict=True))
-        lines.append(
-            f'    <poly id="zone_{zid}" type="zone" color="255,140,0,60" fill="0" '
-            f'lineWidth="2" layer="-1" shape="{shape}"/>'
-        )
-    lines.append("</additional>")
-    out.write_text("\n".join(lines) + "\n")
-    return out

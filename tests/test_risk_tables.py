@@ -199,6 +199,13 @@ def test_cli_risk_and_tensors(synthetic_copy: Path, synth_incidents: Path, tmp_p
                  str(synth_incidents), "--fit-start", "2024-07-01", "--fit-end", "2024-09-30"])  # fmt: skip
     assert rc == 0
     assert (synthetic_copy / "risk" / "run.json").is_file()
+    _assert_zone_polygons_show(synthetic_copy)
+    # Tables written elsewhere leave the scenario's polygons alone.
+    before = (synthetic_copy / "zones.poly.xml").read_bytes()
+    rc = patrol(["data", "risk", "--scenario-dir", str(synthetic_copy), "--incidents",
+                 str(synth_incidents), "--fit-start", "2024-08-01", "--fit-end", "2024-09-30",
+                 "--out-dir", str(tmp_path / "elsewhere")])  # fmt: skip
+    assert rc == 0 and (synthetic_copy / "zones.poly.xml").read_bytes() == before
     out = tmp_path / "t.npz"
     rc = patrol(["data", "tensors", "--incidents", str(synth_incidents), "--scenario-dir",
                  str(synthetic_copy), "--start", "2024-07-01", "--end", "2024-10-31", "--out",
@@ -209,6 +216,23 @@ def test_cli_risk_and_tensors(synthetic_copy: Path, synth_incidents: Path, tmp_p
     pd.DataFrame({"x": [1]}).to_parquet(bad)
     assert patrol(["data", "risk", "--scenario-dir", str(synthetic_copy), "--incidents", str(bad),
                    "--fit-start", "2024-07-01", "--fit-end", "2024-09-30"]) == 2  # fmt: skip
+
+
+def _assert_zone_polygons_show(sdir: Path) -> None:
+    """zones.poly.xml draws each zone of edge_zone, filled by its mean zone_risk."""
+    import xml.etree.ElementTree as ET
+
+    polys = ET.parse(sdir / "zones.poly.xml").getroot().findall("poly")
+    shown = {p.get("id", "")[len("zone_") :]: p for p in polys}
+    zones = set(pd.read_parquet(sdir / "risk" / "edge_zone.parquet")["zone_id"].astype(str))
+    assert set(shown) == zones
+    mean = pd.read_parquet(sdir / "risk" / "zone_risk.parquet").groupby("zone_id")["risk"].mean()
+    got = {z: float(p.findall("param")[0].get("value", "nan")) for z, p in shown.items()}
+    assert np.allclose([got[z] for z in mean.index], mean.to_numpy(), rtol=1e-5)
+    colours = {p.get("color") for p in polys}
+    assert len(colours) > 5  # filled by risk, not one colour
+    hottest = max(got, key=lambda z: got[z])
+    assert shown[hottest].get("color", "").startswith("189,0,38")
 
 
 def test_ingest_write_outputs_round_trip_is_what_the_pipeline_reads(

@@ -110,6 +110,7 @@ def _snap(args: argparse.Namespace) -> int:
 
 def _risk(args: argparse.Namespace) -> int:
     from forecasting.pipeline import risk_from_incidents
+    from sumo_nets.zone_polys import refresh_if_current
 
     res = risk_from_incidents(
         args.scenario_dir,
@@ -125,6 +126,8 @@ def _risk(args: argparse.Namespace) -> int:
         shrink_weeks=args.shrink_weeks,
     )
     out_dir = res.paths["zone_risk"].parent
+    polys = refresh_if_current(args.scenario_dir, res.paths["zone_risk"])
+    res.summary["zones_poly"] = polys
     write_run_info(
         out_dir,
         config={k: v for k, v in vars(args).items() if k != "func"},

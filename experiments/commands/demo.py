@@ -76,6 +76,7 @@ def _forecast_stage(sdir: Path, incidents: Path, data: Path, seed: int) -> dict[
     from forecasting.pipeline import tensors_from_incidents
     from forecasting.tensors import HourlyTensor
     from forecasting.train import STGCNForecaster, TrainConfig
+    from sumo_nets.zone_polys import refresh_zone_polygons
 
     window = yaml.safe_load((sdir / "scenario.yaml").read_text())["date_window"]
     start, end = str(window["start"]), str(window["end"])
@@ -86,10 +87,12 @@ def _forecast_stage(sdir: Path, incidents: Path, data: Path, seed: int) -> dict[
     model = STGCNForecaster(train=TrainConfig(seed=seed))
     model.fit(history_view(tensor, local_index(tensor, start)))
     model.save(data / "stgcn.pt")
-    return export_risk(
+    paths = export_risk(
         model, tensor, start=start, end=end, edge_zone=sdir / "risk" / "edge_zone.parquet",
         out_dir=sdir / "risk", extra={"checkpoint": str(data / "stgcn.pt")},
     )  # fmt: skip
+    refresh_zone_polygons(sdir)  # sumo-gui shows the forecast's zones
+    return paths
 
 
 def _run(args: argparse.Namespace) -> int:
