@@ -220,13 +220,15 @@ class PolygonLayer:
         inverse, n_pts = points.inverse, len(points.x)
         assert self._tiles is not None and self._segs is not None and self._poly_tree is not None
         assert self._tile_owner is not None and self._seg_owner is not None
-        # The grid decides most points; the rest (``todo``) are tested exactly.
+        # The grid decides most points; the rest (``todo``) are tested exactly, but for
+        # points without finite coordinates, which lie in no unit (GEOS refuses them).
         grid = (
             self._grid.lookup(points.x, points.y)
             if self._grid is not None
             else np.full(n_pts, EXACT, dtype=np.int32)
         )
-        todo = np.flatnonzero(grid == EXACT)
+        finite = np.isfinite(points.x) & np.isfinite(points.y)
+        todo = np.flatnonzero((grid == EXACT) & finite)
         pts = shapely.points(points.x[todo], points.y[todo])
         ip, it = self._tiles.query(pts, predicate="intersects")
         contain = np.where(grid >= 0, grid, -1).astype(np.int64)

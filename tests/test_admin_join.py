@@ -53,14 +53,15 @@ def layer(tmp_path_factory: pytest.TempPathFactory) -> PolygonLayer:
     return PolygonLayer.from_file(path, "UNIT", crs=CRS, cache=False, tie_m=5.0, snap_m=50.0)
 
 
-def _points(layer: PolygonLayer) -> tuple[np.ndarray, np.ndarray]:
-    """Uniform points, points on and just beside every boundary vertex, and far ones."""
+def _points(layer: PolygonLayer, n: int = 40_000) -> tuple[np.ndarray, np.ndarray]:
+    """Uniform points over and around the layer, points on and just beside boundary vertices."""
     rng = np.random.default_rng(0)
-    x = rng.uniform(-500, 7000, 40_000)
-    y = rng.uniform(-500, 7000, 40_000)
+    x0, y0, x1, y1 = shapely.total_bounds(layer.geoms)
+    x = rng.uniform(x0 - 500, x1 + 1000, n)
+    y = rng.uniform(y0 - 500, y1 + 1000, n)
     v = shapely.get_coordinates(shapely.boundary(layer.geoms))
-    jitter = rng.normal(0, 20, (len(v) * 4, 2))
-    near = np.repeat(v, 4, axis=0) + jitter
+    v = v[rng.choice(len(v), min(len(v), 20_000), replace=False)]
+    near = np.repeat(v, 2, axis=0) + rng.normal(0, 20, (len(v) * 2, 2))
     xs = np.concatenate([x, v[:, 0], near[:, 0], [np.nan, 1e7]])
     ys = np.concatenate([y, v[:, 1], near[:, 1], [np.nan, -1e7]])
     return xs, ys
@@ -105,3 +106,36 @@ def test_grid_survives_the_disk_cache(
     x, y = _points(layer)
     pts = unique_points(x, y)
     assert np.array_equal(built.assign(pts)[0], loaded.assign(pts)[0])
+
+
+@pytest.mark.parametrize(
+    ("rel", "label", "exclude"),
+    [
+        ("dc/boundaries/dc_census_block_groups_2010.geojson", "GEOID", ()),
+        ("seattle/boundaries/seattle_police_beats_2018-present.geojson", "beat", ("99",)),
+    ],
+)
+def test_grid_equals_exact_on_real_boundaries(
+    data: Path, rel: str, label: str, exclude: tuple[str, ...]
+) -> None:
+    """Real layers (coastlines, hundreds of units) and points all over and around them."""
+    import geopandas as gpd
+
+    from forecasting.admin_join import utm_crs
+
+    path = data / rel
+    c = gpd.read_file(path).to_crs(4326).union_all().centroid
+    real = PolygonLayer.from_file(
+        path, label, crs=utm_crs(c.x, c.y), exclude=exclude, cache=False, snap_m=100.0
+    )
+    x, y = _points(real, 30_000)
+    pts = unique_points(x, y)
+    with_grid, st_grid = real.assign(pts)
+    grid, real._grid = real._grid, None
+    try:
+        exact, st_exact = real.assign(pts)
+    finally:
+        real._grid = grid
+    assert np.array_equal(with_grid, exact)
+    assert st_grid.as_dict() == st_exact.as_dict()
+    assert grid is not None and np.mean(grid.value >= 0) > 0.3  # most cells decided by lookup
