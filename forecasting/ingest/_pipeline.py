@@ -102,11 +102,15 @@ def _strip_float(arr: pa.ChunkedArray | pa.Array) -> pa.ChunkedArray | pa.Array:
     return pc.replace_substring_regex(pc.utf8_trim_whitespace(arr), r"^(\d+)\.0+$", r"\1")
 
 
-def _encode(arr: pa.ChunkedArray | pa.Array) -> tuple[np.ndarray, pa.Array]:
-    """Distinct values (labels repeat a lot): codes per row (-1 for null) and the values."""
-    if isinstance(arr, pa.ChunkedArray):  # one dictionary, not one per chunk to unify
-        arr = arr.combine_chunks()
+def _dictionary(arr: pa.ChunkedArray | pa.Array) -> pa.DictionaryArray:
+    """The column as one dictionary array (labels repeat a lot: work on the distinct ones)."""
     d = pc.dictionary_encode(arr)
+    return d.combine_chunks() if isinstance(d, pa.ChunkedArray) else d
+
+
+def _encode(arr: pa.ChunkedArray | pa.Array) -> tuple[np.ndarray, pa.Array]:
+    """Codes per row (-1 for null) and the distinct values."""
+    d = _dictionary(arr)
     codes = pc.fill_null(d.indices, -1).to_numpy(zero_copy_only=False).astype(np.int64)
     return codes, d.dictionary
 
@@ -602,7 +606,7 @@ class _Labels:
     def get(self, name: str, fn: Any) -> pa.DictionaryArray:
         key = (name, fn.__name__)
         if key not in self._memo:
-            d = pc.dictionary_encode(self.cols[name]).combine_chunks()
+            d = _dictionary(self.cols[name])
             self._memo[key] = pa.DictionaryArray.from_arrays(d.indices, fn(d.dictionary))
         return self._memo[key]
 
