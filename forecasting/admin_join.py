@@ -195,8 +195,7 @@ class PolygonLayer:
         ip, it = self._tiles.query(shapely.points(cx, cy), predicate="intersects")
         m = len(self.geoms)
         key = np.unique(ip * m + self._tile_owner[it])
-        n_units = np.zeros(n_regions + 1, dtype=np.int64)
-        np.add.at(n_units, labels[key // m], 1)
+        n_units = np.bincount(labels[key // m], minlength=n_regions + 1)
         unit = np.full(n_regions + 1, -1, dtype=np.int64)
         unit[labels[key // m]] = key % m
         inside = (regions > 0) & (n_units[regions] == 1)
@@ -210,7 +209,7 @@ class PolygonLayer:
     def assign(self, points: UniquePoints, *, hint: Any = None) -> tuple[np.ndarray, JoinStats]:
         """Polygon index per row (-1 where none) and the join statistics.
 
-        ``points``: the rows' distinct points in the layer's CRS (``unique_points``);
+        ``points``: the rows' distinct points in the layer's CRS (``project_distinct``);
         ``hint``: the row's own label per row (str or None), to break ties.
         """
         n = len(points.inverse)
@@ -324,16 +323,6 @@ class UniquePoints:
     def rows(self, rows: np.ndarray) -> UniquePoints:
         """The same distinct points for a subset of the rows."""
         return UniquePoints(self.x, self.y, self.inverse[rows])
-
-
-def unique_points(x: np.ndarray, y: np.ndarray) -> UniquePoints:
-    """Distinct points to 1 cm; hashing, not sorting (crime repeats at block centroids)."""
-    lim = 2.0**31 - 1
-    ix = np.clip(np.round(np.nan_to_num(x) * 100), -lim, lim).astype(np.int64) + (1 << 31)
-    iy = np.clip(np.round(np.nan_to_num(y) * 100), -lim, lim).astype(np.int64) + (1 << 31)
-    key = (ix.astype(np.uint64) << np.uint64(32)) | iy.astype(np.uint64)
-    codes, first = _first_index(key)
-    return UniquePoints(x[first], y[first], codes)
 
 
 def project_distinct(lon: np.ndarray, lat: np.ndarray, crs: str) -> UniquePoints:

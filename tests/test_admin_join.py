@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import shapely
 
-from forecasting.admin_join import EXACT, FAR, PolygonLayer, unique_points
+from forecasting.admin_join import EXACT, FAR, PolygonLayer, UniquePoints
 
 CRS = "EPSG:32618"  # UTM 18N, metres
 
@@ -67,6 +67,12 @@ def _points(layer: PolygonLayer, n: int = 40_000) -> tuple[np.ndarray, np.ndarra
     return xs, ys
 
 
+def _rows_at(x: np.ndarray, y: np.ndarray) -> UniquePoints:
+    """Every point once, and a fifth of them again as further rows (crime repeats at a place)."""
+    extra = np.random.default_rng(5).integers(0, len(x), len(x) // 5)
+    return UniquePoints(x, y, np.concatenate([np.arange(len(x)), extra]))
+
+
 def test_grid_classifies_most_cells(layer: PolygonLayer) -> None:
     grid = layer._grid
     assert grid is not None
@@ -78,9 +84,10 @@ def test_grid_classifies_most_cells(layer: PolygonLayer) -> None:
 
 def test_grid_join_equals_exact_join(layer: PolygonLayer) -> None:
     x, y = _points(layer)
-    pts = unique_points(x, y)
+    pts = _rows_at(x, y)
     rng = np.random.default_rng(1)
-    hint = np.where(rng.random(len(x)) < 0.5, rng.choice(layer.labels, len(x)), None)
+    n = len(pts.inverse)
+    hint = np.where(rng.random(n) < 0.5, rng.choice(layer.labels, n), None)
     with_grid, st_grid = layer.assign(pts, hint=list(hint))
     grid, layer._grid = layer._grid, None
     try:
@@ -104,7 +111,7 @@ def test_grid_survives_the_disk_cache(
     assert built._grid is not None and loaded._grid is not None
     assert np.array_equal(built._grid.value, loaded._grid.value)
     x, y = _points(layer)
-    pts = unique_points(x, y)
+    pts = _rows_at(x, y)
     assert np.array_equal(built.assign(pts)[0], loaded.assign(pts)[0])
 
 
@@ -129,7 +136,7 @@ def test_grid_equals_exact_on_real_boundaries(
         path, label, crs=utm_crs(c.x, c.y), exclude=exclude, cache=False, snap_m=100.0
     )
     x, y = _points(real, 30_000)
-    pts = unique_points(x, y)
+    pts = _rows_at(x, y)
     with_grid, st_grid = real.assign(pts)
     grid, real._grid = real._grid, None
     try:
