@@ -21,6 +21,8 @@ import scipy.sparse as sp
 import shapely
 import shapely.geometry
 
+from forecasting.ingest.seattle import OUTSIDE_BEAT
+
 DEFAULT_H3_RES = 9  # ≈ 0.105 km² cells, edge ≈ 200 m: a few blocks each
 
 # city -> level -> (file under data_dir, property holding the zone label)
@@ -223,7 +225,7 @@ def admin_zones(city: str, level: str, *, data_dir: str | Path) -> Zones:
         raise ZoneError(msg)
     gdf = gdf[gdf[prop].notna()].copy()
     if city == "seattle" and level == "beat":
-        gdf = gdf[gdf[prop].astype(str) != "99"]  # beat 99: outside the city / water
+        gdf = gdf[gdf[prop].astype(str) != OUTSIDE_BEAT]  # outside the city / water
     label = gdf[prop]
     if pd.api.types.is_float_dtype(label):
         label = label.astype("int64")
@@ -263,5 +265,5 @@ def city_outline(city: str, *, data_dir: str | Path) -> Any:
         raise ZoneError(msg)
     gdf = gpd.read_file(path).to_crs("EPSG:4326")
     if city == "seattle":
-        gdf = gdf[gdf["beat"].astype(str) != "99"]
+        gdf = gdf[gdf["beat"].astype(str) != OUTSIDE_BEAT]
     return shapely.make_valid(shapely.union_all(gdf.geometry.to_numpy()))

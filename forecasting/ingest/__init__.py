@@ -76,7 +76,6 @@ SEATTLE_BOUNDARIES = {
     "beat": ("seattle/boundaries/seattle_police_beats_2018-present.geojson", "beat"),
     "mcpp": ("seattle/boundaries/seattle_mcpp_boundaries.geojson", "NEIGHBORHOOD"),
 }
-SEATTLE_OUTSIDE_BEAT = "99"  # SPD's beat for water / outside the city
 
 # The columns after CORE_FIELDS, per city (all strings): joined units, then the row's own.
 _DC_ADMIN = ["ward", "ward_version", "psa", "district", "neighborhood_cluster", "block_group"]
@@ -228,7 +227,7 @@ def ingest(
         # The city is the union of its beats (beat 99 is water / outside): the beat join
         # doubles as the out-of-area check, points more than AREA_TOLERANCE_M away being out.
         layers["beat"] = _layer(
-            beats, "beat", crs, (SEATTLE_OUTSIDE_BEAT,), ("first_precinct",), AREA_TOLERANCE_M
+            beats, "beat", crs, (sea_src.OUTSIDE_BEAT,), ("first_precinct",), AREA_TOLERANCE_M
         )
         mcpp = _need(root, SEATTLE_BOUNDARIES["mcpp"][0], city)
         layers["mcpp"] = _layer(mcpp, "NEIGHBORHOOD", crs, (), ("PRECINCT",))

@@ -17,6 +17,7 @@ from __future__ import annotations
 from forecasting.ingest._columns import SourceSchema
 
 TIMEZONE = "America/Los_Angeles"
+OUTSIDE_BEAT = "99"  # SPD's beat for water / outside the city
 
 SCHEMA = SourceSchema(
     name="Seattle SPD Crime Data",
