@@ -27,6 +27,7 @@ from typing import Any
 from patrol_sim.sumo_home import binary, run_tool, sumo_home
 from sumo_nets import demand, prune
 from sumo_nets.common import PatrolType, ScenarioSpec, Station, write_scenario
+from sumo_nets.zone_polys import zone_polygons_xml
 
 Bbox = tuple[float, float, float, float]  # west, south, east, north (lon/lat, WGS84)
 
@@ -465,8 +466,6 @@ def pick_start_edges(net: Any, keep: set[str], *, count: int = 8) -> list[str]:
 def zones_poly_xml(net: Any, *, resolution: int = ZONE_H3_RESOLUTION) -> str:
     """H3 hexagons over the network's bounding box as SUMO polygons (outlines, for sumo-gui)."""
     import h3
-
-    from sumo_nets.zone_polys import zone_polygons_xml
 
     xmin, ymin, xmax, ymax = net.getBoundary()
     corners = [

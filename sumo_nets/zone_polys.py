@@ -63,11 +63,15 @@ def zone_polygons_xml(
     return "\n".join(lines) + "\n", len(cells) - len(drawn)
 
 
-def refresh_zone_polygons(scenario_dir: str | Path) -> dict[str, Any]:
+def refresh_zone_polygons(
+    scenario_dir: str | Path, *, written: str | Path | None = None
+) -> dict[str, Any]:
     """Rewrite the scenario's zones.poly.xml from its edge_zone and zone_risk tables.
 
-    Returns what was written (path, zones drawn, zones without a hexagon); does
-    nothing (``written: False``) when the scenario lists no zones.poly.xml.
+    ``written``: the zone_risk table a risk stage just wrote; the polygons are
+    refreshed only when it is the one the scenario uses (the stage may have
+    written elsewhere, ``--out-dir``). Returns what was done (``written``,
+    path, zones drawn, zones without a hexagon, or why not).
     """
     import pandas as pd
     import sumolib
@@ -78,8 +82,11 @@ def refresh_zone_polygons(scenario_dir: str | Path) -> dict[str, Any]:
     if POLY_FILE not in (spec.get("additional") or []):
         return {"written": False, "why": f"{POLY_FILE} is not among the scenario's additional"}
     tables = spec.get("risk") or {}
+    zone_risk_path = sdir / tables.get("zone_risk", "risk/zone_risk.parquet")
+    if written is not None and Path(written).resolve() != zone_risk_path.resolve():
+        return {"written": False, "why": f"{written} is not the scenario's {zone_risk_path}"}
     edge_zone = pd.read_parquet(sdir / tables.get("edge_zone", "risk/edge_zone.parquet"))
-    zone_risk = pd.read_parquet(sdir / tables.get("zone_risk", "risk/zone_risk.parquet"))
+    zone_risk = pd.read_parquet(zone_risk_path)
     mean = zone_risk.groupby(zone_risk["zone_id"].astype(str))["risk"].mean()
     zones = set(edge_zone["zone_id"].astype(str))
     net = sumolib.net.readNet(str(sdir / spec["net"]), withInternal=False)
@@ -94,19 +101,3 @@ def refresh_zone_polygons(scenario_dir: str | Path) -> dict[str, Any]:
     out = sdir / POLY_FILE
     out.write_text(text)
     return {"written": True, "path": str(out), "zones": len(zones) - skipped, "not_h3": skipped}
-
-
-def refresh_if_current(scenario_dir: str | Path, zone_risk: str | Path) -> dict[str, Any]:
-    """``refresh_zone_polygons`` when ``zone_risk`` is the table the scenario uses.
-
-    The risk stage may write its tables elsewhere (``--out-dir``); then the
-    scenario's own polygons stay as they are.
-    """
-    import yaml
-
-    sdir = Path(scenario_dir)
-    spec = yaml.safe_load((sdir / "scenario.yaml").read_text())
-    used = sdir / (spec.get("risk") or {}).get("zone_risk", "risk/zone_risk.parquet")
-    if used.resolve() != Path(zone_risk).resolve():
-        return {"written": False, "why": f"{zone_risk} is not the scenario's zone_risk ({used})"}
-    return refresh_zone_polygons(sdir)

@@ -110,7 +110,7 @@ def _snap(args: argparse.Namespace) -> int:
 
 def _risk(args: argparse.Namespace) -> int:
     from forecasting.pipeline import risk_from_incidents
-    from sumo_nets.zone_polys import refresh_if_current
+    from sumo_nets.zone_polys import refresh_zone_polygons
 
     res = risk_from_incidents(
         args.scenario_dir,
@@ -126,7 +126,7 @@ def _risk(args: argparse.Namespace) -> int:
         shrink_weeks=args.shrink_weeks,
     )
     out_dir = res.paths["zone_risk"].parent
-    polys = refresh_if_current(args.scenario_dir, res.paths["zone_risk"])
+    polys = refresh_zone_polygons(args.scenario_dir, written=res.paths["zone_risk"])
     res.summary["zones_poly"] = polys
     write_run_info(
         out_dir,

@@ -247,7 +247,7 @@ def _export(args: argparse.Namespace) -> int:
     from forecasting.pipeline import read_scenario
     from forecasting.tensors import HourlyTensor
     from forecasting.train import STGCNForecaster
-    from sumo_nets.zone_polys import refresh_if_current
+    from sumo_nets.zone_polys import refresh_zone_polygons
 
     sdir = resolve_scenario(args.scenario, args.build_dir)
     spec = read_scenario(sdir)
@@ -286,7 +286,7 @@ def _export(args: argparse.Namespace) -> int:
         seed=None,
         inputs=[args.tensor, edge_zone] + ([args.checkpoint] if args.checkpoint else []),
     )
-    polys = refresh_if_current(sdir, paths["zone_risk"])
+    polys = refresh_zone_polygons(sdir, written=paths["zone_risk"])
     for p in paths.values():
         print(f"wrote {p}")
     if polys["written"]:
