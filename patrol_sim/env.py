@@ -24,6 +24,7 @@ from __future__ import annotations
 import datetime as dt
 from collections import deque
 from dataclasses import dataclass, field, replace
+from enum import IntEnum
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 from gymnasium import spaces
+from traci import constants as tc
 
 from patrol_sim.idleness import IdlenessTracker
 from patrol_sim.incidents import (
@@ -49,21 +51,34 @@ from patrol_sim.telemetry import N_TELEMETRY, GnssZone, Telemetry, TelemetryConf
 PATROL_ID = "patrol_0"
 SHIFTS = {"DAY": (7, 15), "EVENING": (15, 23), "MIDNIGHT": (23, 31)}
 
-# traci.constants values (identical for libsumo), inlined to avoid importing traci
-VAR_ROAD_ID = 0x50
-VAR_POSITION = 0x42
-VAR_SPEED = 0x40
-VAR_FUELCONSUMPTION = 0x65
-VAR_DISTANCE = 0x84
-VAR_STOPSTATE = 0xB5
-VAR_TELEPORT_STARTING_VEHICLES_IDS = 0x76
-VAR_ARRIVED_VEHICLES_IDS = 0x7A
-STOP_PARKING = 1
-STOPSTATE_STOPPED = 1
-STOPSTATE_PARKING_AREA = 128
-
 OBS_HIGH = 100.0
-MODE_DRIVE, MODE_DWELL_TRIP, MODE_DWELLING, MODE_REFUEL_TRIP, MODE_REFUELING = range(5)
+
+# Bits of vehicle.getStopState (SUMO's TraCI docs; traci.constants has the setStop
+# flags, which differ: STOP_PARKING_AREA is 0x40 there, the state bit 0x80 here)
+STOPSTATE_STOPPED = 0x01
+STOPSTATE_PARKING_AREA = 0x80
+
+
+class Mode(IntEnum):
+    """What the patrol is doing between decisions; each has its own per-step handler."""
+
+    DRIVE = 0  # driving the chosen exit (or through one-exit junctions)
+    DWELL_TRIP = 1  # braking to the dwell stop at the end of the block
+    DWELLING = 2  # parked for dwell_s
+    REFUEL_TRIP = 3  # on the fixed route to the nearest station
+    REFUELING = 4  # parked at the station for refuel_time_s
+
+
+# what the env reads of the patrol each SUMO step (one subscription, no per-step calls)
+PATROL_VARS = (
+    tc.VAR_ROAD_ID,
+    tc.VAR_POSITION,
+    tc.VAR_SPEED,
+    tc.VAR_FUELCONSUMPTION,
+    tc.VAR_DISTANCE,
+    tc.VAR_STOPSTATE,
+)
+SIM_VARS = (tc.VAR_TELEPORT_STARTING_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS)
 
 
 @dataclass
@@ -170,6 +185,15 @@ class PatrolEnv(gym.Env):
         self._empty_routes: Path | None = None
         self._station_edges = {st.id: self.road.index[st.edge] for st in sc.stations}
         self._episode_open = False
+        self._pair_routes: dict[tuple[int, int], str] = {}  # SUMO route ids, this episode
+        handlers = {
+            Mode.DRIVE: self._step_drive,
+            Mode.DWELL_TRIP: self._step_dwell_trip,
+            Mode.DWELLING: self._step_dwelling,
+            Mode.REFUEL_TRIP: self._step_refuel_trip,
+            Mode.REFUELING: self._step_refueling,
+        }
+        self._mode_handlers = tuple(handlers[m] for m in Mode)  # indexed by the mode's value
 
     # ------------------------------------------------------------------ spaces
     def _obs_dim(self) -> int:
@@ -243,6 +267,7 @@ class PatrolEnv(gym.Env):
         self._is_top[self.top_edges] = True
 
         self.backend.start_or_load(self._sumo_args(sumo_seed))
+        self._pair_routes.clear()  # load dropped the routes added by the last episode
         conn = self.backend.conn
         self._conn = conn
         self.date, self.shift, self.start_edge, self.sumo_seed = date, shift, start_edge, sumo_seed
@@ -252,7 +277,7 @@ class PatrolEnv(gym.Env):
         self.t = self.t0
         self.step_len = float(sc.sim.get("step_length", 1.0))
         self.fuel_l = self.tank_l
-        self.mode = MODE_DRIVE
+        self.mode = Mode.DRIVE
         self.stop_until = 0.0
         self.scan = False
         self.cur = self.road.index[start_edge]
@@ -260,6 +285,7 @@ class PatrolEnv(gym.Env):
         self.idle = IdlenessTracker(self.road.n_edges, self.t0)
         self.incidents = self._episode_incidents(rng, epoch0)
         self.tracker = InterceptionTracker(self.incidents, self.cfg.intercept_window_s)
+        self._next_incident_t = float(self.incidents.t[0]) if self.incidents.n else np.inf
         self.stats: dict[str, Any] = {
             "km": 0.0,
             "fuel_l": 0.0,
@@ -358,18 +384,8 @@ class PatrolEnv(gym.Env):
             PATROL_ID, rid, typeID=self.scenario.patrol.vtype, depart="now", departLane="best",
             departPos="base", departSpeed="0",
         )  # fmt: skip
-        c.vehicle.subscribe(
-            PATROL_ID,
-            [
-                VAR_ROAD_ID,
-                VAR_POSITION,
-                VAR_SPEED,
-                VAR_FUELCONSUMPTION,
-                VAR_DISTANCE,
-                VAR_STOPSTATE,
-            ],
-        )
-        c.simulation.subscribe([VAR_TELEPORT_STARTING_VEHICLES_IDS, VAR_ARRIVED_VEHICLES_IDS])
+        c.vehicle.subscribe(PATROL_ID, PATROL_VARS)
+        c.simulation.subscribe(SIM_VARS)
         self._vmax = self.scenario.patrol.max_speed
         self._last_odo = 0.0
         # run until SUMO has inserted it (a blocked lane can delay departure)
@@ -377,8 +393,8 @@ class PatrolEnv(gym.Env):
         while True:
             self._sim_step()
             res = c.vehicle.getSubscriptionResults(PATROL_ID)
-            if res and res[VAR_ROAD_ID] == edge_id:
-                self._x, self._y = res[VAR_POSITION]
+            if res and res[tc.VAR_ROAD_ID] == edge_id:
+                self._x, self._y = res[tc.VAR_POSITION]
                 return
             waited += self.step_len
             if waited > self.cfg.max_reinsert_wait_s:
@@ -450,16 +466,29 @@ class PatrolEnv(gym.Env):
 
     def _drive_to(self, nxt: int) -> None:
         c = self._conn
-        c.vehicle.setRoute(PATROL_ID, [self.road.ids[self.cur], self.road.ids[nxt]])
-        if self.mode in (MODE_DWELLING, MODE_REFUELING):
+        self._route_next(self.cur, nxt)
+        if self.mode in (Mode.DWELLING, Mode.REFUELING):
             c.vehicle.resume(PATROL_ID)
-        self.mode = MODE_DRIVE
+        self.mode = Mode.DRIVE
+
+    def _route_next(self, cur: int, nxt: int) -> None:
+        """Route the patrol over its edge and then ``nxt``.
+
+        By route id: SUMO adds each (edge, exit) route once per episode, and
+        ``setRouteID`` costs a sixth of ``setRoute`` with a new edge list (which
+        builds a new route each call; measured in docs/benchmarks.md).
+        """
+        rid = self._pair_routes.get((cur, nxt))
+        if rid is None:
+            rid = self._pair_routes[(cur, nxt)] = f"patrol_next_{cur}_{nxt}"
+            self._conn.route.add(rid, [self.road.ids[cur], self.road.ids[nxt]])
+        self._conn.vehicle.setRouteID(PATROL_ID, rid)
 
     def _start_dwell(self) -> bool:
         """Stop at the end of the current block for dwell_s (parked off the lane)."""
         self.stats["dwells"] += 1
-        if self.mode in (MODE_DWELLING, MODE_REFUELING):
-            self.mode = MODE_DWELLING
+        if self.mode in (Mode.DWELLING, Mode.REFUELING):
+            self.mode = Mode.DWELLING
             self.stop_until = self.t + self.cfg.dwell_s
             return True
         c = self._conn
@@ -468,121 +497,157 @@ class PatrolEnv(gym.Env):
         try:
             c.vehicle.setStop(
                 PATROL_ID, edge, pos=max(length - 1.0, 0.1), laneIndex=0, duration=1e7,
-                flags=STOP_PARKING,
+                flags=tc.STOP_PARKING,
             )  # fmt: skip
         except self.backend.exception:
             return False  # too close to the stop to brake: not possible here
-        self.mode = MODE_DWELL_TRIP
+        self.mode = Mode.DWELL_TRIP
         return True
 
     # ------------------------------------------------------------- simulation
     def _advance(self, acct: StepAccount) -> tuple[bool, bool]:
-        """Run SUMO until a decision is due; return (terminated, truncated)."""
-        c = self._conn
-        vehicle, simulation = c.vehicle, c.simulation
-        road_ids, index = self.road.ids, self.road.index
+        """Run SUMO until a decision is due; return (terminated, truncated).
+
+        Each SUMO step reads the patrol's subscription once and books what every
+        mode shares (teleports, fuel, odometer, position, interceptions); then the
+        handler of the current :class:`Mode` decides whether the macro step ends.
+        """
+        step = self._sim_step
+        vehicle, simulation = self._conn.vehicle, self._conn.simulation
+        handlers = self._mode_handlers
         density = self.scenario.patrol.fuel_density_g_l
         dt_s = self.step_len
-        cur_id = road_ids[self.cur]
+        stats = self.stats
+        index = self.road.index
         while True:
             if self.t >= self.t_end:
                 self._finish_dwell(acct)
                 return False, True
-            c.simulationStep()
-            self.t += dt_s
+            step()
             res = vehicle.getSubscriptionResults(PATROL_ID)
             sim_res = simulation.getSubscriptionResults()
-            if PATROL_ID in sim_res.get(VAR_TELEPORT_STARTING_VEHICLES_IDS, ()):
-                self.stats["teleports"] += 1
-            road = res[VAR_ROAD_ID] if res else ""
+            if PATROL_ID in sim_res.get(tc.VAR_TELEPORT_STARTING_VEHICLES_IDS, ()):
+                stats["teleports"] += 1
+            road = res[tc.VAR_ROAD_ID] if res else ""
             # gone (arrived, removed) or pushed onto an edge the patrol may not drive
-            lost = not res or PATROL_ID in sim_res.get(VAR_ARRIVED_VEHICLES_IDS, ())
+            lost = not res or PATROL_ID in sim_res.get(tc.VAR_ARRIVED_VEHICLES_IDS, ())
             if lost or (road and road[0] != ":" and road not in index):
                 due = self._reinsert(acct)
                 if due is None:
                     return True, False
                 if due:
                     return False, False
-                cur_id = road_ids[self.cur]
                 continue
             if not road:  # teleporting: not on the network this step
                 continue
-            fuel = res[VAR_FUELCONSUMPTION] * dt_s / 1000.0 / density  # mg/s -> l
+            fuel = res[tc.VAR_FUELCONSUMPTION] * dt_s / 1000.0 / density  # mg/s -> l
             self.fuel_l -= fuel
             acct.fuel_l += fuel
-            self.stats["fuel_l"] += fuel
-            odo = res[VAR_DISTANCE]
+            stats["fuel_l"] += fuel
+            odo = res[tc.VAR_DISTANCE]
             if odo >= self._last_odo:
-                self.stats["km"] += (odo - self._last_odo) / 1000.0
+                stats["km"] += (odo - self._last_odo) / 1000.0
             self._last_odo = odo
-            self._x, self._y = res[VAR_POSITION]
+            x, y = self._x, self._y = res[tc.VAR_POSITION]
             if self.t >= self._next_record:
-                self._traj.append((self.t, self._x, self._y))
+                self._traj.append((self.t, x, y))
                 self._next_record = self.t + self.cfg.record_every_s
-            radius = self.cfg.scan_radius_m if self.scan else self.cfg.intercept_radius_m
-            if self.tracker.open or (
-                self.tracker.next < self.incidents.n
-                and self.incidents.t[self.tracker.next] <= self.t
-            ):
-                gained = self.tracker.update(self.t, self._x, self._y, radius)
-                if gained:
-                    acct.intercepted += gained
-                    self.stats["intercepted_severity"] += gained
-                    self.stats["intercepted"] = int(self.tracker.caught.sum())
+            if self.tracker.open or self._next_incident_t <= self.t:
+                self._intercept(acct, x, y)
             if self.fuel_l <= 0.0:
                 self.fuel_l = 0.0
                 acct.ran_dry = True
                 return True, False
-            speed = res[VAR_SPEED]
-            if speed < 0.1 and self.mode == MODE_DRIVE:
-                if self._stopped_since is None:
-                    self._stopped_since = self.t
-                elif self.t - self._stopped_since == 240.0:
-                    self.stats["stuck_events"] += 1
-            else:
-                self._stopped_since = None
-            mode = self.mode
-            if mode != MODE_DRIVE:
-                stopped = res[VAR_STOPSTATE] & STOPSTATE_STOPPED
-                if mode == MODE_DWELL_TRIP and stopped:
-                    self.mode = MODE_DWELLING
-                    self.stop_until = self.t + self.cfg.dwell_s
-                    self._dwell_started = self.t
-                elif mode == MODE_REFUEL_TRIP and res[VAR_STOPSTATE] & STOPSTATE_PARKING_AREA:
-                    self.mode = MODE_REFUELING
-                    self.stop_until = self.t + self.cfg.refuel_time_s
-                elif mode == MODE_DWELLING and self.t >= self.stop_until:
-                    self._finish_dwell(acct)
-                    self.cur_entry_idle = 0.0
-                    return False, False
-                elif mode == MODE_REFUELING and self.t >= self.stop_until:
-                    self.fuel_l = self.tank_l
-                    self.stats["refuels"] += 1
-                    self.cur = index[road]
-                    return False, False
-            if road != cur_id and road[0] != ":":
-                j = index[road]
-                self.cur = j
-                cur_id = road
-                self._enter_edge(j, acct)
-                due = self._decision_due_on_entry()
-                if due is None:
-                    return True, False
-                if due:
-                    return False, False
+            done = handlers[self.mode](road, res, acct)
+            if done is not None:
+                return done
+
+    def _intercept(self, acct: StepAccount, x: float, y: float) -> None:
+        radius = self.cfg.scan_radius_m if self.scan else self.cfg.intercept_radius_m
+        gained = self.tracker.update(self.t, x, y, radius)
+        nxt = self.tracker.next
+        self._next_incident_t = float(self.incidents.t[nxt]) if nxt < self.incidents.n else np.inf
+        if gained:
+            acct.intercepted += gained
+            self.stats["intercepted_severity"] += gained
+            self.stats["intercepted"] = int(self.tracker.caught.sum())
+
+    # Per-mode step handlers: None to go on, or (terminated, truncated) to end the macro step.
+    def _step_drive(
+        self, road: str, res: dict[int, Any], acct: StepAccount
+    ) -> tuple[bool, bool] | None:
+        if res[tc.VAR_SPEED] < 0.1:
+            if self._stopped_since is None:
+                self._stopped_since = self.t
+            elif self.t - self._stopped_since == 240.0:
+                self.stats["stuck_events"] += 1
+        else:
+            self._stopped_since = None
+        return self._on_road(road, acct)
+
+    def _step_dwell_trip(
+        self, road: str, res: dict[int, Any], acct: StepAccount
+    ) -> tuple[bool, bool] | None:
+        self._stopped_since = None
+        if res[tc.VAR_STOPSTATE] & STOPSTATE_STOPPED:
+            self.mode = Mode.DWELLING
+            self.stop_until = self.t + self.cfg.dwell_s
+            self._dwell_started = self.t
+        return self._on_road(road, acct)
+
+    def _step_dwelling(
+        self, road: str, res: dict[int, Any], acct: StepAccount
+    ) -> tuple[bool, bool] | None:
+        self._stopped_since = None
+        if self.t >= self.stop_until:
+            self._finish_dwell(acct)
+            self.cur_entry_idle = 0.0
+            return False, False
+        return self._on_road(road, acct)
+
+    def _step_refuel_trip(
+        self, road: str, res: dict[int, Any], acct: StepAccount
+    ) -> tuple[bool, bool] | None:
+        self._stopped_since = None
+        if res[tc.VAR_STOPSTATE] & STOPSTATE_PARKING_AREA:
+            self.mode = Mode.REFUELING
+            self.stop_until = self.t + self.cfg.refuel_time_s
+        return self._on_road(road, acct)
+
+    def _step_refueling(
+        self, road: str, res: dict[int, Any], acct: StepAccount
+    ) -> tuple[bool, bool] | None:
+        self._stopped_since = None
+        if self.t >= self.stop_until:
+            self.fuel_l = self.tank_l
+            self.stats["refuels"] += 1
+            self.cur = self.road.index[road]
+            return False, False
+        return self._on_road(road, acct)
+
+    def _on_road(self, road: str, acct: StepAccount) -> tuple[bool, bool] | None:
+        """The patrol is on ``road``: a new edge is entered, and maybe a decision is due."""
+        if road == self.road.ids[self.cur] or road[0] == ":":
+            return None
+        j = self.cur = self.road.index[road]
+        self._enter_edge(j, acct)
+        due = self._decision_due_on_entry()
+        if due is None:
+            return True, False
+        return (False, False) if due else None
 
     def _decision_due_on_entry(self) -> bool | None:
         """The patrol just entered ``self.cur``: is a decision due? None: it is stranded."""
-        if self.mode == MODE_REFUEL_TRIP:
+        if self.mode == Mode.REFUEL_TRIP:
             return False  # the route to the station is fixed
         road = self.road.ids[self.cur]
         exits = self.road.succ[self.cur]
         if len(exits) == 1:  # no choice at this junction
-            self._conn.vehicle.setRoute(PATROL_ID, [road, self.road.ids[exits[0]]])
+            self._route_next(self.cur, exits[0])
             return False
         if self._need_fuel():
             self._go_refuel(road)
-            if self.mode == MODE_REFUEL_TRIP:
+            if self.mode == Mode.REFUEL_TRIP:
                 return False
         if not exits:  # dead end without turnaround: take the quickest way back
             return False if self._reroute_from_dead_end(road) else None
@@ -602,7 +667,7 @@ class PatrolEnv(gym.Env):
 
     def _finish_dwell(self, acct: StepAccount) -> None:
         """Credit the risk watched while dwelling; the block counts as patrolled."""
-        if self.mode != MODE_DWELLING:
+        if self.mode != Mode.DWELLING:
             return
         started = self._dwell_started
         h = self._hour()
@@ -627,7 +692,7 @@ class PatrolEnv(gym.Env):
         _, st, edges = best
         c.vehicle.setRoute(PATROL_ID, edges)
         c.vehicle.setParkingAreaStop(PATROL_ID, st.id, duration=1e7)
-        self.mode = MODE_REFUEL_TRIP
+        self.mode = Mode.REFUEL_TRIP
 
     def _reroute_from_dead_end(self, road: str) -> bool:
         c = self._conn
@@ -664,7 +729,7 @@ class PatrolEnv(gym.Env):
         """
         self.stats["reinsertions"] += 1
         candidates = self._reinsert_candidates()
-        self.mode = MODE_DRIVE
+        self.mode = Mode.DRIVE
         for cand in candidates:
             try:
                 if PATROL_ID in self._conn.vehicle.getIDList():
@@ -687,7 +752,7 @@ class PatrolEnv(gym.Env):
         rng = self.np_random
         hod = (self.t / 3600.0) % 24.0
         res = self._conn.vehicle.getSubscriptionResults(PATROL_ID)
-        speed = float(res.get(VAR_SPEED, 0.0)) if res else 0.0
+        speed = float(res.get(tc.VAR_SPEED, 0.0)) if res else 0.0
         tel = self.telemetry.read(
             rng, edge=self.cur, hour_of_day=hod, fuel_frac=self.fuel_l / self.tank_l,
             speed=speed, scan=self.scan,
@@ -706,29 +771,25 @@ class PatrolEnv(gym.Env):
 
     def _local_features(self, gamma: float, rng: np.random.Generator) -> np.ndarray:
         """Per slot: valid, risk ahead, idleness, expected travel time (all ~[0, 1])."""
-        h = self._hour()
-        risk_h = self.risk_hours[h]
+        risk_h = self.risk_hours[self._hour()]  # float32: the features' arithmetic stays float32
         scale = self.risk_scale
         cap = self.cfg.reward.idle_cap_s
-        feats = np.zeros((self.K + 1, 4), dtype=np.float32)
         noise_sd = self.cfg.telemetry.gnss_risk_noise * (1.0 - gamma)
-        edge_api = self._conn.edge
-        for s, j in enumerate(self.road.succ[self.cur]):
-            beyond = self.road.succ[j]
-            ahead = risk_h[j] + (0.5 * float(risk_h[beyond].max()) if beyond else 0.0)
-            tt = edge_api.getTraveltime(self.road.ids[j])
-            feats[s] = (
-                1.0,
-                ahead / scale,
-                min(self.idle.idle(j, self.t) / cap, 1.0),
-                min(tt / 120.0, 5.0),
-            )
-        feats[self.K] = (
+        travel_time = self._conn.edge.getTraveltime
+        succ, ids, last, t = self.road.succ, self.road.ids, self.idle.last, self.t
+        rows = [[0.0, 0.0, 0.0, 0.0] for _ in range(self.K + 1)]
+        for s, j in enumerate(succ[self.cur]):
+            beyond = succ[j]
+            ahead = risk_h[j] + (0.5 * float(max([risk_h[k] for k in beyond])) if beyond else 0.0)
+            tt = travel_time(ids[j])
+            rows[s] = [1.0, ahead / scale, min((t - last[j]) / cap, 1.0), min(tt / 120.0, 5.0)]
+        rows[self.K] = [
             1.0,
             risk_h[self.cur] / scale,
             min(self.cur_entry_idle / cap, 1.0),
             self.cfg.dwell_s / 120.0,
-        )
+        ]
+        feats = np.array(rows, dtype=np.float32)
         if noise_sd > 0:
             feats[:, 1] = np.maximum(
                 feats[:, 1] + rng.normal(0, noise_sd, self.K + 1) * feats[:, 0], 0

@@ -80,7 +80,7 @@ class Telemetry:
     ) -> np.ndarray:
         c = self.cfg
         # one draw for the four noisy channels (GNSS, visual, fuel, speed)
-        z = rng.standard_normal(4)
+        z = rng.standard_normal(4).tolist()
         gamma = min(c.gnss_base, float(self.edge_conf[edge])) - abs(z[0] * c.gnss_noise)
         phi = 0.2 + 0.6 * darkness(hour_of_day) + z[1] * c.visual_noise
         fuel = fuel_frac + z[2] * c.fuel_noise
