@@ -18,7 +18,11 @@ from patrol_sim.sumo_home import SumoNotFoundError, SumoToolError
 STAGES: dict[str, tuple[str, list[str]]] = {
     "nets": (
         "build and inspect SUMO scenarios",
-        ["experiments.commands.nets", "experiments.commands.nets_real"],
+        [
+            "experiments.commands.nets",
+            "experiments.commands.nets_real",
+            "experiments.commands.nets_traffic",
+        ],
     ),
     "sim": ("run the patrol environment with a policy", ["experiments.commands.sim"]),
     "data": (

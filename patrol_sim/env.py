@@ -45,8 +45,9 @@ from patrol_sim.network import RoadNetwork
 from patrol_sim.reward import RewardWeights, StepAccount
 from patrol_sim.risk import HourlyRisk, RiskTableError
 from patrol_sim.scenario import Scenario, load_scenario
-from patrol_sim.sumo_backend import SumoBackend
+from patrol_sim.sumo_backend import SumoBackend, episode_sumo_args
 from patrol_sim.telemetry import N_TELEMETRY, GnssZone, Telemetry, TelemetryConfig
+from patrol_sim.traffic import SpeedReplay
 
 PATROL_ID = "patrol_0"
 SHIFTS = {"DAY": (7, 15), "EVENING": (15, 23), "MIDNIGHT": (23, 31)}
@@ -98,7 +99,10 @@ class EnvConfig:
     incidents_file: str | None = None  # overrides the scenario's incidents file (held-out data)
     refuel_threshold: float = 0.15  # tank share that sends the patrol to a station
     refuel_time_s: float = 300.0
-    background_traffic: bool = True
+    # micro: the scenario's background traffic, simulated (the reference); replay: its
+    # recorded edge speeds in a patrol-only simulation (patrol nets traffic); none: no traffic
+    traffic: str = "micro"
+    background_traffic: bool = True  # False means traffic="none" (older configs)
     backend: str = "libsumo"  # libsumo | traci
     gui: bool = False
     top_risk_share: float = 0.1  # edges whose idleness is reported
@@ -119,6 +123,18 @@ class EnvConfig:
         if unknown:
             raise ValueError(f"unknown env settings: {sorted(unknown)}")
         return cls(reward=reward, telemetry=telemetry, **d)
+
+
+def _traffic_mode(cfg: EnvConfig) -> str:
+    if cfg.traffic not in ("micro", "replay", "none"):
+        msg = f"traffic must be 'micro', 'replay' or 'none', not {cfg.traffic!r}"
+        raise ValueError(msg)
+    if not cfg.background_traffic:
+        if cfg.traffic == "replay":
+            msg = "background_traffic=False means traffic='none'; it contradicts traffic='replay'"
+            raise ValueError(msg)
+        return "none"
+    return cfg.traffic
 
 
 class PatrolEnv(gym.Env):
@@ -142,6 +158,7 @@ class PatrolEnv(gym.Env):
         if cfg.obs_mode not in ("local", "paper"):
             raise ValueError(f"obs_mode must be 'local' or 'paper', not {cfg.obs_mode!r}")
         self.cfg = cfg
+        self.traffic = _traffic_mode(cfg)
         self.render_mode = render_mode
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         sc = self.scenario
@@ -182,6 +199,12 @@ class PatrolEnv(gym.Env):
             }
         )
         self.backend = SumoBackend(cfg.backend, gui=cfg.gui)
+        self._replay = (
+            SpeedReplay.load(sc, self.road.ids, self.road.speed)
+            if self.traffic == "replay"
+            else None
+        )
+        self._replay_next = np.inf
         self._empty_routes: Path | None = None
         self._station_edges = {st.id: self.road.index[st.edge] for st in sc.stations}
         self._episode_open = False
@@ -247,7 +270,7 @@ class PatrolEnv(gym.Env):
             end_local = midnight.replace(hour=h1)
         self.t0 = float((start_local - midnight).total_seconds())
         self.t_end = float((end_local - midnight).total_seconds())
-        if self.t_end > sc.demand_end_s and self.cfg.background_traffic:
+        if self.t_end > sc.demand_end_s and self.traffic == "micro":
             raise ValueError(
                 f"{sc.root}: demand ends at {sc.demand_end_s} s, before the shift's end"
             )
@@ -270,6 +293,13 @@ class PatrolEnv(gym.Env):
         self._pair_routes.clear()  # load dropped the routes added by the last episode
         conn = self.backend.conn
         self._conn = conn
+        if self._replay is not None:
+            self._speeds = self._replay.shift_speeds(shift)
+            self._speed_now = self.road.speed  # what load left on the edges
+            self._replay_k = -1
+            self._replay_next = self.t0  # set interval 0 before the first step
+            self.t = self.t0
+            self._replay_interval()
         self.date, self.shift, self.start_edge, self.sumo_seed = date, shift, start_edge, sumo_seed
         self.midnight = midnight
 
@@ -327,20 +357,8 @@ class PatrolEnv(gym.Env):
         return obs, info
 
     def _sumo_args(self, seed: int) -> list[str]:
-        sc = self.scenario
-        args = [
-            "-c", str(sc.sumocfg),
-            "--begin", str(int(self.t0)),
-            "--end", str(int(self.t_end) + 60),
-            "--seed", str(seed),
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            "--time-to-teleport", str(sc.sim.get("time_to_teleport", 300)),
-            "--step-length", str(sc.sim.get("step_length", 1.0)),
-            "--ignore-route-errors", "true",
-        ]  # fmt: skip
-        if not self.cfg.background_traffic:
+        args = episode_sumo_args(self.scenario, begin=self.t0, end=self.t_end + 60, seed=seed)
+        if self.traffic != "micro":  # patrol-only simulation
             if self._empty_routes is None:
                 import tempfile
 
@@ -404,6 +422,21 @@ class PatrolEnv(gym.Env):
     def _sim_step(self) -> None:
         self._conn.simulationStep()
         self.t += self.step_len
+        if self.t >= self._replay_next:
+            self._replay_interval()
+
+    def _replay_interval(self) -> None:
+        """Set the recorded speeds of the interval the simulation enters now (replay mode)."""
+        assert self._replay is not None
+        # by time since the shift's start; a longer (DST) shift keeps the last interval
+        k = min(int((self.t - self.t0) // self._replay.period_s), len(self._speeds) - 1)
+        target = self._speeds[k]
+        set_speed, ids = self._conn.edge.setMaxSpeed, self.road.ids
+        for j in np.flatnonzero(target != self._speed_now).tolist():
+            set_speed(ids[j], float(target[j]))
+        self._speed_now = target
+        self._replay_k = k
+        self._replay_next = self.t0 + (k + 1) * self._replay.period_s
 
     # -------------------------------------------------------------------- step
     def action_masks(self) -> np.ndarray:

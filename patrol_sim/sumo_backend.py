@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import itertools
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from patrol_sim.sumo_home import binary, ensure_sumo_env
+
+if TYPE_CHECKING:
+    from patrol_sim.scenario import Scenario
 
 _LIBSUMO_IN_USE = False
 _labels = itertools.count()
@@ -85,3 +88,19 @@ class SumoBackend:
             if self.kind == "libsumo":
                 _LIBSUMO_IN_USE = False
             self.conn = None
+
+
+def episode_sumo_args(sc: Scenario, *, begin: float, end: float, seed: int) -> list[str]:
+    """SUMO options of an episode (and of a traffic recording, so both run alike)."""
+    return [
+        "-c", str(sc.sumocfg),
+        "--begin", str(int(begin)),
+        "--end", str(int(end)),
+        "--seed", str(seed),
+        "--no-step-log", "true",
+        "--no-warnings", "true",
+        "--duration-log.disable", "true",
+        "--time-to-teleport", str(sc.sim.get("time_to_teleport", 300)),
+        "--step-length", str(sc.sim.get("step_length", 1.0)),
+        "--ignore-route-errors", "true",
+    ]  # fmt: skip

@@ -1,0 +1,137 @@
+"""traffic='replay': a recorded shift's edge speeds replayed in a patrol-only simulation."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from patrol_sim.env import PatrolEnv
+from patrol_sim.traffic import (
+    MIN_REPLAY_SPEED,
+    TRAFFIC_DIR,
+    TrafficRecordingError,
+    congestion_factor,
+    read_edgedata,
+    record_traffic,
+)
+
+SHIFT = "MIDNIGHT"  # the lightest shift: the recording run takes seconds
+
+
+@pytest.fixture(scope="module")
+def recorded(synthetic_build: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the synthetic city with a recording of its MIDNIGHT shift."""
+    dst = tmp_path_factory.mktemp("replay") / "synthetic"
+    shutil.copytree(synthetic_build, dst)
+    record_traffic(dst, shifts=[SHIFT], period_s=600, seed=0)
+    return dst
+
+
+def _rollout(env: PatrolEnv, seed: int, n: int) -> list[tuple]:
+    rng = np.random.default_rng(0)
+    obs, info = env.reset(seed=seed)
+    out = [(info["edge"], info["sim_time"], 0.0, obs["observation"].tobytes())]
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(int(rng.choice(np.flatnonzero(obs["action_mask"]))))
+        out.append((info["edge"], info["sim_time"], r, obs["observation"].tobytes()))
+        if term or trunc:
+            break
+    return out
+
+
+def _sumo_speeds(env: PatrolEnv) -> np.ndarray:
+    lane = env.backend.conn.lane
+    return np.array([lane.getMaxSpeed(lanes[0]) for lanes in env.road.lanes])
+
+
+def test_recording_round_trips_into_the_edges_speeds(recorded: Path) -> None:
+    """Record -> replay: SUMO's edges carry the recorded speeds, interval by interval."""
+    table = read_edgedata(recorded / TRAFFIC_DIR / f"{SHIFT}.edgedata.xml.gz")
+    factor = congestion_factor(table)
+    env = PatrolEnv(recorded, traffic="replay", shift=SHIFT, incidents="none")
+    try:
+        env.reset(seed=0)
+        free = env.road.speed
+        index = env.road.index
+        begin = env.t0
+        seen_slow = 0
+        for k in range(3):  # the first three 10-min intervals
+            while env.t < begin + k * 600 + 1:
+                env.step(0)
+            now = _sumo_speeds(env)
+            rows = (table["begin"] == begin + k * 600).to_numpy()
+            expected = free.copy()
+            for e, f in zip(table["edge_id"][rows], factor[rows], strict=True):
+                if e in index:
+                    expected[index[e]] = max(f * free[index[e]], MIN_REPLAY_SPEED)
+            np.testing.assert_allclose(now, expected, rtol=1e-9)
+            seen_slow += int((now < free - 1e-6).sum())
+        assert seen_slow > 0  # the recording did slow some edges down
+    finally:
+        env.close()
+
+
+def test_replay_keeps_the_gymnasium_contract(recorded: Path) -> None:
+    env = PatrolEnv(recorded, traffic="replay", shift=SHIFT)
+    try:
+        check_env(env, skip_render_check=True)
+    finally:
+        env.close()
+
+
+def test_replay_same_seed_same_episode(recorded: Path) -> None:
+    env = PatrolEnv(recorded, traffic="replay", shift=SHIFT)
+    try:
+        a, b, c = _rollout(env, 5, 60), _rollout(env, 5, 60), _rollout(env, 6, 60)
+    finally:
+        env.close()
+    assert a == b
+    assert a != c
+
+
+def test_replay_is_slower_than_no_traffic_where_the_recording_is(recorded: Path) -> None:
+    """The same seed and actions: replay's congested edges take longer than empty ones."""
+    times = {}
+    for mode in ("none", "replay"):
+        env = PatrolEnv(recorded, traffic=mode, shift=SHIFT, incidents="none")
+        try:
+            times[mode] = _rollout(env, 2, 150)[-1][1]
+        finally:
+            env.close()
+    # not the same path once the timing differs, but the same number of decisions
+    assert times["replay"] > times["none"]
+
+
+def test_missing_recording_is_refused(synthetic_copy: Path) -> None:
+    with pytest.raises(TrafficRecordingError, match="no traffic recording.*patrol nets traffic"):
+        PatrolEnv(synthetic_copy, traffic="replay")
+
+
+def test_stale_recording_is_refused(recorded: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "synthetic"
+    shutil.copytree(recorded, copy)
+    routes = next(copy.glob("*.rou.xml"))
+    routes.write_text(routes.read_text() + "<!-- edited by hand -->\n")
+    with pytest.raises(TrafficRecordingError, match=f"stale: {routes.name} changed.*nets traffic"):
+        PatrolEnv(copy, traffic="replay")
+
+
+def test_unrecorded_shift_is_refused(recorded: Path) -> None:
+    env = PatrolEnv(recorded, traffic="replay", shift="DAY")
+    try:
+        with pytest.raises(TrafficRecordingError, match=f"has shifts \\['{SHIFT}'\\], not DAY"):
+            env.reset(seed=0)
+    finally:
+        env.close()
+
+
+def test_traffic_setting_is_checked(synthetic_build: Path) -> None:
+    with pytest.raises(ValueError, match="traffic must be"):
+        PatrolEnv(synthetic_build, traffic="meso")
+    with pytest.raises(ValueError, match="contradicts"):
+        PatrolEnv(synthetic_build, traffic="replay", background_traffic=False)
+    assert PatrolEnv(synthetic_build, background_traffic=False).traffic == "none"
