@@ -420,7 +420,7 @@ class PatrolEnv(gym.Env):
                 raise RuntimeError(msg)
 
     def _sim_step(self) -> None:
-        self._conn.simulationStep()
+        self.backend.step()
         self.t += self.step_len
         if self.t >= self._replay_next:
             self._replay_interval()
@@ -545,25 +545,35 @@ class PatrolEnv(gym.Env):
         mode shares (teleports, fuel, odometer, position, interceptions); then the
         handler of the current :class:`Mode` decides whether the macro step ends.
         """
-        step = self._sim_step
+        sim_step = self.backend.step
         vehicle, simulation = self._conn.vehicle, self._conn.simulation
         handlers = self._mode_handlers
         density = self.scenario.patrol.fuel_density_g_l
         dt_s = self.step_len
         stats = self.stats
         index = self.road.index
+        ROAD, POS, FUEL, DIST = (
+            tc.VAR_ROAD_ID,
+            tc.VAR_POSITION,
+            tc.VAR_FUELCONSUMPTION,
+            tc.VAR_DISTANCE,
+        )
+        TELEPORTED, ARRIVED = tc.VAR_TELEPORT_STARTING_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS
         while True:
             if self.t >= self.t_end:
                 self._finish_dwell(acct)
                 return False, True
-            step()
+            sim_step()
+            t = self.t = self.t + dt_s
+            if t >= self._replay_next:
+                self._replay_interval()
             res = vehicle.getSubscriptionResults(PATROL_ID)
             sim_res = simulation.getSubscriptionResults()
-            if PATROL_ID in sim_res.get(tc.VAR_TELEPORT_STARTING_VEHICLES_IDS, ()):
+            if PATROL_ID in sim_res.get(TELEPORTED, ()):
                 stats["teleports"] += 1
-            road = res[tc.VAR_ROAD_ID] if res else ""
+            road = res[ROAD] if res else ""
             # gone (arrived, removed) or pushed onto an edge the patrol may not drive
-            lost = not res or PATROL_ID in sim_res.get(tc.VAR_ARRIVED_VEHICLES_IDS, ())
+            lost = not res or PATROL_ID in sim_res.get(ARRIVED, ())
             if lost or (road and road[0] != ":" and road not in index):
                 due = self._reinsert(acct)
                 if due is None:
@@ -573,19 +583,19 @@ class PatrolEnv(gym.Env):
                 continue
             if not road:  # teleporting: not on the network this step
                 continue
-            fuel = res[tc.VAR_FUELCONSUMPTION] * dt_s / 1000.0 / density  # mg/s -> l
+            fuel = res[FUEL] * dt_s / 1000.0 / density  # mg/s -> l
             self.fuel_l -= fuel
             acct.fuel_l += fuel
             stats["fuel_l"] += fuel
-            odo = res[tc.VAR_DISTANCE]
+            odo = res[DIST]
             if odo >= self._last_odo:
                 stats["km"] += (odo - self._last_odo) / 1000.0
             self._last_odo = odo
-            x, y = self._x, self._y = res[tc.VAR_POSITION]
-            if self.t >= self._next_record:
-                self._traj.append((self.t, x, y))
-                self._next_record = self.t + self.cfg.record_every_s
-            if self.tracker.open or self._next_incident_t <= self.t:
+            x, y = self._x, self._y = res[POS]
+            if t >= self._next_record:
+                self._traj.append((t, x, y))
+                self._next_record = t + self.cfg.record_every_s
+            if self._next_incident_t <= t or self.tracker.open:
                 self._intercept(acct, x, y)
             if self.fuel_l <= 0.0:
                 self.fuel_l = 0.0

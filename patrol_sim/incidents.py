@@ -97,11 +97,13 @@ class InterceptionTracker:
         self.open: list[int] = []
         self.caught = np.zeros(inc.n, dtype=bool)
         self.caught_t = np.full(inc.n, np.nan)
+        # Python floats (the same float64 values): update runs every step an incident is open
+        self._t, self._x, self._y = inc.t.tolist(), inc.x.tolist(), inc.y.tolist()
 
     def update(self, t: float, x: float, y: float, radius: float) -> float:
         """Advance to time t with the patrol at (x, y); return severity intercepted now."""
-        inc = self.inc
-        while self.next < inc.n and inc.t[self.next] <= t:
+        inc, ts, xs, ys = self.inc, self._t, self._x, self._y
+        while self.next < len(ts) and ts[self.next] <= t:
             self.open.append(self.next)
             self.next += 1
         if not self.open:
@@ -110,9 +112,9 @@ class InterceptionTracker:
         keep = []
         r2 = radius * radius
         for i in self.open:
-            if t - inc.t[i] > self.window_s:
+            if t - ts[i] > self.window_s:
                 continue  # expired
-            dx, dy = inc.x[i] - x, inc.y[i] - y
+            dx, dy = xs[i] - x, ys[i] - y
             if dx * dx + dy * dy <= r2:
                 self.caught[i] = True
                 self.caught_t[i] = t

@@ -35,6 +35,7 @@ class SumoBackend:
         self.kind = kind
         self.gui = gui
         self.conn: Any = None
+        self.step: Any = None  # one SUMO step (the fastest call the backend has)
         self.starts = 0
         self.loads = 0
         self._label = f"patrol{os.getpid()}_{next(_labels)}"
@@ -59,6 +60,9 @@ class SumoBackend:
             libsumo.start([binary("sumo"), *args])
             _LIBSUMO_IN_USE = True
             self.conn = libsumo
+            # libsumo.simulationStep wraps the step to run TraCI step listeners, which
+            # the env never adds; the step itself saves ~3 µs of every SUMO step
+            self.step = getattr(libsumo, "_libsumo_step", libsumo.simulationStep)
         else:
             import traci
 
@@ -66,6 +70,7 @@ class SumoBackend:
             extra = ["--start", "--quit-on-end"] if self.gui else []
             traci.start([exe, *args, *extra], label=self._label)
             self.conn = traci.getConnection(self._label)
+            self.step = self.conn.simulationStep
         self.starts += 1
 
     @property
