@@ -5,6 +5,9 @@
   same simulated time, with the patrol on a fixed route (the edges the env
   drove) — the floor. Synthetic city with background traffic.
 - libsumo_vs_traci: decisions/s without background traffic (control overhead alone).
+- env_own_vs_sumo_step: the env's own time in a shift (wall − reset − time inside
+  SUMO's steps) ÷ the time inside SUMO's steps, in the same process: what the
+  env adds, measured without a second process, so the machine's load cancels.
 - reset_share: reset wall ÷ one shift episode's wall.
 - parallel_2_vs_inprocess: decisions/s of 2 worker processes (kept busy
   asynchronously) ÷ one env in the main process, with background traffic.
@@ -30,6 +33,18 @@ from patrol_sim.parallel import EnvFactory, ProcessVectorEnv
 from patrol_sim.sumo_home import binary, sumo_env
 
 REPEATS = 3
+
+
+class _TimedStep:
+    """Wraps the backend's SUMO step to add up the time spent inside it."""
+
+    def __init__(self, step) -> None:  # noqa: ANN001 - the backend's step callable
+        self.step, self.total = step, 0.0
+
+    def __call__(self, *args: float) -> None:
+        t0 = time.perf_counter()
+        self.step(*args)
+        self.total += time.perf_counter() - t0
 
 
 def _episode(env: PatrolEnv, seed: int) -> tuple[float, float, int, list[str]]:
@@ -162,15 +177,19 @@ def run(
 
     env = PatrolEnv(scenario)
     _episode(env, seed=99)  # warm-up: first start, page cache, allocator
-    ratios, resets, dps = [], [], []
+    timed = env.backend.step = _TimedStep(env.backend.step)
+    ratios, resets, dps, own = [], [], [], []
     for k in range(REPEATS):
+        timed.total = 0.0
         t_reset, wall, n, edges = _episode(env, seed=k)
+        own.append((wall - t_reset - timed.total) / timed.total)
         raw = _raw_sumo(env, edges, seed=env.sumo_seed)
         ratios.append(wall / raw)
         resets.append(t_reset / wall)
         dps.append(n / wall)
     env.close()
-    res.add("env_vs_raw_sumo", statistics.median(ratios), "ratio", target="<= 1.25", repeats=ratios)
+    res.add("env_vs_raw_sumo", statistics.median(ratios), "ratio", target="<= 1.15", repeats=ratios)
+    res.add("env_own_vs_sumo_step", statistics.median(own), "ratio", target="<= 0.15", repeats=own)
     res.add("reset_share", statistics.median(resets), "ratio", target="<= 0.05", repeats=resets)
     res.add("env_decisions_per_s_traffic", statistics.median(dps), "decisions/s", repeats=dps)
 
