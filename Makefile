@@ -71,12 +71,23 @@ risk: $(STAMP)
 explore: $(STAMP)
 	$(PATROL) data explore --city $(CITY) --out $(RUNS_DIR)/explore/$(CITY)
 
-# Forecasting (docs/forecasting.md): ST-GCN training and the leaderboard of every model.
+# Forecasting (docs/forecasting.md): ST-GCN training and the leaderboard of every model, on
+# INCIDENTS (the parquet of `make ingest`, or raw files) with the split TRAIN_START / TEST_START / TEST_END.
+ifeq ($(CITY),seattle)
+TRAIN_START ?= 2012-01-01
+TEST_START  ?= 2021-01-01
+TEST_END    ?= 2022-01-01
+else
+TRAIN_START ?= 2024-01-01
+TEST_START  ?= 2024-10-01
+TEST_END    ?= 2025-01-01
+endif
+SPLIT := --fit-start $(TRAIN_START) --test-start $(TEST_START) --test-end $(TEST_END)
 forecast: $(STAMP)
-	$(PATROL) forecast evaluate --city $(CITY) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
+	$(PATROL) forecast evaluate --city $(CITY) --incidents $(INCIDENTS) $(SPLIT) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
 
 forecast-train: $(STAMP)
-	$(PATROL) forecast train --city $(CITY) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
+	$(PATROL) forecast train --city $(CITY) --incidents $(INCIDENTS) $(SPLIT) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
 
 clean:
 	rm -rf build $(RUNS_DIR)

@@ -13,7 +13,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from patrol_sim.sumo_home import SumoNotFoundError, SumoToolError
+from patrol_io.sumo_home import SumoNotFoundError, SumoToolError
 
 STAGES: dict[str, tuple[str, list[str]]] = {
     "nets": (

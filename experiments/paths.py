@@ -1,9 +1,12 @@
-"""Where data, runs and builds live (DESIGN.md "Contracts": Paths)."""
+"""Where data, runs and builds live (docs/architecture.md, "Paths")."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+
+from patrol_io.scenario_file import SCENARIO_FILE, is_built
+from sumo_nets.recipes import scenario_folder
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -30,12 +33,9 @@ def data_dir(
     return path.resolve()
 
 
-def build_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
-    return Path(explicit) if explicit else Path("build")
-
-
 def scenario_dir(name: str, build: str | os.PathLike[str] | None = None) -> Path:
-    return build_dir(build) / "scenarios" / name
+    """``<build>/scenarios/<name>`` (default build/), where `patrol nets build` puts it."""
+    return scenario_folder(name, None if build is None else Path(build))
 
 
 def resolve_scenario(
@@ -43,10 +43,10 @@ def resolve_scenario(
 ) -> Path:
     """A built scenario folder from a folder path or a scenario name (build/scenarios/<name>)."""
     p = Path(name_or_dir)
-    folder = p if (p / "scenario.yaml").exists() else scenario_dir(str(name_or_dir), build)
-    if not (folder / "scenario.yaml").exists():
+    folder = p if is_built(p) else scenario_dir(str(name_or_dir), build)
+    if not is_built(folder):
         msg = (
-            f"no built scenario at {folder} (scenario.yaml missing): run "
+            f"no built scenario at {folder} ({SCENARIO_FILE} missing): run "
             f"`patrol nets build --scenario {p.name}` first"
         )
         raise FileNotFoundError(msg)

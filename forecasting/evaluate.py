@@ -17,6 +17,7 @@ it included: that is what a daily deployment sees). Metrics:
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Sequence
@@ -36,6 +37,7 @@ from forecasting.baselines import (
     StaticKDE,
     history_view,
     target_array,
+    zone_areas_km2,
 )
 from forecasting.metrics import (
     COVERAGES,
@@ -50,13 +52,6 @@ from forecasting.mohler import MohlerGrid
 from forecasting.schema import SHIFTS, shift_of_hour
 from forecasting.tensors import HourlyTensor
 
-# DESIGN/issue split: fit on the first months, test on the later ones (end exclusive, local dates)
-SPLITS: dict[str, dict[str, str]] = {
-    "dc": {"fit_start": "2024-01-01", "test_start": "2024-10-01", "test_end": "2025-01-01"},
-    # Seattle 2022 is incomplete (the file stops in July): test on 2021
-    "seattle": {"fit_start": "2012-01-01", "test_start": "2021-01-01", "test_end": "2022-01-01"},
-}
-TIMEZONES = {"dc": "America/New_York", "seattle": "America/Los_Angeles"}
 CURVE_COVERAGES = np.array([0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.10, 0.15, 0.20, 0.30])
 
 
@@ -207,6 +202,49 @@ def score(
 def best_baseline(board: pd.DataFrame, *, metric: str = "pai@5%", model: str = "stgcn") -> str:
     others = board[~board["model"].astype(str).str.startswith(model)]  # stgcn and its ablations
     return str(others.loc[others[metric].idxmax(), "model"])
+
+
+def training_view(tensor: HourlyTensor, *, fit_start: str, test_start: str) -> HourlyTensor:
+    """The hours [fit_start, test_start) a model is fitted on (no test hour in them)."""
+    return history_view(
+        tensor, local_index(tensor, test_start), start=local_index(tensor, fit_start)
+    )
+
+
+def evaluate_models(
+    models: Sequence[Forecaster],
+    tensor: HourlyTensor,
+    incidents: pd.DataFrame,
+    *,
+    split: Split,
+    out_dir: Path,
+    target: str = "severity",
+    scenario_dir: str | Path | None = None,
+    log: Any = print,
+    **extra: Any,
+) -> tuple[pd.DataFrame, list[Path]]:
+    """Rolling-origin forecasts of ``models``, scored; leaderboard, plots and summary in ``out_dir``.
+
+    With ``scenario_dir``, also hit rate and PAI at 5 % of its road length. A
+    trained ST-GCN is saved beside the leaderboard (``stgcn.pt``).
+    """
+    rf = rolling_forecasts(
+        models, tensor, incidents=incidents, target=target, log=log, **split.as_dict()
+    )
+    edge = None
+    if scenario_dir is not None:
+        edge = edge_evaluation(scenario_dir, tensor, incidents, rf, target=target)
+    area = zone_areas_km2(tensor)
+    board, shifts = score(rf, area_km2=area, edge_eval=edge)
+    paths = write_leaderboard(board, shifts, out_dir)
+    paths.append(plot_curves(rf, area, out_dir))
+    show = [m for m in ("stgcn", "kde", "mohler") if m in rf.pred][:3] or list(rf.pred)[:2]
+    paths.append(plot_sample_day(rf, tensor, out_dir, models=show))
+    paths.append(write_summary(board, rf, out_dir, **extra, zones=tensor.n_zones))
+    for m in models:
+        if m.name == "stgcn" and hasattr(m, "save"):
+            paths.append(m.save(out_dir / "stgcn.pt"))
+    return board, paths
 
 
 # --------------------------------------------------------------------------- road length
@@ -446,64 +484,102 @@ def write_summary(board: pd.DataFrame, rf: RollingForecast, out_dir: Path, **ext
 
 # --------------------------------------------------------------------------- city data
 
-CRIME_FILES: dict[str, list[str]] = {
-    "dc": ["dc/crime/dc_crime_incidents_2024.csv.gz"],
-    "seattle": [f"seattle/crime/seattle_spd_crime_data_{y}.csv.gz" for y in range(2012, 2022)],
-}
-
-
 MAX_CATEGORIES = 8
+INCIDENT_COLUMNS = ["incident_id", "time", "lat", "lon", "severity", "offense_group"]
+
+
+@dataclass(frozen=True)
+class Split:
+    """Fit on local dates [fit_start, test_start), test on [test_start, test_end) (end exclusive)."""
+
+    fit_start: str
+    test_start: str
+    test_end: str
+
+    def as_dict(self) -> dict[str, str]:
+        return {
+            "fit_start": self.fit_start,
+            "test_start": self.test_start,
+            "test_end": self.test_end,
+        }
+
+
+def read_city_incidents(
+    city: str, inputs: Sequence[str | Path], *, data_dir: str | Path | None = None
+) -> pd.DataFrame:
+    """The incidents of ``inputs``: ingested Parquet files as they are, raw files ingested here."""
+    from forecasting.ingest import ingest
+    from forecasting.pipeline import read_incidents
+
+    paths = [Path(p) for p in inputs]
+    if paths and all(p.suffix == ".parquet" for p in paths):
+        frames = [read_incidents(p) for p in paths]
+        missing = [str(p) for p, f in zip(paths, frames, strict=True) if "offense_group" not in f]
+        if missing:
+            msg = f"{missing[0]}: no offense_group column; make it with `patrol data ingest`"
+            raise EvaluationError(msg)
+        return pd.concat([f[INCIDENT_COLUMNS] for f in frames], ignore_index=True)
+    return ingest(city, paths, data_dir=data_dir).incidents.select(INCIDENT_COLUMNS).to_pandas()
+
+
+def _cache_key(city: str, inputs: Sequence[str | Path], h3_res: int, split: Split) -> str:
+    """Names the cached tensor after everything it is built from (files by size and mtime)."""
+    files = []
+    for p in sorted(Path(i).resolve() for i in inputs):
+        st = p.stat()
+        files.append([str(p), st.st_size, st.st_mtime_ns])
+    doc = {"city": city, "h3_res": h3_res, "split": split.as_dict(), "files": files}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
 
 
 def load_city(
     city: str,
+    inputs: Sequence[str | Path],
     *,
+    split: Split,
     data_dir: str | Path,
     h3_res: int = 8,
     cache_dir: str | Path | None = None,
 ) -> tuple[HourlyTensor, pd.DataFrame]:
-    """The city's zone × hour tensor (H3 over its outline) and its incidents.
+    """The city's zone × hour tensor (H3 over its outline) over the split, and its incidents.
 
-    Built with the project's own stages (``forecasting.ingest.ingest`` →
-    ``forecasting.pipeline.zones_for`` → ``build_hourly_tensor``) from the raw
-    files in ``data_dir``; cached under ``cache_dir`` when given.
+    ``inputs`` are ingested Parquet files or raw crime files (ingested with the
+    boundary files of ``data_dir``); built with the project's own stages
+    (``forecasting.ingest`` → ``forecasting.pipeline.zones_for`` →
+    ``build_hourly_tensor``) and cached under ``cache_dir`` when given.
     """
-    if city not in SPLITS:
-        msg = f"unknown city {city!r}: choose one of {sorted(SPLITS)}"
+    from forecasting.ingest import CITY_TIMEZONES
+
+    if city not in CITY_TIMEZONES:
+        msg = f"unknown city {city!r}: choose one of {sorted(CITY_TIMEZONES)}"
         raise EvaluationError(msg)
+    missing = [str(f) for f in inputs if not Path(f).exists()]
+    if missing:
+        msg = f"incident files for {city} not found: {missing[:3]}"
+        raise FileNotFoundError(msg)
     cache = None
     if cache_dir is not None:
-        cache = Path(cache_dir) / f"{city}-h3r{h3_res}"
+        cache = Path(cache_dir) / f"{city}-h3r{h3_res}-{_cache_key(city, inputs, h3_res, split)}"
         if (cache.with_suffix(".npz")).is_file() and (cache.with_suffix(".parquet")).is_file():
             return HourlyTensor.load(cache.with_suffix(".npz")), pd.read_parquet(
                 cache.with_suffix(".parquet")
             )
     from forecasting.build_tensors import build_hourly_tensor
-    from forecasting.ingest import ingest
     from forecasting.pipeline import zones_for
 
-    root = Path(data_dir)
-    files = [root / f for f in CRIME_FILES[city]]
-    missing = [str(f) for f in files if not f.is_file()]
-    if missing:
-        msg = f"crime files for {city} not found: {missing[:3]} — check --data-dir"
-        raise FileNotFoundError(msg)
-    result = ingest(city, files, data_dir=root)
-    cols = ["incident_id", "time", "lat", "lon", "severity", "offense_group"]
-    incidents = result.incidents.select(cols).to_pandas()
+    incidents = read_city_incidents(city, inputs, data_dir=data_dir)
     # category arrays are [T, Z] each: keep the main offense groups, pool the rest
     top = incidents["offense_group"].value_counts().index[:MAX_CATEGORIES]
     incidents["offense_group"] = incidents["offense_group"].where(
         incidents["offense_group"].isin(top), "other"
     )
-    tz = TIMEZONES[city]
-    split = SPLITS[city]
-    zones = zones_for(city=city, level="h3", h3_res=h3_res, data_dir=root)
+    tz = CITY_TIMEZONES[city]
+    zones = zones_for(city=city, level="h3", h3_res=h3_res, data_dir=data_dir)
     tensor = build_hourly_tensor(
         incidents,
         zones,
-        start=pd.Timestamp(split["fit_start"], tz=tz),
-        end=pd.Timestamp(split["test_end"], tz=tz),
+        start=pd.Timestamp(split.fit_start, tz=tz),
+        end=pd.Timestamp(split.test_end, tz=tz),
         timezone=tz,
     )
     tensor.hours = tensor.hours.as_unit("ns")  # HourlyTensor.save stores asi8 as nanoseconds

@@ -1,7 +1,7 @@
-"""Risk export: any forecaster's rolling forecasts as DESIGN.md's ``zone_risk`` / ``edge_risk``.
+"""Risk export: any forecaster's rolling forecasts as the ``zone_risk`` / ``edge_risk`` tables.
 
 For every local day of the window (inclusive dates, plus the morning tail
-the MIDNIGHT shift needs, as :func:`forecasting.risk_tables.window_hours`),
+the MIDNIGHT shift needs, as :func:`patrol_io.risk_tables.window_hours`),
 the model forecasts the day's hours from that day's midnight with the
 history before it, as in the evaluation. ``edge_risk`` is then
 Σ_z zone_risk · share from the scenario's ``edge_zone`` table, so edge risk
@@ -18,14 +18,16 @@ import numpy as np
 import pandas as pd
 
 from forecasting.baselines import Forecaster, history_view
-from forecasting.evaluate import day_slices
-from forecasting.risk_tables import (
+from forecasting.evaluate import day_slices, local_index
+from forecasting.tensors import HourlyTensor
+from patrol_io.risk_tables import (
     check_edge_zone,
     edge_risk_table,
+    hourly_table,
+    read_risk_table,
     window_hours,
-    write_table,
+    write_risk_table,
 )
-from forecasting.tensors import HourlyTensor
 
 
 class ExportError(ValueError):
@@ -57,23 +59,12 @@ def zone_risk_forecast(
             )
             raise ExportError(msg)
         risk[a:b] = model.predict(history_view(tensor, origin), horizon=b - a)
-    return pd.DataFrame(
-        {
-            "zone_id": np.repeat(np.array(tensor.zone_ids, dtype=object), len(hours)).astype(str),
-            "hour_start": _tile(hours, tensor.n_zones),
-            "risk": risk.T.ravel().astype(float),
-        }
-    )
+    return hourly_table("zone_risk", np.array(tensor.zone_ids, dtype=object), hours, risk.T)
 
 
 def last_plus(hours: pd.DatetimeIndex) -> pd.Timestamp:
     """The hour after the last one (where a history that uses all hours ends)."""
     return (hours[-1].tz_convert("UTC") + pd.Timedelta(hours=1)).tz_convert(hours.tz)
-
-
-def _tile(hours: pd.DatetimeIndex, n: int) -> pd.DatetimeIndex:
-    utc = hours.tz_convert("UTC").as_unit("ns")
-    return pd.DatetimeIndex(np.tile(utc.asi8, n), dtype="datetime64[ns, UTC]").tz_convert(hours.tz)
 
 
 def export_risk(
@@ -87,14 +78,12 @@ def export_risk(
     extra: dict[str, Any] | None = None,
 ) -> dict[str, Path]:
     """Write ``zone_risk.parquet`` and ``edge_risk.parquet`` (and a summary) into ``out_dir``."""
-    source = "edge_zone"
-    if not isinstance(edge_zone, pd.DataFrame):
+    if isinstance(edge_zone, pd.DataFrame):
+        source = "edge_zone"
+        check_edge_zone(edge_zone, source=source)
+    else:
         source = str(edge_zone)
-        if not Path(edge_zone).is_file():
-            msg = f"{edge_zone}: edge_zone table not found; run `patrol data snap` for the scenario"
-            raise FileNotFoundError(msg)
-        edge_zone = pd.read_parquet(edge_zone)
-    check_edge_zone(edge_zone, source=source)
+        edge_zone = read_risk_table("edge_zone", edge_zone)
     unknown = sorted(set(edge_zone["zone_id"].astype(str)) - set(tensor.zone_ids))
     if unknown:
         msg = (
@@ -105,10 +94,9 @@ def export_risk(
     zr = zone_risk_forecast(model, tensor, start=start, end=end)
     er = edge_risk_table(zr, edge_zone)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     paths = {
-        "zone_risk": write_table(zr, out / "zone_risk.parquet"),
-        "edge_risk": write_table(er, out / "edge_risk.parquet"),
+        "zone_risk": write_risk_table("zone_risk", zr, out / "zone_risk.parquet"),
+        "edge_risk": write_risk_table("edge_risk", er, out / "edge_risk.parquet"),
     }
     summary = {
         "model": model.describe(),
@@ -123,3 +111,30 @@ def export_risk(
     paths["summary"] = out / "forecast_export.json"
     paths["summary"].write_text(json.dumps(summary, indent=2, default=str))
     return paths
+
+
+def fit_and_export(
+    model: Forecaster,
+    tensor: HourlyTensor,
+    *,
+    start: str,
+    end: str,
+    edge_zone: pd.DataFrame | str | Path,
+    out_dir: str | Path,
+    fit_start: str | None = None,
+    incidents: pd.DataFrame | None = None,
+    checkpoint: str | Path | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Path]:
+    """Fit ``model`` on the tensor's hours before ``start`` (from ``fit_start``), then export.
+
+    The model sees no hour of the window while fitting; ``checkpoint``, when
+    given, receives the fitted model (``model.save``) before the export.
+    """
+    first = local_index(tensor, fit_start) if fit_start else 0
+    model.fit(history_view(tensor, local_index(tensor, start), start=first), incidents=incidents)
+    if checkpoint is not None:
+        model.save(checkpoint)  # type: ignore[attr-defined]
+    return export_risk(
+        model, tensor, start=start, end=end, edge_zone=edge_zone, out_dir=out_dir, extra=extra
+    )

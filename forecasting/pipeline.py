@@ -4,7 +4,7 @@
   built scenario (bbox and block points from its net), ingested like DC.
 - :func:`risk_from_incidents`: zones over the scenario's net, snapping, KDE
   edge shares and hour-of-week rates fitted on the given dates, and the three
-  risk tables of DESIGN.md written into ``<scenario_dir>/risk/``.
+  risk tables (:mod:`patrol_io.risk_tables`) written into ``<scenario_dir>/risk/``.
 - :func:`tensors_from_incidents`: the zone × hour :class:`HourlyTensor`.
 
 Dates are inclusive local calendar dates (``fit_end=2024-09-30`` fits
@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import yaml
 
 from forecasting import risk_tables as rt
 from forecasting.snap import (
@@ -32,6 +31,17 @@ from forecasting.snap import (
     snap_incidents,
 )
 from forecasting.zones import DEFAULT_H3_RES, Zones, admin_zones, h3_zones_for_net
+from patrol_io.risk_tables import (
+    check_edge_zone,
+    table_path,
+    window_hours,
+    write_edge_risk,
+    write_risk_table,
+    write_table,
+)
+from patrol_io.scenario_file import read_scenario_file
+
+SCENARIO_KEYS = ("net", "timezone")  # what the data stage needs of scenario.yaml
 
 
 class PipelineError(ValueError):
@@ -39,17 +49,8 @@ class PipelineError(ValueError):
 
 
 def read_scenario(scenario_dir: str | Path) -> dict[str, Any]:
-    scenario_dir = Path(scenario_dir)
-    path = scenario_dir / "scenario.yaml"
-    if not path.is_file():
-        msg = f"{path}: no scenario.yaml; build the scenario first (`patrol nets build`)"
-        raise PipelineError(msg)
-    spec = yaml.safe_load(path.read_text()) or {}
-    missing = [k for k in ("net", "timezone") if k not in spec]
-    if missing:
-        msg = f"{path}: missing key(s) {missing}; see docs/scenario.md"
-        raise PipelineError(msg)
-    return spec
+    """The scenario's scenario.yaml, with the keys the data stage needs."""
+    return read_scenario_file(scenario_dir, required=SCENARIO_KEYS)
 
 
 def _day_start(date: str | pd.Timestamp, tz: str) -> pd.Timestamp:
@@ -120,7 +121,7 @@ def risk_from_incidents(
     ws = window_start or window.get("start")
     we = window_end or window.get("end")
     if ws is None or we is None:
-        msg = f"{scenario_dir}/scenario.yaml has no date_window: pass window_start/window_end"
+        msg = f"{scenario_dir}: scenario.yaml has no date_window: pass window_start/window_end"
         raise PipelineError(msg)
     out = Path(out_dir) if out_dir is not None else scenario_dir / "risk"
     net = read_net(scenario_dir / str(spec["net"]))
@@ -143,7 +144,7 @@ def risk_from_incidents(
         length_prior=length_prior,
         max_distance_m=max_snap_m,
     )
-    rt.check_edge_zone(edge_zone)
+    check_edge_zone(edge_zone)
     clock.lap("edge_zone")
     zone_of = zones.assign(incidents["lon"].to_numpy(), incidents["lat"].to_numpy())
     rates = rt.fit_hour_of_week(
@@ -155,22 +156,22 @@ def risk_from_incidents(
         timezone=tz,
         shrink_weeks=shrink_weeks,
     )
-    hours = rt.window_hours(str(ws), str(we), tz)
+    hours = window_hours(str(ws), str(we), tz)
     zone_risk = rt.zone_risk_table(rates, hours)
     clock.lap("zone_risk")
     snap = snap_incidents(incidents, net, max_distance_m=max_snap_m)
     clock.lap("snap")
 
     paths = {
-        "edge_risk": rt.write_edge_risk(zone_risk, edge_zone, out / "edge_risk.parquet"),
+        "edge_risk": write_edge_risk(zone_risk, edge_zone, table_path(out, "edge_risk")),
     }
     clock.lap("edge_risk")
     paths |= {
-        "zone_risk": rt.write_table(zone_risk, out / "zone_risk.parquet"),
-        "edge_zone": rt.write_table(edge_zone, out / "edge_zone.parquet"),
+        "zone_risk": write_risk_table("zone_risk", zone_risk, table_path(out, "zone_risk")),
+        "edge_zone": write_risk_table("edge_zone", edge_zone, table_path(out, "edge_zone")),
         "zones": zones.save(out / "zones.parquet"),
-        "zone_adjacency": rt.write_table(zones.adjacency_table(), out / "zone_adjacency.parquet"),
-        "snap": rt.write_table(snap.table.drop(columns=["x", "y"]), out / "snap.parquet"),
+        "zone_adjacency": write_table(zones.adjacency_table(), out / "zone_adjacency.parquet"),
+        "snap": write_table(snap.table.drop(columns=["x", "y"]), out / "snap.parquet"),
     }
     times = pd.to_datetime(incidents["time"], utc=True)
     in_fit = (times >= f0) & (times < f1)

@@ -1,9 +1,9 @@
-"""Risk tables of DESIGN.md from historical hour-of-week rates.
+"""Risk tables (docs/risk.md) from historical hour-of-week rates.
 
 Why: the environment needs ``zone_risk`` / ``edge_risk`` before any forecaster
 exists, and the hour-of-week historical average is the baseline every crime
 analyst starts from. The forecaster replaces ``zone_risk`` later; ``edge_zone``
-(from :mod:`forecasting.snap`) and :func:`edge_risk_table` stay the same.
+(from :mod:`forecasting.snap`) and ``edge_risk`` (:mod:`patrol_io.risk_tables`) stay the same.
 
 - ``rate[z, h]`` = severity-weighted incidents of zone ``z`` in local
   hour-of-week ``h`` (0 = Monday 00:00) over the fit range, divided by how many
@@ -15,46 +15,17 @@ analyst starts from. The forecaster replaces ``zone_risk`` later; ``edge_zone``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.compute as pc
-import pyarrow.parquet as pq
-import scipy.sparse as sp
+
+from patrol_io.risk_tables import RiskTableError, hourly_table, local_hours, to_local
 
 HOURS_PER_WEEK = 168
-# The window runs from local midnight of its first date to this hour of the day
-# after its last date, so the MIDNIGHT shift (23-07) of the last date is covered.
-WINDOW_TAIL_HOURS = 8
-
-
-class RiskTableError(ValueError):
-    """Inputs that cannot make risk tables (empty fit range, unknown zones, ...)."""
-
-
-def _local(ts: str | pd.Timestamp, tz: str) -> pd.Timestamp:
-    t = pd.Timestamp(ts)
-    return t.tz_localize(tz) if t.tzinfo is None else t.tz_convert(tz)
 
 
 def hour_of_week(hours: pd.DatetimeIndex) -> np.ndarray:
     return np.asarray(hours.day_of_week * 24 + hours.hour, dtype=np.int64)
-
-
-def local_hours(start: str | pd.Timestamp, end: str | pd.Timestamp, tz: str) -> pd.DatetimeIndex:
-    """Local hour starts in [start, end), tz-aware (23 or 25 hours on DST days)."""
-    a = _local(start, tz).tz_convert("UTC")
-    b = _local(end, tz).tz_convert("UTC")
-    return pd.date_range(a, b, freq="h", inclusive="left").tz_convert(tz)
-
-
-def window_hours(window_start: str, window_end: str, tz: str) -> pd.DatetimeIndex:
-    """Hours a risk window covers: its inclusive dates plus WINDOW_TAIL_HOURS of the next day."""
-    start = pd.Timestamp(window_start).normalize()
-    end = pd.Timestamp(window_end).normalize() + pd.Timedelta(days=1, hours=WINDOW_TAIL_HOURS)
-    return local_hours(start, end, tz)
 
 
 @dataclass
@@ -87,7 +58,7 @@ def fit_hour_of_week(
     that many pseudo-weeks of weight: ``(S[z,h] + k·sep[z,h]) / (n[h] + k)``;
     0 (default) is the plain average.
     """
-    start, end = _local(fit_start, timezone), _local(fit_end, timezone)
+    start, end = to_local(fit_start, timezone), to_local(fit_end, timezone)
     hours = local_hours(start, end, timezone)
     if len(hours) == 0:
         msg = f"fit range [{fit_start}, {fit_end}) holds no hour: give fit_end after fit_start"
@@ -127,139 +98,11 @@ def fit_hour_of_week(
     )
 
 
-def _tile_hours(hours: pd.DatetimeIndex, n: int) -> pd.DatetimeIndex:
-    """``hours`` repeated ``n`` times (tz kept)."""
-    utc = hours.tz_convert("UTC").as_unit("ns")
-    return pd.DatetimeIndex(np.tile(utc.asi8, n), dtype="datetime64[ns, UTC]").tz_convert(hours.tz)
-
-
 def zone_risk_table(rates: HourOfWeekRates, hours: pd.DatetimeIndex) -> pd.DataFrame:
     """``zone_risk``: (zone_id, hour_start local tz-aware, risk), zone-major order."""
-    how = hour_of_week(hours)
-    z = len(rates.zone_ids)
-    return pd.DataFrame(
-        {
-            "zone_id": np.repeat(np.array(rates.zone_ids, dtype=object), len(hours)).astype(str),
-            "hour_start": _tile_hours(hours, z),
-            "risk": rates.rates[:, how].ravel().astype(float),
-        }
+    return hourly_table(
+        "zone_risk",
+        np.array(rates.zone_ids, dtype=object),
+        hours,
+        rates.rates[:, hour_of_week(hours)],
     )
-
-
-def _edge_risk_parts(
-    zone_risk: pd.DataFrame, edge_zone: pd.DataFrame
-) -> tuple[pd.Index, pd.DatetimeIndex, sp.csr_matrix, np.ndarray]:
-    """(edges, hours, shares [E, Z], zone risk [Z, T]) for ``edge_risk = shares @ zone risk``."""
-    unknown = sorted(set(edge_zone["zone_id"]) - set(zone_risk["zone_id"]))
-    if unknown:
-        msg = (
-            f"edge_zone names {len(unknown)} zone(s) that zone_risk lacks (e.g. {unknown[:3]}):"
-            " build both from the same zones"
-        )
-        raise RiskTableError(msg)
-    zones = pd.Index(sorted(set(zone_risk["zone_id"])))
-    hour_col = pd.DatetimeIndex(zone_risk["hour_start"])
-    hours = pd.DatetimeIndex(hour_col.unique()).sort_values()
-    zi = zones.get_indexer(zone_risk["zone_id"])
-    hi = hours.get_indexer(hour_col)
-    zr = np.zeros((len(zones), len(hours)))
-    zr[zi, hi] = zone_risk["risk"].to_numpy(float)
-    edges = pd.Index(sorted(set(edge_zone["edge_id"])))
-    m = sp.csr_matrix(
-        (
-            edge_zone["share"].to_numpy(float),
-            (edges.get_indexer(edge_zone["edge_id"]), zones.get_indexer(edge_zone["zone_id"])),
-        ),
-        shape=(len(edges), len(zones)),
-    )
-    return edges, hours, m, zr
-
-
-def _edge_risk_frame(edges: np.ndarray, hours: pd.DatetimeIndex, er: np.ndarray) -> pd.DataFrame:
-    return pd.DataFrame(
-        {
-            "edge_id": np.repeat(edges.astype(str), len(hours)),
-            "hour_start": _tile_hours(hours, len(edges)),
-            "risk": er.ravel(),
-        }
-    )
-
-
-def edge_risk_table(zone_risk: pd.DataFrame, edge_zone: pd.DataFrame) -> pd.DataFrame:
-    """``edge_risk(e, t) = Σ_z zone_risk(z, t) · share(z, e)``, edge-major (in memory)."""
-    edges, hours, m, zr = _edge_risk_parts(zone_risk, edge_zone)
-    return _edge_risk_frame(edges.to_numpy(dtype=object), hours, np.asarray(m @ zr))
-
-
-def write_edge_risk(
-    zone_risk: pd.DataFrame,
-    edge_zone: pd.DataFrame,
-    path: str | Path,
-    *,
-    rows_per_chunk: int = 4_000_000,
-) -> Path:
-    """:func:`edge_risk_table` streamed to Parquet in blocks of edges (city nets × months)."""
-    edges, hours, m, zr = _edge_risk_parts(zone_risk, edge_zone)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    per = max(1, rows_per_chunk // max(len(hours), 1))
-    names = pa.array(edges.to_numpy(dtype=object).astype(str).tolist(), type=pa.string())
-    ts_type = pa.timestamp("ns", tz=str(hours.tz))
-    hours_ns = hours.tz_convert("UTC").as_unit("ns").asi8
-    schema = pa.schema([("edge_id", pa.string()), ("hour_start", ts_type), ("risk", pa.float64())])
-    with pq.ParquetWriter(path, schema) as writer:
-        for a in range(0, len(edges), per):
-            er = np.asarray(m[a : a + per] @ zr)  # [edges in block, T]
-            n = er.shape[0]
-            idx = pa.array(np.repeat(np.arange(a, a + n, dtype=np.int64), len(hours)))
-            table = pa.table(
-                {
-                    "edge_id": pc.take(names, idx),
-                    "hour_start": pa.array(np.tile(hours_ns, n), type=ts_type),
-                    "risk": pa.array(er.ravel(), type=pa.float64()),
-                },
-                schema=schema,
-            )
-            writer.write_table(table)
-    return path
-
-
-def check_edge_zone(
-    edge_zone: pd.DataFrame, *, source: str = "edge_zone", tol: float = 1e-9
-) -> None:
-    """The contract: shares in [0, 1], each zone's shares sum to 1; all problems at once."""
-    problems = []
-    bad = edge_zone[(edge_zone["share"] < 0) | (edge_zone["share"] > 1 + tol)]
-    if len(bad):
-        problems.append(f"{len(bad)} share(s) outside [0, 1], e.g. row {bad.index[0]}")
-    sums = edge_zone.groupby("zone_id")["share"].sum()
-    off = sums[(sums - 1).abs() > 1e-6]
-    if len(off):
-        problems.append(f"shares of zone(s) {list(off.index[:3])} sum to {list(off.values[:3])}")
-    dup = edge_zone.duplicated(["edge_id", "zone_id"])
-    if dup.any():
-        problems.append(f"{int(dup.sum())} duplicate (edge_id, zone_id) rows")
-    if problems:
-        raise RiskTableError(
-            f"{source}: " + "; ".join(problems) + " — rebuild it with `patrol data snap`"
-        )
-
-
-def write_table(df: pd.DataFrame, path: str | Path) -> Path:
-    """Parquet with the contract's column types (strings, tz-aware timestamps, float64)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(_arrow(df), path)
-    return path
-
-
-def _arrow(df: pd.DataFrame) -> pa.Table:
-    table = pa.Table.from_pandas(df, preserve_index=False)
-    # plain string (not large_string) columns: what every reader expects of "zone_id str"
-    schema = pa.schema(
-        [
-            pa.field(f.name, pa.string()) if pa.types.is_large_string(f.type) else f
-            for f in table.schema
-        ]
-    )
-    return table.cast(schema)

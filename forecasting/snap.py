@@ -21,6 +21,8 @@ import pyproj
 import shapely
 from scipy.spatial import cKDTree
 
+from patrol_io.vehicle import PATROL_VCLASS
+
 if TYPE_CHECKING:
     from forecasting.zones import Zones
 
@@ -106,7 +108,7 @@ def _parse_shape(text: str) -> list[tuple[float, float]]:
     return pts
 
 
-def read_net(path: str | Path, *, vclass: str = "authority") -> NetGeometry:
+def read_net(path: str | Path, *, vclass: str = PATROL_VCLASS) -> NetGeometry:
     """Read the drivable (``vclass``-allowing) edges and the projection of a SUMO net.
 
     A streaming XML parse (not sumolib's full object graph): a city net reads in

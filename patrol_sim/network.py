@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-PATROL_VCLASS = "authority"
+from patrol_io.vehicle import PATROL_VCLASS
 
 
 def _heading(p: tuple[float, float], q: tuple[float, float]) -> float:

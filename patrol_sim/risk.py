@@ -1,4 +1,4 @@
-"""Risk tables (DESIGN.md contract) as dense arrays the environment indexes fast.
+"""Risk tables (:mod:`patrol_io.risk_tables`) as dense arrays the environment indexes fast.
 
 ``edge_risk`` (edge_id, hour_start tz-aware local, risk) is the expected
 severity-weighted incidents on an edge in that hour; ``zone_risk`` the same per
@@ -15,29 +15,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-
-class RiskTableError(ValueError):
-    """A risk table does not fit the scenario or the episode."""
-
-
-def _read(path: Path, columns: list[str]) -> pd.DataFrame:
-    if not path.exists():
-        raise RiskTableError(f"{path}: risk table missing")
-    try:
-        df = pd.read_parquet(path)
-    except Exception as exc:  # pyarrow raises several types for broken files
-        raise RiskTableError(f"{path}: not a readable Parquet file ({exc})") from exc
-    missing = [c for c in columns if c not in df.columns]
-    if missing:
-        raise RiskTableError(f"{path}: missing columns {missing}; expected {columns}")
-    if not isinstance(df["hour_start"].dtype, pd.DatetimeTZDtype):
-        raise RiskTableError(
-            f"{path}: hour_start must be a tz-aware local timestamp (got {df['hour_start'].dtype})"
-        )
-    if df["risk"].isna().any() or (df["risk"] < 0).any():
-        bad = int(df["risk"].isna().sum() + (df["risk"] < 0).sum())
-        raise RiskTableError(f"{path}: {bad} rows have missing or negative risk")
-    return df
+from patrol_io.risk_tables import (
+    KEYS,
+    RiskTableError,
+    hourly_table,
+    read_risk_table,
+    write_risk_table,
+)
+from patrol_io.scenario_file import read_scenario_file, risk_table_paths
 
 
 @dataclass
@@ -53,7 +38,9 @@ class HourlyRisk:
     def from_parquet(
         cls, path: Path, key: str, *, known: dict[str, int] | None = None
     ) -> HourlyRisk:
-        df = _read(path, [key, "hour_start", "risk"])
+        """``edge_risk`` (``key`` edge_id) or ``zone_risk`` (zone_id); ``known`` maps allowed keys."""
+        kind = next(k for k in ("edge_risk", "zone_risk") if KEYS[k] == key)
+        df = read_risk_table(kind, path)
         # whatever the stored unit (ns, us, ms), as epoch seconds
         epoch = pd.DatetimeIndex(df["hour_start"]).tz_convert("UTC").as_unit("s").asi8
         if known is not None:
@@ -110,23 +97,12 @@ def write_uniform_edge_risk(
     For running episodes on a scenario whose risk stage has not run (benches,
     network tests): every drivable edge gets the same risk.
     """
-    import yaml
-
     from patrol_sim.network import RoadNetwork
 
     folder = Path(scenario_dir)
-    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
+    doc = read_scenario_file(folder)
     road = RoadNetwork.load(folder / doc["net"])
     index = pd.date_range(pd.Timestamp(date), periods=hours, freq="h", tz=doc["timezone"])
-    ids = list(road.index)
-    df = pd.DataFrame(
-        {
-            "edge_id": np.repeat(ids, len(index)),
-            "hour_start": np.tile(index, len(ids)),
-            "risk": np.full(len(ids) * len(index), risk),
-        }
-    )
-    target = folder / "risk" / "edge_risk.parquet"
-    target.parent.mkdir(exist_ok=True)
-    df.to_parquet(target)
-    return target
+    ids = np.array(list(road.index), dtype=object)
+    table = hourly_table("edge_risk", ids, index, np.full((len(ids), len(index)), risk))
+    return write_risk_table("edge_risk", table, risk_table_paths(folder, doc)["edge_risk"])

@@ -14,14 +14,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+from patrol_io.scenario_file import (
+    SCHEMA_VERSION,
+    ScenarioError,
+    read_scenario_file,
+    risk_table_paths,
+    scenario_file,
+)
+from patrol_io.vehicle import PATROL_VCLASS, PATROL_VTYPE
 
-SCHEMA_VERSION = 1
 REQUIRED_KEYS = ("name", "timezone", "date_window", "sumocfg", "net", "routes", "patrol", "risk")
-
-
-class ScenarioError(ValueError):
-    """A scenario folder is incomplete or inconsistent; the message lists each problem."""
 
 
 @dataclass(frozen=True)
@@ -103,30 +105,11 @@ def _check_wellformed(path: Path, problems: list[str]) -> None:
         )
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
-    if path.is_dir():
-        path = path / "scenario.yaml"
-    if not path.exists():
-        msg = (
-            f"{path}: no scenario.yaml here. Build the scenario first "
-            "(`patrol nets build --scenario NAME`) or point to a built scenario folder."
-        )
-        raise ScenarioError(msg)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {exc}") from exc
-    if not isinstance(doc, dict):
-        raise ScenarioError(f"{path}: expected a mapping at the top level")
-    return doc
-
-
 def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scenario:
     """Load and validate ``path`` (a scenario folder or its scenario.yaml)."""
-    path = Path(path)
-    yaml_path = path / "scenario.yaml" if path.is_dir() else path
+    yaml_path = scenario_file(path)
     root = yaml_path.parent
-    doc = _read_yaml(yaml_path)
+    doc = read_scenario_file(yaml_path)
     problems: list[str] = []
     missing = [k for k in REQUIRED_KEYS if k not in doc]
     if missing:
@@ -158,7 +141,7 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
         _check_wellformed(r, problems)
 
     patrol_doc = doc["patrol"] or {}
-    vtype_id = patrol_doc.get("vtype", "patrol_av")
+    vtype_id = patrol_doc.get("vtype", PATROL_VTYPE)
     start_edges = list(patrol_doc.get("start_edges") or [])
     patrol: PatrolSpec | None = None
     stations: list[StationInfo] = []
@@ -171,9 +154,10 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
                 continue
             params = {p.get("key"): p.get("value") for p in vt.iter("param")}
             vclass = vt.get("vClass", "passenger")
-            if vclass != "authority":
+            if vclass != PATROL_VCLASS:
                 problems.append(
-                    f"{add}: vType {vtype_id!r} has vClass {vclass!r}; the patrol must be 'authority'"
+                    f"{add}: vType {vtype_id!r} has vClass {vclass!r}; "
+                    f"the patrol must be {PATROL_VCLASS!r}"
                 )
             try:
                 tank = float(params.get("patrol.tank_l") or 45.0)
@@ -204,7 +188,7 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
         names = ", ".join(str(a) for a in additional)
         problems.append(
             f'{names}: patrol vehicle type {vtype_id!r} not found; add a <vType id="{vtype_id}" '
-            'vClass="authority" …> (see docs/scenario.md)'
+            f'vClass="{PATROL_VCLASS}" …> (see docs/scenario.md)'
         )
     if not stations:
         problems.append(
@@ -214,14 +198,14 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
     if not start_edges:
         problems.append(f"{yaml_path}: patrol.start_edges is empty")
 
-    risk = {k: root / v for k, v in (doc.get("risk") or {}).items()}
+    risk = risk_table_paths(root, doc, defaults=False)
     for key in ("edge_risk",):
         if key not in risk:
             problems.append(f"{yaml_path}: risk.{key} missing")
         elif not risk[key].exists():
             problems.append(
                 f"{risk[key]}: risk table missing; run the risk stage (make run builds it) "
-                "or write a table in the DESIGN.md format"
+                "or write a table in the format of docs/risk.md"
             )
     incidents = root / doc["incidents"] if doc.get("incidents") else None
     if incidents is not None and not incidents.exists():
@@ -263,7 +247,7 @@ def validate_against_net(scenario: Scenario, road: Any) -> None:
     for e in scenario.patrol.start_edges:
         if e not in road.index:
             problems.append(
-                f"{scenario.root / 'scenario.yaml'}: start edge {e!r} is not a drivable edge of {scenario.net.name}"
+                f"{scenario_file(scenario.root)}: start edge {e!r} is not a drivable edge of {scenario.net.name}"
             )
     good_stations = []
     for st in scenario.stations:

@@ -13,7 +13,7 @@ import itertools
 import os
 from typing import Any
 
-from patrol_sim.sumo_home import binary, ensure_sumo_env
+from patrol_io.sumo_home import binary, ensure_sumo_env
 
 _LIBSUMO_IN_USE = False
 _labels = itertools.count()

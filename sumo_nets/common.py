@@ -14,10 +14,9 @@ from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
-import yaml
+from patrol_io.scenario_file import DEFAULT_RISK_TABLES, write_scenario_file
+from patrol_io.vehicle import PATROL_VCLASS, PATROL_VTYPE
 
-SCHEMA_VERSION = 1
-PATROL_VTYPE = "patrol_av"
 DEFAULT_EMISSION_CLASS = "HBEFA4/PC_petrol_Euro-6ab"
 # Demand covers a day plus the next morning, so the MIDNIGHT shift (23-07) fits.
 DEMAND_END_S = 32 * 3600
@@ -45,7 +44,7 @@ class PatrolType:
 
     def xml(self) -> str:
         return (
-            f'    <vType id="{PATROL_VTYPE}" vClass="authority" emissionClass="{self.emission_class}"'
+            f'    <vType id="{PATROL_VTYPE}" vClass="{PATROL_VCLASS}" emissionClass="{self.emission_class}"'
             f' speedFactor="1" speedDev="0" maxSpeed="{self.max_speed}" color="0,0,255">\n'
             f"        <!-- tank capacity in litres: the env keeps the tank from SUMO's HBEFA fuel rate -->\n"
             f'        <param key="patrol.tank_l" value="{self.tank_l}"/>\n'
@@ -132,7 +131,6 @@ def write_scenario(out_dir: str | Path, spec: ScenarioSpec) -> Path:
     cfg_name = f"{spec.name}.sumocfg"
     (out / cfg_name).write_text(sumocfg_xml(spec))
     doc: dict[str, Any] = {
-        "schema_version": SCHEMA_VERSION,
         "name": spec.name,
         "city": spec.city,
         "timezone": spec.timezone,
@@ -146,18 +144,12 @@ def write_scenario(out_dir: str | Path, spec: ScenarioSpec) -> Path:
         "additional": ["patrol.add.xml", *spec.extra_additional],
         "demand_end_s": DEMAND_END_S,
         "patrol": {"vtype": PATROL_VTYPE, "start_edges": list(spec.start_edges)},
-        "risk": spec.risk
-        or {
-            "zone_risk": "risk/zone_risk.parquet",
-            "edge_zone": "risk/edge_zone.parquet",
-            "edge_risk": "risk/edge_risk.parquet",
-        },
+        "risk": spec.risk or dict(DEFAULT_RISK_TABLES),
         "incidents": spec.incidents,
         "sim": dict(spec.sim),
         **spec.extra,
     }
-    path = out / "scenario.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    path = write_scenario_file(out, doc)
     if spec.readme:
         (out / "README.md").write_text(spec.readme)
     return path

@@ -23,7 +23,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from patrol_sim.sumo_home import binary, run_tool
+from patrol_io.sumo_home import binary, run_tool
+from patrol_io.vehicle import PATROL_VCLASS
 from sumo_nets import demand, osm, prune
 
 BLOCKS_FILE = "dc/network/dc_street_blocks_citywide_crash2022.parquet"
@@ -456,7 +457,7 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
         )  # fmt: skip
     scc = prune.prune_to_largest_scc(
         net_file,
-        vclass=osm.PATROL_VCLASS,
+        vclass=PATROL_VCLASS,
         min_share=float(recipe.get("min_scc_share", prune.MIN_SCC_SHARE)),
         what=f"scenario {name}",
     )

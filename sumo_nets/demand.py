@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from patrol_sim.sumo_home import run_tool, tool
+from patrol_io.sumo_home import run_tool, tool
 from sumo_nets.common import DEMAND_END_S
 
 # Share of a weekday's traffic in each local hour 0..23 (sums to 1). A typical

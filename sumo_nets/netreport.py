@@ -13,6 +13,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from patrol_io.vehicle import PATROL_VCLASS
 from sumo_nets import prune
 
 
@@ -53,7 +54,7 @@ def network_report(net_file: str | Path, *, routes: str | Path | None = None) ->
             continue
         seen.add(key)
         km_centre += e.getLength() / 1000.0
-    _, scc = prune.largest_scc(net_file, vclass="authority")
+    _, scc = prune.largest_scc(net_file, vclass=PATROL_VCLASS)
     types = Counter((e.getType() or "none") for e in edges)
     xmin, ymin, xmax, ymax = net.getBoundary()
     report: dict[str, Any] = {

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from patrol_sim.sumo_home import binary, run_tool, sumo_home
+from patrol_io.sumo_home import binary, run_tool, sumo_home
+from patrol_io.vehicle import PATROL_VCLASS
 from sumo_nets import demand, prune
 from sumo_nets.common import PatrolType, ScenarioSpec, Station, write_scenario
 from sumo_nets.zone_polys import zone_polygons_xml
@@ -33,7 +34,7 @@ Bbox = tuple[float, float, float, float]  # west, south, east, north (lon/lat, W
 
 # The documented netconvert recipe for OSM input (docs/networks.md explains each).
 NETCONVERT_OSM_OPTIONS: tuple[str, ...] = (
-    "--keep-edges.by-vclass", "passenger,authority",
+    "--keep-edges.by-vclass", f"passenger,{PATROL_VCLASS}",
     "--remove-edges.isolated",
     "--junctions.join",
     "--tls.guess-signals",
@@ -47,7 +48,6 @@ NETCONVERT_OSM_OPTIONS: tuple[str, ...] = (
     "--output.original-names",
 )  # fmt: skip
 
-PATROL_VCLASS = "authority"
 DEFAULT_DATE_WINDOW = (dt.date(2024, 1, 1), dt.date(2024, 12, 31))
 ZONE_H3_RESOLUTION = 8
 # A real fuel station farther than this from every drivable edge is left out.

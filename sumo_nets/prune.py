@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from patrol_sim.sumo_home import binary, run_tool
+from patrol_io.sumo_home import binary, run_tool
 
 # Refuse a network whose largest SCC holds less than this share of its edges:
 # the rest of it would be unreachable or a trap, so the source data is broken.

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 from pyproj import Transformer
 
-from patrol_sim.sumo_home import binary, run_tool, tool
+from patrol_io.sumo_home import binary, run_tool, tool
+from patrol_io.vehicle import PATROL_VCLASS, PATROL_VTYPE
 from sumo_nets.common import DEMAND_END_S, PatrolType, ScenarioSpec, Station, write_scenario
 from sumo_nets.synthetic_risk import write_planted_risk
 from sumo_nets.zone_polys import refresh_zone_polygons
@@ -195,7 +196,7 @@ def place_stations(net_path: Path, count: int) -> list[Station]:
     candidates = [
         e
         for e in net.getEdges()
-        if e.getType() == "arterial" and e.getLength() > 60 and e.allows("authority")
+        if e.getType() == "arterial" and e.getLength() > 60 and e.allows(PATROL_VCLASS)
     ]
     candidates.sort(key=lambda e: e.getID())
     stations: list[Station] = []
@@ -251,11 +252,11 @@ same files (apart from SUMO's generated-on header).
 - **Background traffic**: `randomTrips.py` + `duarouter`, seed {seed},
   {peak} vehicles/h at peak with the hourly profile in `sumo_nets/synthetic.py`,
   over 32 h (SUMO time 0 = local midnight).
-- **Patrol**: vType `patrol_av` (vClass `authority`, HBEFA4 petrol car, {tank} l
+- **Patrol**: vType `{vtype}` (vClass `{vclass}`, HBEFA4 petrol car, {tank} l
   tank kept by the env), {stations} fuel stations on arterials (rule: the
   arterial edge nearest to evenly spaced points on the SW–NE diagonal).
 - **Risk**: planted Gaussian hotspots with shift profiles (`risk/`), in the
-  risk-table format of DESIGN.md, until `make run` replaces them with the
+  risk-table format of docs/risk.md, until `make run` replaces them with the
   forecast from the synthetic incident log.
 
 Open it with `sumo-gui -c synthetic.sumocfg`.
@@ -297,6 +298,8 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
             peak=recipe["demand"]["peak_veh_per_hour"],
             tank=recipe.get("tank_l", 45),
             stations=recipe.get("stations", 2),
+            vtype=PATROL_VTYPE,
+            vclass=PATROL_VCLASS,
         ),
     )
     path = write_scenario(out_dir, spec)

@@ -1,4 +1,4 @@
-"""Planted risk for the synthetic city, in the risk-table contract of DESIGN.md.
+"""Planted risk for the synthetic city, as the risk tables of :mod:`patrol_io.risk_tables`.
 
 Until the forecasting stage replaces them, the synthetic city's risk comes from
 a few Gaussian hotspots, each with its own hour-of-day profile (day, evening,
@@ -16,6 +16,15 @@ from typing import Any
 import h3
 import numpy as np
 import pandas as pd
+
+from patrol_io.risk_tables import (
+    hourly_table,
+    table_path,
+    window_hours,
+    write_edge_risk,
+    write_risk_table,
+)
+from patrol_io.vehicle import PATROL_VCLASS
 
 # Hour-of-day shapes (0..23), normalised to mean 1 below.
 PROFILES = {
@@ -35,20 +44,13 @@ def _profile(name: str) -> np.ndarray:
     return p / p.mean()
 
 
-def hour_index(start: dt.date, end: dt.date, tz: str) -> pd.DatetimeIndex:
-    """Hourly starts from local midnight of ``start`` to the morning after ``end`` (+2 days)."""
-    first = pd.Timestamp(start).tz_localize(tz)
-    last = pd.Timestamp(end + dt.timedelta(days=2)).tz_localize(tz)
-    return pd.date_range(first, last, freq="h", inclusive="left")
-
-
 def write_planted_risk(
     recipe: dict[str, Any], net_path: Path, risk_dir: Path, *, start: dt.date, end: dt.date
 ) -> dict[str, Path]:
     import sumolib
 
     net = sumolib.net.readNet(str(net_path))
-    edges = [e for e in net.getEdges() if e.allows("authority")]
+    edges = [e for e in net.getEdges() if e.allows(PATROL_VCLASS)]
     ids = [e.getID() for e in edges]
     mid = np.array(
         [np.mean(np.asarray(e.getShape()), axis=0) for e in edges], dtype=float
@@ -82,7 +84,7 @@ def write_planted_risk(
     big_phi = np.stack([per_zone(phi[k]) for k in range(len(spots))])  # [K, Z]
     big_psi = per_zone(psi)  # [Z]
 
-    hours = hour_index(start, end, recipe["timezone"])
+    hours = window_hours(start.isoformat(), end.isoformat(), recipe["timezone"])
     hod = hours.hour.to_numpy()
     dow = hours.dayofweek.to_numpy()
     per_hour = float(recipe.get("incidents_per_day", 40)) / 24.0
@@ -98,29 +100,10 @@ def write_planted_risk(
     edge_mass = mean_amp @ phi + bgt.mean() * psi
     share = edge_mass / per_zone(edge_mass)[zinv]
 
-    risk_dir.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "zone_risk": risk_dir / "zone_risk.parquet",
-        "edge_zone": risk_dir / "edge_zone.parquet",
-        "edge_risk": risk_dir / "edge_risk.parquet",
+    edge_zone = pd.DataFrame({"edge_id": ids, "zone_id": zones[zinv], "share": share})
+    zone_table = hourly_table("zone_risk", zones, hours, zone_risk.T)
+    return {
+        "zone_risk": write_risk_table("zone_risk", zone_table, table_path(risk_dir, "zone_risk")),
+        "edge_zone": write_risk_table("edge_zone", edge_zone, table_path(risk_dir, "edge_zone")),
+        "edge_risk": write_edge_risk(zone_table, edge_zone, table_path(risk_dir, "edge_risk")),
     }
-    pd.DataFrame({"edge_id": ids, "zone_id": zones[zinv], "share": share}).to_parquet(
-        paths["edge_zone"], index=False
-    )
-    t, z = zone_risk.shape
-    pd.DataFrame(
-        {
-            "zone_id": np.tile(zones, t),
-            "hour_start": np.repeat(hours, z),
-            "risk": zone_risk.reshape(-1),
-        }
-    ).to_parquet(paths["zone_risk"], index=False)
-    edge_risk = zone_risk[:, zinv] * share[None, :]  # [T, E]
-    pd.DataFrame(
-        {
-            "edge_id": np.tile(np.asarray(ids), t),
-            "hour_start": np.repeat(hours, len(ids)),
-            "risk": edge_risk.reshape(-1).astype(np.float32),
-        }
-    ).to_parquet(paths["edge_risk"], index=False)
-    return paths

@@ -16,6 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from patrol_io.risk_tables import read_risk_table
+from patrol_io.scenario_file import read_scenario_file, risk_table_paths
+
 POLY_FILE = "zones.poly.xml"
 _LOW = np.array([255, 237, 160])  # pale yellow
 _HIGH = np.array([189, 0, 38])  # dark red
@@ -73,20 +76,18 @@ def refresh_zone_polygons(
     written elsewhere, ``--out-dir``). Returns what was done (``written``,
     path, zones drawn, zones without a hexagon, or why not).
     """
-    import pandas as pd
     import sumolib
-    import yaml
 
     sdir = Path(scenario_dir)
-    spec = yaml.safe_load((sdir / "scenario.yaml").read_text())
+    spec = read_scenario_file(sdir)
     if POLY_FILE not in (spec.get("additional") or []):
         return {"written": False, "why": f"{POLY_FILE} is not among the scenario's additional"}
-    tables = spec.get("risk") or {}
-    zone_risk_path = sdir / tables.get("zone_risk", "risk/zone_risk.parquet")
+    tables = risk_table_paths(sdir, spec)
+    zone_risk_path = tables["zone_risk"]
     if written is not None and Path(written).resolve() != zone_risk_path.resolve():
         return {"written": False, "why": f"{written} is not the scenario's {zone_risk_path}"}
-    edge_zone = pd.read_parquet(sdir / tables.get("edge_zone", "risk/edge_zone.parquet"))
-    zone_risk = pd.read_parquet(zone_risk_path)
+    edge_zone = read_risk_table("edge_zone", tables["edge_zone"])
+    zone_risk = read_risk_table("zone_risk", zone_risk_path)
     mean = zone_risk.groupby(zone_risk["zone_id"].astype(str))["risk"].mean()
     zones = set(edge_zone["zone_id"].astype(str))
     net = sumolib.net.readNet(str(sdir / spec["net"]), withInternal=False)

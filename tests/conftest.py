@@ -22,7 +22,7 @@ def data() -> Path:
 @pytest.fixture(scope="session")
 def synthetic_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The synthetic city built once per session (planted risk tables)."""
-    from experiments.commands.nets import build_scenario
+    from sumo_nets.recipes import build_scenario
 
     root = tmp_path_factory.mktemp("build")
     return build_scenario("synthetic", build=root, seed=0).parent

@@ -9,7 +9,7 @@ import pytest
 from forecasting.baselines import HourOfWeekAverage, history_view
 from forecasting.export import ExportError, export_risk
 from forecasting.mohler import MohlerGrid, grid_tensor
-from forecasting.risk_tables import window_hours
+from patrol_io.risk_tables import window_hours
 
 
 def _tensor():

@@ -80,7 +80,9 @@ def test_train_and_evaluate_cli_on_dc(tmp_path) -> None:
     if root is None or not (root / "dc" / "crime" / "dc_crime_incidents_2024.csv.gz").is_file():
         pytest.skip("DC data not available")
     base = [sys.executable, "-m", "experiments.cli", "forecast"]
-    common = ["--city", "dc", "--data-dir", str(root), "--runs-dir", str(tmp_path)]
+    common = ["--city", "dc", "--data-dir", str(root), "--runs-dir", str(tmp_path),
+              "--incidents", str(root / "dc" / "crime" / "dc_crime_incidents_2024.csv.gz"),
+              "--fit-start", "2024-01-01", "--test-start", "2024-10-01", "--test-end", "2025-01-01"]  # fmt: skip
     res = subprocess.run(
         base + ["train", *common, "--epochs", "1", "--out", str(tmp_path / "ck")],
         capture_output=True,

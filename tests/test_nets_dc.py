@@ -152,8 +152,8 @@ def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # a build and two hours of a shift
 def test_full_dc_downtown(tmp_path: Path) -> None:
-    from experiments.commands.nets import build_scenario
     from patrol_sim.env import PatrolEnv
+    from sumo_nets.recipes import build_scenario
 
     data = _need_data()
     path = build_scenario("dc-downtown", build=tmp_path, data=data, seed=0)
@@ -181,7 +181,7 @@ def test_full_dc_downtown(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # a city-wide build
 def test_dc_city_builds(tmp_path: Path) -> None:
-    from experiments.commands.nets import build_scenario
+    from sumo_nets.recipes import build_scenario
 
     path = build_scenario("dc-city", build=tmp_path, data=_need_data(), seed=0)
     report = json.loads((path.parent / "network_report.json").read_text())

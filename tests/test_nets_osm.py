@@ -220,7 +220,7 @@ def test_build_osm_cli_and_report(tmp_path: Path) -> None:
 @pytest.mark.timeout(1800)  # a build and a whole 8 h shift
 def test_full_seattle_downtown(tmp_path: Path) -> None:
     """The recipe build: >= 95 % of edges strongly connected before pruning; an episode runs."""
-    from experiments.commands.nets import build_scenario
+    from sumo_nets.recipes import build_scenario
 
     data = _need_data()
     path = build_scenario("seattle-downtown", build=tmp_path, data=data, seed=0)

@@ -69,7 +69,7 @@ def test_bbox_with_no_roads(tmp_path: Path) -> None:
 def _rings_net(tmp_path: Path, n_rings: int) -> Path:
     """Disjoint two-way rings of four nodes; no U-turns at their corners, so each
     direction of each ring is its own strongly connected part of four edges."""
-    from patrol_sim.sumo_home import binary, run_tool
+    from patrol_io.sumo_home import binary, run_tool
 
     nodes, edges = [], []
     for r in range(n_rings):

@@ -10,8 +10,8 @@ import pytest
 import sumolib
 import yaml
 
-from experiments.commands.nets import build_scenario
 from patrol_sim.scenario import ScenarioError, load_scenario
+from sumo_nets.recipes import build_scenario
 
 
 def test_synthetic_city_is_a_georeferenced_mixed_network(synthetic_build: Path) -> None:

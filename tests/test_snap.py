@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 import shapely
 
-from forecasting.risk_tables import check_edge_zone
 from forecasting.snap import NetReadError, edge_zone_shares, read_net, snap_incidents
 from forecasting.zones import h3_zones_for_net
-from patrol_sim.sumo_home import binary, sumo_env
+from patrol_io.risk_tables import check_edge_zone
+from patrol_io.sumo_home import binary, sumo_env
 
 TZ = "America/New_York"
 LON0, LAT0, STEP = -76.005, 39.995, 0.0015  # ~128 m x 167 m blocks

@@ -24,10 +24,10 @@ import numpy as np
 
 from agents.baselines import GreedyRiskPolicy
 from experiments.bench._common import BenchResult
-from experiments.commands.nets import build_scenario
+from patrol_io.sumo_home import binary, sumo_env
 from patrol_sim.env import PATROL_ID, PatrolEnv
 from patrol_sim.parallel import EnvFactory, ProcessVectorEnv
-from patrol_sim.sumo_home import binary, sumo_env
+from sumo_nets.recipes import build_scenario
 
 REPEATS = 3
 

@@ -22,14 +22,16 @@ from experiments.bench._common import BenchResult
 
 CITY = "dc"
 H3_RES = 8
+CRIME_FILE = "dc/crime/dc_crime_incidents_2024.csv.gz"  # under the data folder
 
 
 def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
     from experiments.paths import data_dir as resolve
     from forecasting.baselines import Frozen, history_view, zone_areas_km2
     from forecasting.evaluate import (
-        SPLITS,
+        Split,
         baseline_models,
+        load_city,
         local_index,
         rolling_forecasts,
         score,
@@ -42,12 +44,15 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
         res.add("skipped_no_data", 1.0, "flag")
         return res.write(runs_dir)
     repeats = int(os.environ.get("PATROL_BENCH_FORECAST_REPEATS", "3"))
-    from forecasting.evaluate import load_city
-
+    split = Split(fit_start="2024-01-01", test_start="2024-10-01", test_end="2025-01-01").as_dict()
     tensor, incidents = load_city(
-        CITY, data_dir=root, h3_res=H3_RES, cache_dir=Path(runs_dir) / "forecast" / "cache"
+        CITY,
+        [root / CRIME_FILE],
+        split=Split(**split),
+        data_dir=root,
+        h3_res=H3_RES,
+        cache_dir=Path(runs_dir) / "forecast" / "cache",
     )
-    split = SPLITS[CITY]
     area = zone_areas_km2(tensor)
     base_rf = rolling_forecasts(
         baseline_models(), tensor, incidents=incidents, log=lambda *_: None, **split

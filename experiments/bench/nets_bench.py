@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.bench._common import BenchResult
+from patrol_io.scenario_file import risk_table_paths
 from patrol_sim.risk import write_uniform_edge_risk
 
 REAL = ("seattle-downtown", "dc-downtown")
@@ -33,7 +34,7 @@ REPEATS = 3
 
 def _uniform_risk(folder: Path, date: str) -> None:
     """A flat risk table over the bench date when the risk stage has not written one."""
-    if not (folder / "risk" / "edge_risk.parquet").exists():
+    if not risk_table_paths(folder)["edge_risk"].exists():
         write_uniform_edge_risk(folder, date)
 
 
@@ -63,8 +64,8 @@ def _decisions_per_s(folder: Path, date: str, *, seed: int) -> tuple[float, int,
 
 
 def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
-    from experiments.commands.nets import build_scenario
     from experiments.paths import data_dir as resolve_data
+    from sumo_nets.recipes import build_scenario
 
     data = resolve_data(data_dir)
     res = BenchResult("nets")

@@ -68,7 +68,7 @@ def _synth(args: argparse.Namespace) -> int:
 
 def _zones(args: argparse.Namespace) -> int:
     from forecasting.pipeline import zones_for
-    from forecasting.risk_tables import write_table
+    from patrol_io.risk_tables import write_table
 
     zones = zones_for(
         scenario_dir=args.scenario_dir,
@@ -96,8 +96,8 @@ def _zones(args: argparse.Namespace) -> int:
 
 def _snap(args: argparse.Namespace) -> int:
     from forecasting.pipeline import read_incidents, read_scenario
-    from forecasting.risk_tables import write_table
     from forecasting.snap import read_net, snap_incidents
+    from patrol_io.risk_tables import write_table
 
     spec = read_scenario(args.scenario_dir)
     net = read_net(Path(args.scenario_dir) / str(spec["net"]))

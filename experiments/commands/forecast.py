@@ -1,4 +1,8 @@
-"""`patrol forecast train | evaluate | export`: the ST-GCN, the leaderboard, risk tables."""
+"""`patrol forecast train | evaluate | export`: the ST-GCN, the leaderboard, risk tables.
+
+The work is in :mod:`forecasting.evaluate` (data, training view, evaluation)
+and :mod:`forecasting.export`; defaults come from ``TrainConfig`` and ``STGCNConfig``.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,9 @@ import argparse
 import json
 from pathlib import Path
 from typing import Any
+
+from forecasting.stgcn import GRAPH_CONVS, STGCNConfig
+from forecasting.train import LOSSES, TrainConfig
 
 MODEL_NAMES = (
     "stgcn",
@@ -17,34 +24,45 @@ MODEL_NAMES = (
     "prospective",
     "mohler",
 )
+TRAIN = TrainConfig()
 
 
 def _add_data_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--city", choices=["dc", "seattle"], default="dc")
-    p.add_argument("--data-dir", default=None, help="real data (default $PATROL_DATA_DIR)")
+    p.add_argument(
+        "--incidents",
+        nargs="+",
+        required=True,
+        metavar="FILE_OR_DIR",
+        help="incidents.parquet from `patrol data ingest`, or raw crime files / folders",
+    )
+    p.add_argument("--city", choices=["dc", "seattle"], required=True, help="zones and time zone")
+    p.add_argument("--fit-start", required=True, help="first local date of the training months")
+    p.add_argument("--test-start", required=True, help="first test date (training ends before)")
+    p.add_argument("--test-end", required=True, help="end of the test months (exclusive)")
+    p.add_argument("--data-dir", default=None, help="boundary files (default $PATROL_DATA_DIR)")
     p.add_argument("--h3-res", type=int, default=8, help="H3 resolution of the zones")
     p.add_argument("--runs-dir", default="runs")
-    p.add_argument("--target", choices=["severity", "counts"], default="severity")
+    p.add_argument("--target", choices=["severity", "counts"], default=TRAIN.target)
 
 
 def _add_train_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--epochs", type=int, default=80, help="the study's default: 80")
-    p.add_argument("--lr", type=float, default=1e-3, help="the study's default: 1e-3")
-    p.add_argument("--patience", type=int, default=15, help="early stopping; 0 = off")
-    p.add_argument("--samples-per-epoch", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--loss", choices=["poisson", "negbin"], default="poisson")
-    p.add_argument("--graph-conv", choices=["cheb", "first_order"], default="cheb")
+    p.add_argument("--epochs", type=int, default=TRAIN.epochs, help="the study's default: 80")
+    p.add_argument("--lr", type=float, default=TRAIN.lr, help="the study's default: 1e-3")
+    p.add_argument("--patience", type=int, default=TRAIN.patience, help="early stopping; 0 = off")
+    p.add_argument("--samples-per-epoch", type=int, default=TRAIN.samples_per_epoch)
+    p.add_argument("--seed", type=int, default=TRAIN.seed)
+    p.add_argument("--loss", choices=LOSSES, default=TRAIN.loss)
+    p.add_argument("--graph-conv", choices=GRAPH_CONVS, default=STGCNConfig.graph_conv)
     p.add_argument(
         "--early-stopping",
         choices=["loss", "pai5"],
-        default="loss",
+        default=TRAIN.early_stopping,
         help="validation criterion: Poisson NLL, or PAI at 5 %% of area",
     )
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
-    p = verbs.add_parser("train", help="train the ST-GCN on a city's training months")
+    p = verbs.add_parser("train", help="train the ST-GCN on the months before --test-start")
     _add_data_args(p)
     _add_train_args(p)
     p.add_argument("--out", default=None, help="run folder (default runs/forecast/<city>-stgcn)")
@@ -79,14 +97,12 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--start", default=None, help="first date (default: the scenario's window)")
     p.add_argument("--end", default=None, help="last date, inclusive")
     p.add_argument("--fit-start", default=None, help="first training date (default: tensor start)")
-    p.add_argument("--target", choices=["severity", "counts"], default="severity")
+    p.add_argument("--target", choices=["severity", "counts"], default=TRAIN.target)
     p.add_argument("--out", default=None, help="folder (default: the scenario's risk/ folder)")
     p.set_defaults(func=_export)
 
 
-def _train_config(args: argparse.Namespace) -> Any:
-    from forecasting.train import TrainConfig
-
+def _train_config(args: argparse.Namespace) -> TrainConfig:
     return TrainConfig(
         epochs=args.epochs,
         lr=args.lr,
@@ -99,42 +115,53 @@ def _train_config(args: argparse.Namespace) -> Any:
     )
 
 
-def _stgcn(args: argparse.Namespace) -> Any:
+def _stgcn(args: argparse.Namespace, **model: Any) -> Any:
     from forecasting.train import STGCNForecaster
 
     return STGCNForecaster(
-        target=args.target, model={"graph_conv": args.graph_conv}, train=_train_config(args)
+        target=args.target,
+        model={"graph_conv": args.graph_conv, **model},
+        train=_train_config(args),
     )
 
 
-def _city(args: argparse.Namespace) -> tuple[Any, Any, Path]:
+def _city(args: argparse.Namespace) -> tuple[Any, Any, Any, list[Path]]:
+    """(tensor, incidents, split, input files) of the command's --incidents and dates."""
     from experiments.paths import data_dir
-    from forecasting.evaluate import load_city
+    from forecasting.evaluate import Split, load_city
+    from forecasting.ingest import expand_inputs
 
+    files = [Path(p) for p in args.incidents]
+    if not all(p.suffix == ".parquet" for p in files):
+        files, _ = expand_inputs(files, city=args.city)
+    split = Split(args.fit_start, args.test_start, args.test_end)
     root = data_dir(args.data_dir, required=True)
-    assert root is not None
-    cache = Path(args.runs_dir) / "forecast" / "cache"
-    tensor, incidents = load_city(args.city, data_dir=root, h3_res=args.h3_res, cache_dir=cache)
-    return tensor, incidents, root
+    assert root is not None  # required=True raises instead
+    tensor, incidents = load_city(
+        args.city,
+        files,
+        split=split,
+        data_dir=root,
+        h3_res=args.h3_res,
+        cache_dir=Path(args.runs_dir) / "forecast" / "cache",
+    )
+    return tensor, incidents, split, files
 
 
 def _train(args: argparse.Namespace) -> int:
     from experiments.runinfo import write_run_info
-    from forecasting.baselines import history_view
-    from forecasting.evaluate import SPLITS, local_index
+    from forecasting.evaluate import training_view
 
-    tensor, _, root = _city(args)
-    split = SPLITS[args.city]
-    a, s = local_index(tensor, split["fit_start"]), local_index(tensor, split["test_start"])
+    tensor, _, split, files = _city(args)
     model = _stgcn(args)
-    model.fit(history_view(tensor, s, start=a))
+    model.fit(training_view(tensor, fit_start=split.fit_start, test_start=split.test_start))
     out = Path(args.out or Path(args.runs_dir) / "forecast" / f"{args.city}-stgcn")
     ck = model.save(out / "stgcn.pt")
     write_run_info(
         out,
-        config={"city": args.city, "h3_res": args.h3_res, **split, **model.describe()},
+        config={"city": args.city, "h3_res": args.h3_res, **split.as_dict(), **model.describe()},
         seed=args.seed,
-        inputs=[root / f for f in _crime_files(args.city)],
+        inputs=files,
     )
     h = model.history
     print(
@@ -144,27 +171,14 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _crime_files(city: str) -> list[str]:
-    from forecasting.evaluate import CRIME_FILES
-
-    return CRIME_FILES[city]
-
-
 def _models(args: argparse.Namespace) -> list[Any]:
     from forecasting.baselines import Frozen
     from forecasting.evaluate import baseline_models
     from forecasting.train import STGCNForecaster
 
-    chosen: list[Any] = []
-    for m in baseline_models(target=args.target):
-        if m.name in args.models:
-            chosen.append(m)
+    chosen: list[Any] = [m for m in baseline_models(target=args.target) if m.name in args.models]
     if "stgcn_blend" in args.models:
-        blend = STGCNForecaster(
-            target=args.target,
-            model={"graph_conv": args.graph_conv, "network": False},
-            train=_train_config(args),
-        )
+        blend = _stgcn(args, network=False)
         blend.name = "stgcn_blend"
         chosen.append(blend)
     if "stgcn" in args.models:
@@ -178,44 +192,27 @@ def _models(args: argparse.Namespace) -> list[Any]:
 def _evaluate(args: argparse.Namespace) -> int:
     from experiments.paths import resolve_scenario
     from experiments.runinfo import write_run_info
-    from forecasting.evaluate import (
-        SPLITS,
-        edge_evaluation,
-        plot_curves,
-        plot_sample_day,
-        rolling_forecasts,
-        score,
-        write_leaderboard,
-        write_summary,
-    )
+    from forecasting.evaluate import evaluate_models
 
-    tensor, incidents, root = _city(args)
-    split = SPLITS[args.city]
+    tensor, incidents, split, files = _city(args)
     out = Path(args.out or Path(args.runs_dir) / "forecast" / f"{args.city}-eval")
-    models = _models(args)
-    print(f"{args.city}: {tensor.n_zones} zones, test {split['test_start']} .. {split['test_end']}")
-    rf = rolling_forecasts(models, tensor, incidents=incidents, target=args.target, **split)
-    edge = None
-    if args.scenario:
-        sdir = resolve_scenario(args.scenario, args.build_dir)
-        edge = edge_evaluation(sdir, tensor, incidents, rf, target=args.target)
-    board, shifts = score(rf, area_km2=_areas(tensor), edge_eval=edge)
-    paths = write_leaderboard(board, shifts, out)
-    paths.append(plot_curves(rf, _areas(tensor), out))
-    show = [m for m in ("stgcn", "kde", "mohler") if m in rf.pred][:3] or list(rf.pred)[:2]
-    paths.append(plot_sample_day(rf, tensor, out, models=show))
-    paths.append(
-        write_summary(board, rf, out, city=args.city, h3_res=args.h3_res, zones=tensor.n_zones)
+    print(f"{args.city}: {tensor.n_zones} zones, test {split.test_start} .. {split.test_end}")
+    board, paths = evaluate_models(
+        _models(args),
+        tensor,
+        incidents,
+        split=split,
+        out_dir=out,
+        target=args.target,
+        scenario_dir=resolve_scenario(args.scenario, args.build_dir) if args.scenario else None,
+        city=args.city,
+        h3_res=args.h3_res,
     )
-    for m in models:
-        if m.name == "stgcn" and hasattr(m, "save"):
-            paths.append(m.save(out / "stgcn.pt"))
     write_run_info(
         out,
-        config={"city": args.city, "h3_res": args.h3_res, "models": args.models, **split},
+        config={"city": args.city, "h3_res": args.h3_res, "models": args.models, **split.as_dict()},
         seed=args.seed,
-        inputs=[root / f for f in _crime_files(args.city)]
-        + ([args.checkpoint] if args.checkpoint else []),
+        inputs=files + ([args.checkpoint] if args.checkpoint else []),
     )
     cols = ["model", "mae", "poisson_deviance", "hit_rate@5%", "pai@1%", "pai@5%", "pai@10%"]
     print(board[[c for c in cols if c in board]].to_string(index=False))
@@ -230,56 +227,42 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _areas(tensor: Any) -> Any:
-    from forecasting.baselines import zone_areas_km2
-
-    return zone_areas_km2(tensor)
-
-
 def _export(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from experiments.paths import resolve_scenario
     from experiments.runinfo import write_run_info
-    from forecasting.baselines import history_view
-    from forecasting.evaluate import baseline_models, local_index
-    from forecasting.export import export_risk
-    from forecasting.pipeline import read_scenario
+    from forecasting.evaluate import baseline_models
+    from forecasting.export import export_risk, fit_and_export
     from forecasting.tensors import HourlyTensor
     from forecasting.train import STGCNForecaster
+    from patrol_io.scenario_file import read_scenario_file, risk_table_paths
     from sumo_nets.zone_polys import refresh_zone_polygons
 
     sdir = resolve_scenario(args.scenario, args.build_dir)
-    spec = read_scenario(sdir)
-    window = spec.get("date_window") or {}
+    doc = read_scenario_file(sdir)
+    window = doc.get("date_window") or {}
     start = str(args.start or window.get("start", ""))
     end = str(args.end or window.get("end", ""))
     if not start or not end:
-        msg = f"{sdir}/scenario.yaml has no date_window: pass --start and --end"
+        msg = f"{sdir}: scenario.yaml has no date_window: pass --start and --end"
         raise ValueError(msg)
-    risk = spec.get("risk") or {}
-    edge_zone = sdir / str(risk.get("edge_zone", "risk/edge_zone.parquet"))
+    edge_zone = risk_table_paths(sdir, doc)["edge_zone"]
     tensor = HourlyTensor.load(args.tensor)
-    incidents = pd.read_parquet(args.incidents) if args.incidents else None
+    out = Path(args.out) if args.out else edge_zone.parent
+    where: dict[str, Any] = {"start": start, "end": end, "edge_zone": edge_zone, "out_dir": out}
+    extra = {"scenario": str(sdir), "tensor": str(args.tensor)}
     if args.model == "stgcn":
         if not args.checkpoint:
             msg = "--model stgcn needs --checkpoint (train one with `patrol forecast train`)"
             raise ValueError(msg)
-        model: Any = STGCNForecaster.load(args.checkpoint)
+        paths = export_risk(STGCNForecaster.load(args.checkpoint), tensor, **where, extra=extra)
     else:
         model = next(m for m in baseline_models(target=args.target) if m.name == args.model)
-        a = local_index(tensor, args.fit_start) if args.fit_start else 0
-        model.fit(history_view(tensor, local_index(tensor, start), start=a), incidents=incidents)
-    out = Path(args.out) if args.out else edge_zone.parent
-    paths = export_risk(
-        model,
-        tensor,
-        start=start,
-        end=end,
-        edge_zone=edge_zone,
-        out_dir=out,
-        extra={"scenario": str(sdir), "tensor": str(args.tensor)},
-    )
+        incidents = pd.read_parquet(args.incidents) if args.incidents else None
+        paths = fit_and_export(
+            model, tensor, **where, fit_start=args.fit_start, incidents=incidents, extra=extra
+        )
     write_run_info(
         out / "forecast_export_run",
         config={"scenario": str(sdir), "model": args.model, "start": start, "end": end},

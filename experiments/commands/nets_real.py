@@ -2,7 +2,7 @@
 
 - ``download --bbox W,S,E,N --out FILE``: OSM roads of a box from Overpass.
 - ``build-osm --osm FILE --name N [--bbox W,S,E,N]``: an ad-hoc scenario from
-  any OSM extract (the same as ``patrol nets build --osm``).
+  any OSM extract (``patrol nets build`` builds the shipped recipes).
 - ``report --scenario N``: network report (junctions, edges, km, one-way
   share, connectivity, traffic-count fit) and a PNG of the network with its
   traffic, into a run folder.
@@ -80,13 +80,12 @@ def _build_osm(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    import yaml
-
     from experiments.runinfo import write_run_info
+    from patrol_io.scenario_file import read_scenario_file, scenario_file
     from sumo_nets import netreport
 
     folder = resolve_scenario(args.scenario, args.build_dir)
-    doc = yaml.safe_load((folder / "scenario.yaml").read_text())
+    doc = read_scenario_file(folder)
     name = str(doc["name"])
     net = folder / doc["net"]
     routes = folder / doc["routes"][0]
@@ -109,7 +108,7 @@ def _report(args: argparse.Namespace) -> int:
         out,
         config={"scenario": name, "folder": str(folder)},
         seed=(doc.get("build") or {}).get("seed"),
-        inputs=[net, routes, folder / "scenario.yaml"],
+        inputs=[net, routes, scenario_file(folder)],
     )
     print(netreport.summary_line(name, report))
     print(f"wrote {out / 'network_report.json'} and {png}")

@@ -47,6 +47,7 @@ from forecasting.ingest._pipeline import (
 __all__ = [
     "ADMIN_COLUMNS",
     "CITIES",
+    "CITY_TIMEZONES",
     "REASONS",
     "IngestError",
     "IngestResult",
@@ -59,6 +60,7 @@ __all__ = [
     "write_outputs",
 ]
 
+CITY_TIMEZONES = {"dc": dc_src.TIMEZONE, "seattle": sea_src.TIMEZONE}
 DC_CRS = "EPSG:26985"
 SEATTLE_CRS = "EPSG:32610"
 

@@ -1,0 +1,163 @@
+"""The end-to-end demo (`patrol demo run`, `make run`) on a fresh machine, with no data.
+
+synthetic city → synthetic incident log (DC MPD schema, Hawkes) → ingest →
+zones, snapping, edge shares → ST-GCN forecast fitted on Jan–Sep → zone and
+edge risk for the scenario's October window →
+baseline policies for one shift each, replaying the held-out October
+incidents → metrics, maps and a bar chart under runs/demo/.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from agents.baselines import make_policy
+from experiments.figures import plot_patrol_map, plot_policy_bars
+from experiments.paths import data_dir, scenario_dir
+from experiments.patrol_runs import run_policies, write_rows
+from experiments.report import write_report
+from experiments.runinfo import write_run_info
+from patrol_io.scenario_file import is_built, read_scenario_file, risk_table_paths, scenario_file
+from patrol_sim.env import EnvConfig, PatrolEnv
+from sumo_nets.recipes import build_scenario, load_recipe
+
+DEMO_POLICIES = ["greedy", "idleness", "fixed-loop", "random"]
+FIT_START, FIT_END = "2024-01-01", "2024-09-30"  # the history the risk stages fit on
+
+
+def _stage(msg: str) -> float:
+    print(f"[demo] {msg}", flush=True)
+    return time.perf_counter()
+
+
+def _risk_stage(sdir: Path, data: Path, seed: int) -> Path | None:
+    """Synthetic incidents → ingest → risk tables; returns the held-out incidents file."""
+    try:
+        from forecasting.pipeline import risk_from_incidents, synthetic_incidents_for_scenario
+    except ModuleNotFoundError:
+        return None  # forecasting not installed: keep the planted risk
+
+    window = read_scenario_file(sdir)["date_window"]
+    paths = synthetic_incidents_for_scenario(
+        sdir,
+        start=FIT_START,
+        end=str(window["end"]),
+        seed=seed,
+        out_csv=data / "synthetic_crime_incidents_2024.csv",
+        incidents_parquet=data / "incidents.parquet",
+        planted_hotspots=load_recipe("synthetic")["hotspots"],  # the log matches the planted risk
+    )
+    risk_from_incidents(sdir, paths["incidents"], fit_start=FIT_START, fit_end=FIT_END)
+    return paths["incidents"]
+
+
+def _forecast_stage(sdir: Path, incidents: Path, data: Path, seed: int) -> dict[str, Path]:
+    """ST-GCN fitted on Jan–Sep → zone_risk and edge_risk of the scenario's window (risk/)."""
+    from forecasting.export import fit_and_export
+    from forecasting.pipeline import tensors_from_incidents
+    from forecasting.tensors import HourlyTensor
+    from forecasting.train import STGCNForecaster, TrainConfig
+    from sumo_nets.zone_polys import refresh_zone_polygons
+
+    doc = read_scenario_file(sdir)
+    start, end = str(doc["date_window"]["start"]), str(doc["date_window"]["end"])
+    tpath = tensors_from_incidents(
+        incidents, out=data / "tensor.npz", start=FIT_START, end=end, scenario_dir=sdir
+    )
+    tables = risk_table_paths(sdir, doc)
+    paths = fit_and_export(
+        STGCNForecaster(train=TrainConfig(seed=seed)), HourlyTensor.load(tpath),
+        start=start, end=end, edge_zone=tables["edge_zone"], out_dir=tables["zone_risk"].parent,
+        checkpoint=data / "stgcn.pt", extra={"checkpoint": str(data / "stgcn.pt")},
+    )  # fmt: skip
+    refresh_zone_polygons(sdir)  # sumo-gui shows the forecast's zones
+    return paths
+
+
+def run_demo(
+    *,
+    scenario: str = "synthetic",
+    runs_dir: str | Path = "runs",
+    build_dir: str | Path | None = None,
+    seed: int = 0,
+    shift: str = EnvConfig.shift,
+    rebuild: bool = False,
+) -> dict[str, Any]:
+    """Build (if needed), make the risk, run the baseline policies; write ``<runs_dir>/demo``.
+
+    Returns a summary per policy (reward, risk covered, interceptions, km).
+    """
+    t_all = time.perf_counter()
+    out = Path(runs_dir) / "demo"
+    out.mkdir(parents=True, exist_ok=True)
+    sdir = scenario_dir(scenario, build_dir)
+    if rebuild or not is_built(sdir):
+        t = _stage(f"building scenario {scenario} into {sdir}")
+        build_scenario(scenario, build=build_dir, data=data_dir(None), seed=seed)
+        print(f"[demo]   built in {time.perf_counter() - t:.1f} s")
+    incidents = None
+    if scenario == "synthetic":
+        t = _stage("synthetic incidents → ingest → risk tables (fit Jan–Sep 2024)")
+        incidents = _risk_stage(sdir, out / "data", seed)
+        print(f"[demo]   done in {time.perf_counter() - t:.1f} s")
+        if incidents is not None:
+            t = _stage("ST-GCN forecast (fit Jan–Sep) → zone and edge risk for the window")
+            _forecast_stage(sdir, incidents, out / "data", seed)
+            print(f"[demo]   done in {time.perf_counter() - t:.1f} s")
+    cfg = EnvConfig(
+        shift=shift,
+        incidents="replay" if incidents else "sample",
+        incidents_file=str(incidents) if incidents else None,
+    )
+    env = PatrolEnv(sdir, cfg)
+    policies = [make_policy(n, seed=seed) for n in DEMO_POLICIES]
+    date = env.dates[0].isoformat()
+    _stage(f"{len(policies)} baseline policies, one {shift} shift each on {date}")
+
+    def save_map(policy: str, k: int, e: PatrolEnv) -> None:
+        plot_patrol_map(
+            e, out / f"path_{policy}.png", title=f"{policy} patrol — {e.date} {e.shift}"
+        )
+
+    try:
+        rows = run_policies(
+            env, policies, seeds=[seed], options={"date": date}, on_episode=save_map
+        )
+    finally:
+        env.close()
+    write_rows(rows, out)
+    plot_policy_bars(
+        rows, out / "policies.png",
+        keys=["reward", "risk_covered", "intercepted", "idleness_top_avg_min", "km"],
+    )  # fmt: skip
+    write_run_info(
+        out,
+        config={"scenario": str(sdir), "policies": DEMO_POLICIES, "env": cfg, "date": date},
+        seed=seed,
+        inputs=[scenario_file(sdir), risk_table_paths(sdir)["edge_risk"].parent],
+        extra={"wall_s": time.perf_counter() - t_all},
+    )
+    page = write_report(
+        out,
+        title=f"Patrol demo — {scenario}, {date} {shift}",
+        intro=(
+            "Baseline patrol policies for one shift in SUMO traffic; risk forecast by the "
+            "ST-GCN fitted on Jan–Sep 2024 of the synthetic incident log; the day's "
+            "incidents replayed."
+        ),
+        rows=rows,
+        columns=["policy", "reward", "risk_covered", "risk_covered_per_km", "intercepted",
+                 "incidents", "idleness_top_avg_min", "idleness_top_worst_min", "km",
+                 "fuel_l", "decisions", "wall_s"],
+        figures=[("policies.png", "metrics by policy")]
+        + [(f"path_{p}.png", f"{p}: patrol path over the risk map") for p in DEMO_POLICIES],
+        notes=["episodes.csv and metrics.json hold these numbers; run.json the provenance."],
+    )  # fmt: skip
+    print(f"[demo] report: {page}")
+    print(f"[demo] wrote {out} in {time.perf_counter() - t_all:.0f} s")
+    return {
+        r["policy"]: {k: r[k] for k in ("reward", "risk_covered", "intercepted", "incidents", "km")}
+        for r in rows
+    }
