@@ -56,9 +56,9 @@ def _risk_stage(sdir: Path, data: Path, seed: int) -> Path | None:
 def _forecast_stage(sdir: Path, incidents: Path, data: Path, seed: int) -> dict[str, Path]:
     """ST-GCN fitted on Jan–Sep → zone_risk and edge_risk of the scenario's window (risk/)."""
     from forecasting.export import fit_and_export
+    from forecasting.models.train import STGCNForecaster, TrainConfig
     from forecasting.pipeline import tensors_from_incidents
-    from forecasting.tensors import HourlyTensor
-    from forecasting.train import STGCNForecaster, TrainConfig
+    from forecasting.space.tensors import HourlyTensor
     from sumo_nets.zone_polys import refresh_zone_polygons
 
     doc = read_scenario_file(sdir)

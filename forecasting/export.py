@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from forecasting.baselines import Forecaster, history_view
-from forecasting.evaluate import day_slices, local_index
-from forecasting.tensors import HourlyTensor
+from forecasting.evaluation.evaluate import day_slices, local_index
+from forecasting.models.baselines import Forecaster, history_view
+from forecasting.space.tensors import HourlyTensor
 from patrol_io.risk_tables import (
     check_edge_zone,
     edge_risk_table,

@@ -21,8 +21,8 @@ from typing import Any
 
 import pandas as pd
 
-from forecasting import risk_tables as rt
-from forecasting.snap import (
+from forecasting.space import risk_tables as rt
+from forecasting.space.snap import (
     DEFAULT_BANDWIDTH_M,
     DEFAULT_LENGTH_PRIOR,
     DEFAULT_MAX_SNAP_M,
@@ -30,7 +30,7 @@ from forecasting.snap import (
     read_net,
     snap_incidents,
 )
-from forecasting.zones import DEFAULT_H3_RES, Zones, admin_zones, h3_zones_for_net
+from forecasting.space.zones import DEFAULT_H3_RES, Zones, admin_zones, h3_zones_for_net
 from patrol_io.risk_tables import (
     check_edge_zone,
     table_path,
@@ -70,7 +70,7 @@ def read_incidents(path: str | Path) -> pd.DataFrame:
     need = ["incident_id", "time", "lat", "lon", "severity"]
     missing = [c for c in need if c not in df.columns]
     if missing:
-        msg = f"{path}: columns {missing} missing; expected the schema of forecasting/schema.py"
+        msg = f"{path}: columns {missing} missing; expected the schema of forecasting/incidents/schema.py"
         raise PipelineError(msg)
     return df
 
@@ -188,7 +188,7 @@ def risk_from_incidents(
         "kde_bandwidth_m": bandwidth_m,
         "length_prior": length_prior,
         "shrink_weeks": shrink_weeks,
-        "method": "hour-of-week historical average (forecasting/risk_tables.py)",
+        "method": "hour-of-week historical average (forecasting/space/risk_tables.py)",
         "seconds": clock.laps,
     }
     (out / "risk_summary.json").write_text(json.dumps(summary, indent=2))
@@ -215,7 +215,7 @@ def zones_for(
         msg = f"{city} zones need the boundary files: pass --data-dir or set PATROL_DATA_DIR"
         raise PipelineError(msg)
     if level == "h3":
-        from forecasting.zones import city_outline, h3_zones_for_polygon
+        from forecasting.space.zones import city_outline, h3_zones_for_polygon
 
         return h3_zones_for_polygon(city_outline(city, data_dir=data_dir), res=h3_res)
     return admin_zones(city, level, data_dir=data_dir)
@@ -235,7 +235,7 @@ def tensors_from_incidents(
     data_dir: str | Path | None = None,
 ) -> Path:
     """Zone × hour tensor (counts, severity, categories, calendar) for [start, end] dates."""
-    from forecasting.build_tensors import build_hourly_tensor
+    from forecasting.space.build_tensors import build_hourly_tensor
 
     zones = zones_for(
         scenario_dir=scenario_dir, city=city, level=level, h3_res=h3_res, data_dir=data_dir
@@ -268,7 +268,7 @@ def synthetic_incidents_for_scenario(
     **params: Any,
 ) -> dict[str, Path]:
     """The synthetic MPD-schema CSV for a built scenario, and (if asked) its ingested parquet."""
-    from forecasting.synthetic_incidents import (
+    from forecasting.incidents.synthetic import (
         SynthParams,
         block_points_from_net,
         write_synthetic_log,
@@ -288,7 +288,7 @@ def synthetic_incidents_for_scenario(
     csv, _ = write_synthetic_log(out_csv, p, block_points_lonlat=block_points_from_net(net_path))
     paths = {"csv": csv}
     if incidents_parquet is not None:
-        from forecasting.ingest import ingest, write_outputs
+        from forecasting.incidents.ingest import ingest, write_outputs
 
         result = ingest("synthetic", [csv], strict=True)
         write_outputs(result, incidents_parquet)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import shapely
 
-from forecasting.admin_join import EXACT, FAR, PolygonLayer, UniquePoints
+from forecasting.incidents.admin_join import EXACT, FAR, PolygonLayer, UniquePoints
 
 CRS = "EPSG:32618"  # UTM 18N, metres
 
@@ -128,7 +128,7 @@ def test_grid_equals_exact_on_real_boundaries(
     """Real layers (coastlines, hundreds of units) and points all over and around them."""
     import geopandas as gpd
 
-    from forecasting.admin_join import utm_crs
+    from forecasting.incidents.admin_join import utm_crs
 
     path = data / rel
     c = gpd.read_file(path).to_crs(4326).union_all().centroid

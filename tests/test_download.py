@@ -24,8 +24,8 @@ from typing import Any
 import pytest
 
 from experiments.cli import main
-from forecasting.download import SEATTLE_API_TO_PORTAL, DownloadError, download_dc
-from forecasting.ingest import ingest
+from forecasting.incidents.download import SEATTLE_API_TO_PORTAL, DownloadError, download_dc
+from forecasting.incidents.ingest import ingest
 
 pytestmark = pytest.mark.realdata
 

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from experiments.cli import main as patrol
-from forecasting.explore import claims_table, explore, peak_window
+from forecasting.incidents.explore import claims_table, explore, peak_window
 from forecasting.pipeline import synthetic_incidents_for_scenario
 
 TZ = "America/New_York"

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from forecasting.baselines import (
+from forecasting.models.baselines import (
     HourOfWeekAverage,
     LongTermCounts,
     ProspectiveHotspot,
@@ -14,8 +14,8 @@ from forecasting.baselines import (
     StaticKDE,
     history_view,
 )
-from forecasting.mohler import MohlerGrid, grid_tensor
-from forecasting.train import STGCNForecaster, TrainConfig
+from forecasting.models.mohler import MohlerGrid, grid_tensor
+from forecasting.models.train import STGCNForecaster, TrainConfig
 
 
 def _tensor(days: int = 90, seed: int = 0):

@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from forecasting.baselines import HourOfWeekAverage, history_view
 from forecasting.export import ExportError, export_risk
-from forecasting.mohler import MohlerGrid, grid_tensor
+from forecasting.models.baselines import HourOfWeekAverage, history_view
+from forecasting.models.mohler import MohlerGrid, grid_tensor
 from patrol_io.risk_tables import window_hours
 
 

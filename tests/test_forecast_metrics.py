@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from forecasting.metrics import (
+from forecasting.evaluation.metrics import (
     daily_ranking_scores,
     hit_rate,
     mae,

@@ -13,8 +13,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from forecasting.ingest import REASONS, ingest, write_outputs
-from forecasting.schema import CORE_COLUMNS
+from forecasting.incidents.ingest import REASONS, ingest, write_outputs
+from forecasting.incidents.schema import CORE_COLUMNS
 
 pytestmark = pytest.mark.realdata
 
@@ -252,7 +252,7 @@ def test_2021_export_local_times_labelled_utc_are_detected(data: Path, tmp_path:
 def test_boundary_index_cache_gives_the_same_joins(
     data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import forecasting.ingest as ing
+    import forecasting.incidents.ingest as ing
 
     header, rows, _ = read_rows(data / DC_FILES["2024"])
     part = write_rows(tmp_path / "slice.csv", header, rows[::40])
@@ -272,7 +272,7 @@ def test_boundary_index_cache_gives_the_same_joins(
 
 
 def test_admin_columns_constant_matches_output(data: Path, tmp_path: Path) -> None:
-    from forecasting.ingest import ADMIN_COLUMNS
+    from forecasting.incidents.ingest import ADMIN_COLUMNS
 
     header, rows, _ = read_rows(data / DC_FILES["2024"])
     part = write_rows(tmp_path / "s.csv", header, rows[:50])

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from forecasting.ingest import (
+from forecasting.incidents.ingest import (
     REASONS,
     IngestError,
     MalformedFileError,

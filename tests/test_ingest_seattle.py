@@ -12,8 +12,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from forecasting.ingest import REASONS, SchemaMismatchError, ingest
-from forecasting.schema import CORE_COLUMNS
+from forecasting.incidents.ingest import REASONS, SchemaMismatchError, ingest
+from forecasting.incidents.schema import CORE_COLUMNS
 
 pytestmark = pytest.mark.realdata
 
@@ -140,7 +140,7 @@ def test_portal_us_date_format_reads_like_iso(
 def test_socrata_api_headers_map_cleanly(
     data: Path, tmp_path: Path, y2018: tuple[list[str], list[list[str]]]
 ) -> None:
-    from forecasting.download import SEATTLE_API_TO_PORTAL
+    from forecasting.incidents.download import SEATTLE_API_TO_PORTAL
 
     header, rows = y2018
     portal_to_api = {v: k for k, v in SEATTLE_API_TO_PORTAL.items()}
@@ -217,7 +217,7 @@ def test_renamed_later_portal_columns_map_cleanly(
 def test_admin_columns_constant_matches_output(
     data: Path, tmp_path: Path, y2018: tuple[list[str], list[list[str]]]
 ) -> None:
-    from forecasting.ingest import ADMIN_COLUMNS
+    from forecasting.incidents.ingest import ADMIN_COLUMNS
 
     header, rows = y2018
     res = ingest("seattle", [write_rows(tmp_path / "s.csv", header, rows[:50])], data_dir=data)
@@ -229,7 +229,7 @@ def test_localise_same_whether_hours_tabled_or_factorised() -> None:
     outlying year by factorised hours: both give pandas' instants, DST changes included."""
     import numpy as np
 
-    from forecasting.ingest._times import _DENSE_HOURS, localise
+    from forecasting.incidents.ingest._times import _DENSE_HOURS, localise
 
     rng = np.random.default_rng(0)
     start = np.datetime64("2018-01-01T00:00", "us")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from forecasting.mohler import (
+from forecasting.models.mohler import (
     MohlerGrid,
     events_from_counts,
     fit_events,

@@ -12,13 +12,13 @@ import pyarrow.parquet as pq
 import pytest
 
 from experiments.cli import main as patrol
-from forecasting.build_tensors import build_hourly_tensor
-from forecasting.ingest import ingest, write_outputs
+from forecasting.incidents.ingest import ingest, write_outputs
 from forecasting.pipeline import risk_from_incidents, synthetic_incidents_for_scenario
-from forecasting.risk_tables import fit_hour_of_week, zone_risk_table
-from forecasting.snap import read_net
-from forecasting.tensors import HourlyTensor
-from forecasting.zones import h3_zones_for_net
+from forecasting.space.build_tensors import build_hourly_tensor
+from forecasting.space.risk_tables import fit_hour_of_week, zone_risk_table
+from forecasting.space.snap import read_net
+from forecasting.space.tensors import HourlyTensor
+from forecasting.space.zones import h3_zones_for_net
 from patrol_io.risk_tables import RiskTableError, check_edge_zone, edge_risk_table, window_hours
 
 TZ = "America/New_York"

@@ -11,7 +11,7 @@ import pyarrow.csv as pacsv
 import pytest
 
 from experiments.paths import REPO_ROOT, data_dir
-from forecasting import severity as sev
+from forecasting.incidents import severity as sev
 
 
 def test_homicide_and_sex_offenses_highest_petty_theft_lowest() -> None:

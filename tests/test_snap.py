@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 import shapely
 
-from forecasting.snap import NetReadError, edge_zone_shares, read_net, snap_incidents
-from forecasting.zones import h3_zones_for_net
+from forecasting.space.snap import NetReadError, edge_zone_shares, read_net, snap_incidents
+from forecasting.space.zones import h3_zones_for_net
 from patrol_io.risk_tables import check_edge_zone
 from patrol_io.sumo_home import binary, sumo_env
 
@@ -171,7 +171,7 @@ def test_no_share_uses_incidents_outside_the_fit_range(grid: Path) -> None:
 @pytest.mark.realdata
 def test_seattle_incidents_onto_the_downtown_osm_net_in_seconds(data: Path, tmp_path: Path) -> None:
     """Real block-level locations: most snap within metres; far ones are counted."""
-    from forecasting.ingest import ingest
+    from forecasting.incidents.ingest import ingest
 
     net_path = tmp_path / "sea.net.xml"
     subprocess.run(

@@ -7,10 +7,10 @@ import pytest
 import scipy.sparse as sp
 import torch
 
-from forecasting.baselines import HourOfWeekAverage, history_view
-from forecasting.mohler import grid_tensor
-from forecasting.stgcn import STGCN, STGCNConfig, graph_operator
-from forecasting.train import STGCNForecaster, TrainConfig, cumulative, step_features
+from forecasting.models.baselines import HourOfWeekAverage, history_view
+from forecasting.models.mohler import grid_tensor
+from forecasting.models.stgcn import STGCN, STGCNConfig, graph_operator
+from forecasting.models.train import STGCNForecaster, TrainConfig, cumulative, step_features
 
 
 def _ring(z: int) -> sp.csr_matrix:

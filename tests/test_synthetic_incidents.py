@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 
 from experiments.cli import main as patrol
-from forecasting.ingest import ingest
-from forecasting.synthetic_incidents import (
+from forecasting.incidents.ingest import ingest
+from forecasting.incidents.synthetic import (
     DC2024_OFFENSE_COUNTS,
     MPD_COLUMNS,
     SynthParams,

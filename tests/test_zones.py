@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 from experiments.cli import main as patrol
-from forecasting.snap import read_net, sample_edges
-from forecasting.zones import (
+from forecasting.space.snap import read_net, sample_edges
+from forecasting.space.zones import (
     ZoneError,
     Zones,
     admin_zones,

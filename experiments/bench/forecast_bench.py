@@ -27,8 +27,7 @@ CRIME_FILE = "dc/crime/dc_crime_incidents_2024.csv.gz"  # under the data folder
 
 def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
     from experiments.paths import data_dir as resolve
-    from forecasting.baselines import Frozen, history_view, zone_areas_km2
-    from forecasting.evaluate import (
+    from forecasting.evaluation.evaluate import (
         Split,
         baseline_models,
         load_city,
@@ -36,7 +35,8 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
         rolling_forecasts,
         score,
     )
-    from forecasting.train import STGCNForecaster, TrainConfig
+    from forecasting.models.baselines import Frozen, history_view, zone_areas_km2
+    from forecasting.models.train import STGCNForecaster, TrainConfig
 
     res = BenchResult("forecast")
     root = resolve(data_dir)

@@ -10,7 +10,7 @@ wall of a bare ``pyarrow.csv.read_csv`` of the same files; and
 is the ingest's own and no boundary cache is warm); each repeat measures the
 bare read and the ingest back to back, and the ratio is taken per repeat;
 medians of 5 repeats, spread given. The boundary index cache
-(``forecasting.admin_join.cache_dir``) is warmed by one untimed run first, as
+(``forecasting.incidents.admin_join.cache_dir``) is warmed by one untimed run first, as
 it is after a user's first ingest; that first run is reported as
 ``<case>_cold_cache_seconds``. ``<case>_boundaries_seconds`` is the part of the
 ingest spent loading the boundary layers (a fixed cost, whatever the rows:
@@ -157,7 +157,7 @@ def _child_main(argv: list[str]) -> None:
         import geopandas  # noqa: F401 - imports are not the ingest's work
         import shapely  # noqa: F401
 
-        from forecasting.ingest import ingest, write_outputs
+        from forecasting.incidents.ingest import ingest, write_outputs
 
         t0 = time.perf_counter()
         res = ingest(city, files, data_dir=data)

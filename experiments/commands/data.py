@@ -81,7 +81,7 @@ def _print_summary(summary: dict, paths: dict[str, Path]) -> None:
 
 
 def _ingest(args: argparse.Namespace) -> int:
-    from forecasting.ingest import StrictQuarantineError, ingest, write_outputs
+    from forecasting.incidents.ingest import StrictQuarantineError, ingest, write_outputs
 
     kw = {}
     if args.max_report_lag_days is not None:
@@ -123,7 +123,7 @@ def _provenance(summary: dict) -> dict:
 
 
 def _download(args: argparse.Namespace) -> int:
-    from forecasting.download import download
+    from forecasting.incidents.download import download
 
     written = download(
         args.city,

@@ -24,12 +24,12 @@ def _bbox(text: str) -> tuple[float, float, float, float]:
 
 
 def _synth(args: argparse.Namespace) -> int:
-    from forecasting.snap import read_net
-    from forecasting.synthetic_incidents import (
+    from forecasting.incidents.synthetic import (
         SynthParams,
         block_points_from_net,
         write_synthetic_log,
     )
+    from forecasting.space.snap import read_net
 
     extra: dict[str, Any] = {}
     if args.mean_daily is not None:
@@ -81,7 +81,7 @@ def _zones(args: argparse.Namespace) -> int:
     net = None
     if args.adjacency == "roads":
         from forecasting.pipeline import read_scenario
-        from forecasting.snap import read_net
+        from forecasting.space.snap import read_net
 
         if not args.scenario_dir:
             msg = "--adjacency roads needs --scenario-dir (the SUMO net)"
@@ -96,7 +96,7 @@ def _zones(args: argparse.Namespace) -> int:
 
 def _snap(args: argparse.Namespace) -> int:
     from forecasting.pipeline import read_incidents, read_scenario
-    from forecasting.snap import read_net, snap_incidents
+    from forecasting.space.snap import read_net, snap_incidents
     from patrol_io.risk_tables import write_table
 
     spec = read_scenario(args.scenario_dir)
@@ -159,7 +159,7 @@ def _tensors(args: argparse.Namespace) -> int:
 
 
 def _explore(args: argparse.Namespace) -> int:
-    from forecasting.explore import explore
+    from forecasting.incidents.explore import explore
 
     out = explore(
         args.city,

@@ -1,6 +1,6 @@
 """`patrol forecast train | evaluate | export`: the ST-GCN, the leaderboard, risk tables.
 
-The work is in :mod:`forecasting.evaluate` (data, training view, evaluation)
+The work is in :mod:`forecasting.evaluation.evaluate` (data, training view, evaluation)
 and :mod:`forecasting.export`; defaults come from ``TrainConfig`` and ``STGCNConfig``.
 """
 
@@ -11,8 +11,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from forecasting.stgcn import GRAPH_CONVS, STGCNConfig
-from forecasting.train import LOSSES, TrainConfig
+from forecasting.models.stgcn import GRAPH_CONVS, STGCNConfig
+from forecasting.models.train import LOSSES, TrainConfig
 
 MODEL_NAMES = (
     "stgcn",
@@ -116,7 +116,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
 
 
 def _stgcn(args: argparse.Namespace, **model: Any) -> Any:
-    from forecasting.train import STGCNForecaster
+    from forecasting.models.train import STGCNForecaster
 
     return STGCNForecaster(
         target=args.target,
@@ -128,8 +128,8 @@ def _stgcn(args: argparse.Namespace, **model: Any) -> Any:
 def _city(args: argparse.Namespace) -> tuple[Any, Any, Any, list[Path]]:
     """(tensor, incidents, split, input files) of the command's --incidents and dates."""
     from experiments.paths import data_dir
-    from forecasting.evaluate import Split, load_city
-    from forecasting.ingest import expand_inputs
+    from forecasting.evaluation.evaluate import Split, load_city
+    from forecasting.incidents.ingest import expand_inputs
 
     files = [Path(p) for p in args.incidents]
     if not all(p.suffix == ".parquet" for p in files):
@@ -150,7 +150,7 @@ def _city(args: argparse.Namespace) -> tuple[Any, Any, Any, list[Path]]:
 
 def _train(args: argparse.Namespace) -> int:
     from experiments.runinfo import write_run_info
-    from forecasting.evaluate import training_view
+    from forecasting.evaluation.evaluate import training_view
 
     tensor, _, split, files = _city(args)
     model = _stgcn(args)
@@ -172,9 +172,9 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _models(args: argparse.Namespace) -> list[Any]:
-    from forecasting.baselines import Frozen
-    from forecasting.evaluate import baseline_models
-    from forecasting.train import STGCNForecaster
+    from forecasting.evaluation.evaluate import baseline_models
+    from forecasting.models.baselines import Frozen
+    from forecasting.models.train import STGCNForecaster
 
     chosen: list[Any] = [m for m in baseline_models(target=args.target) if m.name in args.models]
     if "stgcn_blend" in args.models:
@@ -192,7 +192,7 @@ def _models(args: argparse.Namespace) -> list[Any]:
 def _evaluate(args: argparse.Namespace) -> int:
     from experiments.paths import resolve_scenario
     from experiments.runinfo import write_run_info
-    from forecasting.evaluate import evaluate_models
+    from forecasting.evaluation.evaluate import evaluate_models
 
     tensor, incidents, split, files = _city(args)
     out = Path(args.out or Path(args.runs_dir) / "forecast" / f"{args.city}-eval")
@@ -232,10 +232,10 @@ def _export(args: argparse.Namespace) -> int:
 
     from experiments.paths import resolve_scenario
     from experiments.runinfo import write_run_info
-    from forecasting.evaluate import baseline_models
+    from forecasting.evaluation.evaluate import baseline_models
     from forecasting.export import export_risk, fit_and_export
-    from forecasting.tensors import HourlyTensor
-    from forecasting.train import STGCNForecaster
+    from forecasting.models.train import STGCNForecaster
+    from forecasting.space.tensors import HourlyTensor
     from patrol_io.scenario_file import read_scenario_file, risk_table_paths
     from sumo_nets.zone_polys import refresh_zone_polygons
 

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from forecasting.schema import shift_of_hour
+from forecasting.incidents.schema import shift_of_hour
 
 COVERAGES: tuple[float, ...] = (0.01, 0.05, 0.10)
 

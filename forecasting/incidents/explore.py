@@ -51,7 +51,7 @@ def load_incidents(
             + ("" if city not in DEFAULT_INPUTS else " or --data-dir with the shared data")
         )
         raise ExploreError(msg)
-    from forecasting.ingest import ingest
+    from forecasting.incidents.ingest import ingest
 
     inputs = [data_dir / p for p in DEFAULT_INPUTS[city]]
     res = ingest(city, inputs, data_dir=data_dir)
@@ -180,7 +180,7 @@ def _bar(
 def _zones_for_heatmap(
     city: str, inc: pd.DataFrame, data_dir: Path | None
 ) -> tuple[str, np.ndarray]:
-    from forecasting.zones import admin_zones, h3_zones_for_points
+    from forecasting.space.zones import admin_zones, h3_zones_for_points
 
     level = HEATMAP_LEVEL.get(city)
     if level is not None and data_dir is not None:
@@ -192,7 +192,7 @@ def _zones_for_heatmap(
 
 
 def _outline(city: str, inc: pd.DataFrame, data_dir: Path | None) -> Any:
-    from forecasting.zones import city_outline
+    from forecasting.space.zones import city_outline
 
     if city in ("dc", "seattle") and data_dir is not None:
         return city_outline(city, data_dir=data_dir)

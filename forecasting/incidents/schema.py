@@ -32,7 +32,7 @@ CORE_FIELDS: list[pa.Field] = [
     pa.field(
         "offense_group", pa.string()
     ),  # homicide, sex_offense, robbery, assault, burglary, theft, motor_vehicle_theft, arson, ...
-    pa.field("severity", pa.float64(), nullable=False),  # forecasting/severity.py index
+    pa.field("severity", pa.float64(), nullable=False),  # forecasting/incidents/severity.py index
     pa.field("is_violent", pa.bool_()),
     pa.field("is_property", pa.bool_()),
     pa.field("weapon_involved", pa.bool_()),

@@ -3,7 +3,7 @@
 Why: the environment needs ``zone_risk`` / ``edge_risk`` before any forecaster
 exists, and the hour-of-week historical average is the baseline every crime
 analyst starts from. The forecaster replaces ``zone_risk`` later; ``edge_zone``
-(from :mod:`forecasting.snap`) and ``edge_risk`` (:mod:`patrol_io.risk_tables`) stay the same.
+(from :mod:`forecasting.space.snap`) and ``edge_risk`` (:mod:`patrol_io.risk_tables`) stay the same.
 
 - ``rate[z, h]`` = severity-weighted incidents of zone ``z`` in local
   hour-of-week ``h`` (0 = Monday 00:00) over the fit range, divided by how many

@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from patrol_io.vehicle import PATROL_VCLASS
 
 if TYPE_CHECKING:
-    from forecasting.zones import Zones
+    from forecasting.space.zones import Zones
 
 # An incident farther than this from every drivable edge is counted as
 # ``too_far`` and not snapped: MPD/SPD locations are block centroids on the

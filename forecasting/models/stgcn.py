@@ -35,7 +35,7 @@ class STGCNConfig:
     in_channels: int  # per-hour input features
     static_features: int  # per-zone static features (broadcast over time)
     horizon: int = 24  # hours forecast
-    input_steps: int = 14  # time steps of history fed in (forecasting/train.py: days)
+    input_steps: int = 14  # time steps of history fed in (forecasting/models/train.py: days)
     temporal_channels: int = 16  # Yu et al. use 64; 16 trains in minutes on 2 CPU cores
     spatial_channels: int = 8  # Yu et al. use 16
     kt: int = 3  # temporal kernel

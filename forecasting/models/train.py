@@ -25,7 +25,8 @@ import pandas as pd
 import scipy.sparse as sp
 import torch
 
-from forecasting.baselines import (
+from forecasting.evaluation.metrics import daily_ranking_scores
+from forecasting.models.baselines import (
     Forecaster,
     ForecastInputError,
     future_hours,
@@ -35,9 +36,8 @@ from forecasting.baselines import (
     target_array,
     zone_areas_km2,
 )
-from forecasting.metrics import daily_ranking_scores
-from forecasting.stgcn import STGCN, STGCNConfig, graph_operator
-from forecasting.tensors import HourlyTensor
+from forecasting.models.stgcn import STGCN, STGCNConfig, graph_operator
+from forecasting.space.tensors import HourlyTensor
 
 LOSSES = ("poisson", "negbin")
 CHECKPOINT_FORMAT = 1

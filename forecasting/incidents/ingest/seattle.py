@@ -14,7 +14,7 @@ required columns.
 
 from __future__ import annotations
 
-from forecasting.ingest._columns import SourceSchema
+from forecasting.incidents.ingest._columns import SourceSchema
 
 TIMEZONE = "America/Los_Angeles"
 OUTSIDE_BEAT = "99"  # SPD's beat for water / outside the city

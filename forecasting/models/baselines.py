@@ -26,8 +26,8 @@ import scipy.sparse as sp
 from scipy.ndimage import gaussian_filter
 from scipy.spatial import cKDTree
 
-from forecasting.metrics import daily_ranking_scores
-from forecasting.tensors import HourlyTensor
+from forecasting.evaluation.metrics import daily_ranking_scores
+from forecasting.space.tensors import HourlyTensor
 
 TARGETS = ("severity", "counts")
 EARTH_RADIUS_M = 6_371_008.8

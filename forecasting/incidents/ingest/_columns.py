@@ -6,7 +6,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from forecasting.ingest._errors import SchemaMismatchError
+from forecasting.incidents.ingest._errors import SchemaMismatchError
 
 
 def norm_name(name: str) -> str:

@@ -183,7 +183,7 @@ def severity_of(code: str) -> float:
     entry = offense(code)
     if entry is None:
         msg = (
-            f"offense code {code!r} is not in the severity index (forecasting/severity.py "
+            f"offense code {code!r} is not in the severity index (forecasting/incidents/severity.py "
             "NIBRS): add it there with a severity and document it in docs/severity.md"
         )
         raise UnknownOffenseError(msg)

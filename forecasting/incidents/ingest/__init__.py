@@ -9,7 +9,7 @@ of a bare CSV read: docs/incidents.md.
 
 Python API::
 
-    from forecasting.ingest import ingest, write_outputs
+    from forecasting.incidents.ingest import ingest, write_outputs
     result = ingest("dc", ["Crime_Incidents_in_2024.csv"], data_dir=None)
     write_outputs(result, "runs/data/dc/incidents.parquet")
 
@@ -26,16 +26,16 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from forecasting.admin_join import PolygonLayer, read_polygons, utm_crs
-from forecasting.ingest import dc as dc_src
-from forecasting.ingest import seattle as sea_src
-from forecasting.ingest._errors import (
+from forecasting.incidents.admin_join import PolygonLayer, read_polygons, utm_crs
+from forecasting.incidents.ingest import dc as dc_src
+from forecasting.incidents.ingest import seattle as sea_src
+from forecasting.incidents.ingest._errors import (
     IngestError,
     MalformedFileError,
     SchemaMismatchError,
     StrictQuarantineError,
 )
-from forecasting.ingest._pipeline import (
+from forecasting.incidents.ingest._pipeline import (
     AREA_TOLERANCE_M,
     CITIES,
     DEFAULT_MAX_REPORT_LAG_DAYS,
@@ -97,9 +97,9 @@ def expand_inputs(
     city's schema); of a directory's files, those whose header is not the city's
     schema (a provenance table, a README export) are skipped and listed.
     """
-    from forecasting.ingest import dc as dc_src
-    from forecasting.ingest import seattle as sea_src
-    from forecasting.ingest._read import _head_bytes, _header
+    from forecasting.incidents.ingest import dc as dc_src
+    from forecasting.incidents.ingest import seattle as sea_src
+    from forecasting.incidents.ingest._read import _head_bytes, _header
 
     schema = sea_src.SCHEMA if city == "seattle" else dc_src.SCHEMA
     out: list[Path] = []
@@ -173,7 +173,7 @@ def resolve_data_dir(explicit: str | Path | None) -> Path | None:
         return Path(explicit)
     if os.environ.get("PATROL_DATA_DIR"):
         return Path(os.environ["PATROL_DATA_DIR"])
-    repo = Path(__file__).resolve().parents[2]
+    repo = Path(__file__).resolve().parents[3]
     for cand in (Path.cwd().parent / "shared" / "data", repo.parent / "shared" / "data"):
         if cand.is_dir():
             return cand

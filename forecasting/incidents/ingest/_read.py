@@ -21,7 +21,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from forecasting.ingest._errors import MalformedFileError
+from forecasting.incidents.ingest._errors import MalformedFileError
 
 _GZIP_MAGIC = b"\x1f\x8b"
 _SNIFF_BYTES = 1 << 16

@@ -11,7 +11,7 @@ Times are UTC. ``METHOD`` is the weapon (GUN / KNIFE / OTHERS).
 
 from __future__ import annotations
 
-from forecasting.ingest._columns import SourceSchema
+from forecasting.incidents.ingest._columns import SourceSchema
 
 TIMEZONE = "America/New_York"
 STATE_PLANE = "EPSG:26985"  # NAD83 / Maryland (metres): XBLOCK/YBLOCK

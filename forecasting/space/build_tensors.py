@@ -1,4 +1,4 @@
-"""Incidents + zones → :class:`forecasting.tensors.HourlyTensor` for the forecaster.
+"""Incidents + zones → :class:`forecasting.space.tensors.HourlyTensor` for the forecaster.
 
 Why a fixed hourly grid in local time: the forecaster's inputs (hour of day,
 weekday) and the risk tables are local; DST days have 23 or 25 hourly bins,
@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from forecasting.tensors import HourlyTensor, calendar_features
-from forecasting.zones import Zones
+from forecasting.space.tensors import HourlyTensor, calendar_features
+from forecasting.space.zones import Zones
 
 __all__ = ["build_hourly_tensor", "calendar_features"]
 

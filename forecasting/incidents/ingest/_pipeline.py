@@ -17,19 +17,19 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from forecasting import severity as sev
-from forecasting.admin_join import (
+from forecasting.incidents import severity as sev
+from forecasting.incidents.admin_join import (
     PolygonLayer,
     UniquePoints,
     project_distinct,
     unproject,
 )
-from forecasting.ingest import dc as dc_src
-from forecasting.ingest import seattle as sea_src
-from forecasting.ingest._errors import IngestError
-from forecasting.ingest._read import RawFile, read_raw
-from forecasting.ingest._times import HOUR_US, NAT, ParsedTimes, hour_table, parse_times
-from forecasting.schema import CORE_FIELDS, QUARANTINE_COLUMNS, TS
+from forecasting.incidents.ingest import dc as dc_src
+from forecasting.incidents.ingest import seattle as sea_src
+from forecasting.incidents.ingest._errors import IngestError
+from forecasting.incidents.ingest._read import RawFile, read_raw
+from forecasting.incidents.ingest._times import HOUR_US, NAT, ParsedTimes, hour_table, parse_times
+from forecasting.incidents.schema import CORE_FIELDS, QUARANTINE_COLUMNS, TS
 
 # Quarantine reasons, in the order they are checked.
 REASONS = (

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from forecasting.baselines import (
+from forecasting.models.baselines import (
     Forecaster,
     ForecastInputError,
     future_hours,
@@ -33,7 +33,7 @@ from forecasting.baselines import (
     hour_of_week_profile,
     target_array,
 )
-from forecasting.tensors import HourlyTensor
+from forecasting.space.tensors import HourlyTensor
 
 OMEGA_RANGE = (1e-3, 1e2)  # 1/day: decay between ~15 minutes and ~3 years
 
@@ -285,7 +285,7 @@ def grid_tensor(
     """
     import scipy.sparse as sp
 
-    from forecasting.baselines import EARTH_RADIUS_M
+    from forecasting.models.baselines import EARTH_RADIUS_M
 
     counts = np.asarray(counts, np.float32)
     t, z = counts.shape

@@ -21,7 +21,7 @@ import scipy.sparse as sp
 import shapely
 import shapely.geometry
 
-from forecasting.ingest.seattle import OUTSIDE_BEAT
+from forecasting.incidents.ingest.seattle import OUTSIDE_BEAT
 
 DEFAULT_H3_RES = 9  # ≈ 0.105 km² cells, edge ≈ 200 m: a few blocks each
 
@@ -185,7 +185,7 @@ def h3_zones_for_net(net: Any, *, res: int = DEFAULT_H3_RES, spacing_m: float = 
     So every zone holds road (its risk can go onto edges) and every road
     piece lies in a zone.
     """
-    from forecasting.snap import sample_edges
+    from forecasting.space.snap import sample_edges
 
     s = sample_edges(net, spacing_m=spacing_m)
     lon, lat = net.xy_to_lonlat(s.x, s.y)

@@ -28,7 +28,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from forecasting.baselines import (
+from forecasting.evaluation.metrics import (
+    COVERAGES,
+    coverage_curve,
+    daily_ranking_scores,
+    hit_rate,
+    mae,
+    poisson_deviance,
+    rmse,
+)
+from forecasting.incidents.schema import SHIFTS, shift_of_hour
+from forecasting.models.baselines import (
     Forecaster,
     HourOfWeekAverage,
     LongTermCounts,
@@ -39,18 +49,8 @@ from forecasting.baselines import (
     target_array,
     zone_areas_km2,
 )
-from forecasting.metrics import (
-    COVERAGES,
-    coverage_curve,
-    daily_ranking_scores,
-    hit_rate,
-    mae,
-    poisson_deviance,
-    rmse,
-)
-from forecasting.mohler import MohlerGrid
-from forecasting.schema import SHIFTS, shift_of_hour
-from forecasting.tensors import HourlyTensor
+from forecasting.models.mohler import MohlerGrid
+from forecasting.space.tensors import HourlyTensor
 
 CURVE_COVERAGES = np.array([0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.10, 0.15, 0.20, 0.30])
 
@@ -292,7 +292,7 @@ def edge_evaluation(
     import scipy.sparse as sp
 
     from forecasting.pipeline import read_scenario
-    from forecasting.snap import read_net, snap_incidents
+    from forecasting.space.snap import read_net, snap_incidents
 
     scenario_dir = Path(scenario_dir)
     spec = read_scenario(scenario_dir)
@@ -316,7 +316,7 @@ def edge_evaluation(
         # midpoint, sharing the zone's risk in proportion to road length
         from scipy.spatial import cKDTree
 
-        from forecasting.baselines import project_m, zone_areas_km2, zone_centroids
+        from forecasting.models.baselines import project_m, zone_areas_km2, zone_centroids
 
         mx, my = net.edge_midpoints_xy()
         lon, lat = net.xy_to_lonlat(mx, my)
@@ -508,7 +508,7 @@ def read_city_incidents(
     city: str, inputs: Sequence[str | Path], *, data_dir: str | Path | None = None
 ) -> pd.DataFrame:
     """The incidents of ``inputs``: ingested Parquet files as they are, raw files ingested here."""
-    from forecasting.ingest import ingest
+    from forecasting.incidents.ingest import ingest
     from forecasting.pipeline import read_incidents
 
     paths = [Path(p) for p in inputs]
@@ -545,10 +545,10 @@ def load_city(
 
     ``inputs`` are ingested Parquet files or raw crime files (ingested with the
     boundary files of ``data_dir``); built with the project's own stages
-    (``forecasting.ingest`` → ``forecasting.pipeline.zones_for`` →
+    (``forecasting.incidents.ingest`` → ``forecasting.pipeline.zones_for`` →
     ``build_hourly_tensor``) and cached under ``cache_dir`` when given.
     """
-    from forecasting.ingest import CITY_TIMEZONES
+    from forecasting.incidents.ingest import CITY_TIMEZONES
 
     if city not in CITY_TIMEZONES:
         msg = f"unknown city {city!r}: choose one of {sorted(CITY_TIMEZONES)}"
@@ -564,8 +564,8 @@ def load_city(
             return HourlyTensor.load(cache.with_suffix(".npz")), pd.read_parquet(
                 cache.with_suffix(".parquet")
             )
-    from forecasting.build_tensors import build_hourly_tensor
     from forecasting.pipeline import zones_for
+    from forecasting.space.build_tensors import build_hourly_tensor
 
     incidents = read_city_incidents(city, inputs, data_dir=data_dir)
     # category arrays are [T, Z] each: keep the main offense groups, pool the rest
