@@ -22,12 +22,12 @@ from typing import Any
 import pandas as pd
 
 from forecasting.space import risk_tables as rt
+from forecasting.space.net_geometry import read_net
 from forecasting.space.snap import (
     DEFAULT_BANDWIDTH_M,
     DEFAULT_LENGTH_PRIOR,
     DEFAULT_MAX_SNAP_M,
     edge_zone_shares,
-    read_net,
     snap_incidents,
 )
 from forecasting.space.zones import DEFAULT_H3_RES, Zones, admin_zones, h3_zones_for_net
@@ -258,34 +258,42 @@ def tensors_from_incidents(
 
 
 def synthetic_incidents_for_scenario(
-    scenario_dir: str | Path,
+    scenario_dir: str | Path | None,
     *,
     start: str,
     end: str,
     seed: int = 0,
     out_csv: str | Path,
     incidents_parquet: str | Path | None = None,
+    bbox: tuple[float, float, float, float] | None = None,
+    timezone: str | None = None,
     **params: Any,
 ) -> dict[str, Path]:
-    """The synthetic MPD-schema CSV for a built scenario, and (if asked) its ingested parquet."""
+    """The synthetic MPD-schema CSV, and (if asked) its ingested parquet.
+
+    Over a built scenario (its net's bounding box and block points, its
+    timezone) or, with ``scenario_dir`` None, over ``bbox`` (W, S, E, N degrees).
+    """
     from forecasting.incidents.synthetic import (
         SynthParams,
         block_points_from_net,
         write_synthetic_log,
     )
 
-    spec = read_scenario(scenario_dir)
-    net_path = Path(scenario_dir) / str(spec["net"])
-    net = read_net(net_path)
-    p = SynthParams(
-        bbox=net.bbox_lonlat(),
-        start=start,
-        end=end,
-        seed=seed,
-        timezone=str(spec["timezone"]),
-        **params,
-    )
-    csv, _ = write_synthetic_log(out_csv, p, block_points_lonlat=block_points_from_net(net_path))
+    blocks = None
+    if scenario_dir is not None:
+        spec = read_scenario(scenario_dir)
+        net_path = Path(scenario_dir) / str(spec["net"])
+        bbox = read_net(net_path).bbox_lonlat()
+        blocks = block_points_from_net(net_path)
+        timezone = timezone or str(spec["timezone"])
+    elif bbox is None:
+        msg = "synthetic incidents need a scenario folder or a bbox (W,S,E,N)"
+        raise PipelineError(msg)
+    if timezone is not None:
+        params["timezone"] = timezone
+    p = SynthParams(bbox=bbox, start=start, end=end, seed=seed, **params)
+    csv, _ = write_synthetic_log(out_csv, p, block_points_lonlat=blocks)
     paths = {"csv": csv}
     if incidents_parquet is not None:
         from forecasting.incidents.ingest import ingest, write_outputs

@@ -15,8 +15,8 @@ from experiments.cli import main as patrol
 from forecasting.incidents.ingest import ingest, write_outputs
 from forecasting.pipeline import risk_from_incidents, synthetic_incidents_for_scenario
 from forecasting.space.build_tensors import build_hourly_tensor
+from forecasting.space.net_geometry import read_net
 from forecasting.space.risk_tables import fit_hour_of_week, zone_risk_table
-from forecasting.space.snap import read_net
 from forecasting.space.tensors import HourlyTensor
 from forecasting.space.zones import h3_zones_for_net
 from patrol_io.risk_tables import RiskTableError, check_edge_zone, edge_risk_table, window_hours

@@ -10,8 +10,9 @@ import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 import pytest
 
-from experiments.paths import REPO_ROOT, data_dir
+from experiments.paths import data_dir
 from forecasting.incidents import severity as sev
+from patrol_io.data_dir import REPO_ROOT
 
 
 def test_homicide_and_sex_offenses_highest_petty_theft_lowest() -> None:

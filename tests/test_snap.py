@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 import shapely
 
-from forecasting.space.snap import NetReadError, edge_zone_shares, read_net, snap_incidents
+from forecasting.space.net_geometry import NetReadError, read_net
+from forecasting.space.snap import edge_zone_shares, snap_incidents
 from forecasting.space.zones import h3_zones_for_net
 from patrol_io.risk_tables import check_edge_zone
 from patrol_io.sumo_home import binary, sumo_env

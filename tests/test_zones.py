@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from experiments.cli import main as patrol
-from forecasting.space.snap import read_net, sample_edges
+from forecasting.space.net_geometry import read_net, sample_edges
 from forecasting.space.zones import (
     ZoneError,
     Zones,

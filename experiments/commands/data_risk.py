@@ -13,6 +13,9 @@ from typing import Any
 
 from experiments.paths import data_dir as resolve_data_dir
 from experiments.runinfo import write_run_info
+from forecasting.incidents.synthetic import SynthParams
+from forecasting.space.snap import DEFAULT_BANDWIDTH_M, DEFAULT_MAX_SNAP_M
+from forecasting.space.zones import DEFAULT_H3_RES
 
 
 def _bbox(text: str) -> tuple[float, float, float, float]:
@@ -24,44 +27,28 @@ def _bbox(text: str) -> tuple[float, float, float, float]:
 
 
 def _synth(args: argparse.Namespace) -> int:
-    from forecasting.incidents.synthetic import (
-        SynthParams,
-        block_points_from_net,
-        write_synthetic_log,
-    )
-    from forecasting.space.snap import read_net
+    from forecasting.pipeline import synthetic_incidents_for_scenario
 
     extra: dict[str, Any] = {}
     if args.mean_daily is not None:
         extra["mean_daily_incidents"] = args.mean_daily
     if args.branching is not None:
         extra["branching_ratio"] = args.branching
-    blocks = None
-    tz = args.timezone
-    if args.scenario_dir:
-        from forecasting.pipeline import read_scenario
-
-        spec = read_scenario(args.scenario_dir)
-        net_path = Path(args.scenario_dir) / str(spec["net"])
-        bbox = read_net(net_path).bbox_lonlat()
-        blocks = block_points_from_net(net_path)
-        tz = tz or str(spec["timezone"])
-    elif args.bbox:
-        bbox = args.bbox
-    else:
+    if not args.scenario_dir and not args.bbox:
         msg = "patrol data synth needs --scenario-dir DIR or --bbox W,S,E,N"
         raise ValueError(msg)
-    params = SynthParams(
-        bbox=bbox,
+    paths = synthetic_incidents_for_scenario(
+        args.scenario_dir,
+        bbox=args.bbox,
+        timezone=args.timezone,
         start=args.start,
         end=args.end,
         seed=args.seed,
-        timezone=tz or "America/New_York",
+        out_csv=args.out,
         **extra,
     )
-    out, rows = write_synthetic_log(args.out, params, block_points_lonlat=blocks)
     print(
-        f"wrote {len(rows)} synthetic incidents ({args.start} .. {args.end}, seed {args.seed}) to {out}"
+        f"wrote synthetic incidents ({args.start} .. {args.end}, seed {args.seed}) to {paths['csv']}"
     )
     return 0
 
@@ -81,7 +68,7 @@ def _zones(args: argparse.Namespace) -> int:
     net = None
     if args.adjacency == "roads":
         from forecasting.pipeline import read_scenario
-        from forecasting.space.snap import read_net
+        from forecasting.space.net_geometry import read_net
 
         if not args.scenario_dir:
             msg = "--adjacency roads needs --scenario-dir (the SUMO net)"
@@ -96,7 +83,8 @@ def _zones(args: argparse.Namespace) -> int:
 
 def _snap(args: argparse.Namespace) -> int:
     from forecasting.pipeline import read_incidents, read_scenario
-    from forecasting.space.snap import read_net, snap_incidents
+    from forecasting.space.net_geometry import read_net
+    from forecasting.space.snap import snap_incidents
     from patrol_io.risk_tables import write_table
 
     spec = read_scenario(args.scenario_dir)
@@ -186,7 +174,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--end", required=True, help="last local date (inclusive)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
-        "--timezone", default=None, help="default: the scenario's, else America/New_York"
+        "--timezone", default=None, help=f"default: the scenario's, else {SynthParams.timezone}"
     )
     p.add_argument("--mean-daily", type=float, default=None, help="expected incidents per day")
     p.add_argument("--branching", type=float, default=None, help="Hawkes branching ratio (<1)")
@@ -201,7 +189,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
         default="h3",
         help="h3 | ward | ward2012 | psa | district | neighborhood_cluster (dc) | beat | mcpp",
     )
-    p.add_argument("--h3-res", type=int, default=9)
+    p.add_argument("--h3-res", type=int, default=DEFAULT_H3_RES)
     p.add_argument("--adjacency", default="auto", choices=["auto", "hex", "boundary", "roads"])
     p.add_argument("--data-dir", default=None)
     p.add_argument("--out", required=True, help="folder: zones.parquet, zone_adjacency.parquet")
@@ -210,7 +198,12 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p = verbs.add_parser("snap", help="snap incidents to the nearest drivable SUMO edge")
     p.add_argument("--scenario-dir", required=True)
     p.add_argument("--incidents", required=True, help="incidents.parquet from `patrol data ingest`")
-    p.add_argument("--max-distance", type=float, default=60.0, help="metres (default 60)")
+    p.add_argument(
+        "--max-distance",
+        type=float,
+        default=DEFAULT_MAX_SNAP_M,
+        help="metres (default %(default)s)",
+    )
     p.add_argument("--out", required=True, help="snap.parquet")
     p.set_defaults(func=_snap)
 
@@ -221,9 +214,13 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--fit-end", required=True, help="last local date of the fit (inclusive)")
     p.add_argument("--window-start", default=None, help="default: scenario date_window")
     p.add_argument("--window-end", default=None)
-    p.add_argument("--h3-res", type=int, default=9)
-    p.add_argument("--max-distance", type=float, default=60.0, help="snapping distance, metres")
-    p.add_argument("--bandwidth", type=float, default=25.0, help="KDE bandwidth, metres")
+    p.add_argument("--h3-res", type=int, default=DEFAULT_H3_RES)
+    p.add_argument(
+        "--max-distance", type=float, default=DEFAULT_MAX_SNAP_M, help="snapping distance, metres"
+    )
+    p.add_argument(
+        "--bandwidth", type=float, default=DEFAULT_BANDWIDTH_M, help="KDE bandwidth, metres"
+    )
     p.add_argument(
         "--shrink-weeks",
         type=float,
@@ -240,7 +237,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario-dir", default=None)
     p.add_argument("--city", choices=["dc", "seattle"], default=None)
     p.add_argument("--level", default="h3")
-    p.add_argument("--h3-res", type=int, default=9)
+    p.add_argument("--h3-res", type=int, default=DEFAULT_H3_RES)
     p.add_argument("--start", required=True, help="first local date")
     p.add_argument("--end", required=True, help="last local date (inclusive)")
     p.add_argument("--timezone", default=None)

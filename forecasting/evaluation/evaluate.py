@@ -292,7 +292,8 @@ def edge_evaluation(
     import scipy.sparse as sp
 
     from forecasting.pipeline import read_scenario
-    from forecasting.space.snap import read_net, snap_incidents
+    from forecasting.space.net_geometry import read_net
+    from forecasting.space.snap import snap_incidents
 
     scenario_dir = Path(scenario_dir)
     spec = read_scenario(scenario_dir)

@@ -316,7 +316,7 @@ def to_mpd_rows(events: pd.DataFrame, params: SynthParams) -> pd.DataFrame:
 
 def block_points_from_net(net_path: str | Path) -> np.ndarray:
     """Mid-points (lon, lat) of a net's drivable edges, both directions merged."""
-    from forecasting.space.snap import read_net
+    from forecasting.space.net_geometry import read_net
 
     net = read_net(net_path)
     mx, my = net.edge_midpoints_xy()
@@ -326,7 +326,7 @@ def block_points_from_net(net_path: str | Path) -> np.ndarray:
 
 
 def bbox_from_net(net_path: str | Path) -> tuple[float, float, float, float]:
-    from forecasting.space.snap import read_net
+    from forecasting.space.net_geometry import read_net
 
     return read_net(net_path).bbox_lonlat()
 

@@ -22,6 +22,7 @@ import shapely
 import shapely.geometry
 
 from forecasting.incidents.ingest.seattle import OUTSIDE_BEAT
+from forecasting.space.net_geometry import NetGeometry, sample_edges
 
 DEFAULT_H3_RES = 9  # ≈ 0.105 km² cells, edge ≈ 200 m: a few blocks each
 
@@ -179,14 +180,14 @@ def h3_zones_for_points(lon: np.ndarray, lat: np.ndarray, *, res: int = DEFAULT_
     return Zones(kind="h3", gdf=_finish(gdf), h3_res=res)
 
 
-def h3_zones_for_net(net: Any, *, res: int = DEFAULT_H3_RES, spacing_m: float = 10.0) -> Zones:
+def h3_zones_for_net(
+    net: NetGeometry, *, res: int = DEFAULT_H3_RES, spacing_m: float = 10.0
+) -> Zones:
     """H3 cells over a scenario's network: every cell a drivable edge passes through.
 
     So every zone holds road (its risk can go onto edges) and every road
     piece lies in a zone.
     """
-    from forecasting.space.snap import sample_edges
-
     s = sample_edges(net, spacing_m=spacing_m)
     lon, lat = net.xy_to_lonlat(s.x, s.y)
     return h3_zones_for_points(lon, lat, res=res)

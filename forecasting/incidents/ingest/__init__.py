@@ -43,6 +43,7 @@ from forecasting.incidents.ingest._pipeline import (
     IngestResult,
     ingest_frames,
 )
+from patrol_io.data_dir import resolve_data_dir
 
 __all__ = [
     "ADMIN_COLUMNS",
@@ -64,7 +65,7 @@ CITY_TIMEZONES = {"dc": dc_src.TIMEZONE, "seattle": sea_src.TIMEZONE}
 DC_CRS = "EPSG:26985"
 SEATTLE_CRS = "EPSG:32610"
 
-# Boundary files under the data directory (shared/data layout, MANIFEST.md).
+# Boundary files under the data directory (its layout: docs/data.md).
 DC_BOUNDARIES = {
     "area": ("dc/boundaries/dc_boundary.geojson", None),
     "ward_2012": ("dc/boundaries/dc_wards_2012.geojson", "WARD"),
@@ -159,25 +160,6 @@ def _area(path: str, crs: str) -> PolygonLayer:
         tie_m=0.0,
         snap_m=AREA_TOLERANCE_M,
     )
-
-
-def resolve_data_dir(explicit: str | Path | None) -> Path | None:
-    """``data_dir``, else ``$PATROL_DATA_DIR``, else ``../shared/data`` (DESIGN.md "Paths").
-
-    The same rule as ``experiments.paths.data_dir``, restated here because
-    ``forecasting`` does not depend on ``experiments``.
-    """
-    import os
-
-    if explicit:
-        return Path(explicit)
-    if os.environ.get("PATROL_DATA_DIR"):
-        return Path(os.environ["PATROL_DATA_DIR"])
-    repo = Path(__file__).resolve().parents[3]
-    for cand in (Path.cwd().parent / "shared" / "data", repo.parent / "shared" / "data"):
-        if cand.is_dir():
-            return cand
-    return None
 
 
 def _need(root: Path | None, rel: str, city: str) -> str:
