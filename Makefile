@@ -10,7 +10,7 @@ SEEDS    ?= 0
 RUNS_DIR ?= runs
 STAMP    := $(VENV)/.installed
 
-.PHONY: setup run test test-slow smoke lint type format bench nets sim ingest risk explore \
+.PHONY: setup run test test-slow smoke lint deadcode type format bench nets sim ingest risk explore \
 	forecast forecast-train nets-report nets-download clean
 
 $(STAMP): pyproject.toml
@@ -33,9 +33,14 @@ test-slow: $(STAMP)
 smoke: $(STAMP)
 	$(BIN)/python -m pytest -m "realdata and not slow" -q
 
-lint: $(STAMP)
+lint: $(STAMP) deadcode
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# Dead code (vulture); tools/vulture_whitelist.py names what it cannot see being used, and why.
+PACKAGES := patrol_io patrol_sim agents forecasting experiments sumo_nets
+deadcode: $(STAMP)
+	$(BIN)/vulture $(PACKAGES) tools/vulture_whitelist.py --min-confidence 60
 
 format: $(STAMP)
 	$(BIN)/ruff format .

@@ -1,11 +1,8 @@
-"""The bench result contract of DESIGN.md: runs/bench/<name>.json."""
+"""The bench result contract (docs/benchmarks.md): runs/bench/<name>.json."""
 
 from __future__ import annotations
 
 import json
-import statistics
-import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,14 +50,3 @@ class BenchResult:
         }
         out.write_text(json.dumps(doc, indent=2))
         return out
-
-
-def median_of(fn: Callable[[], float], repeats: int = 3) -> tuple[float, list[float]]:
-    vals = [fn() for _ in range(repeats)]
-    return statistics.median(vals), vals
-
-
-def timed(fn: Callable[[], Any]) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0

@@ -75,7 +75,6 @@ class RollingForecast:
     """Forecasts of each model for every test hour, aligned with ``hours``."""
 
     hours: pd.DatetimeIndex  # test hours (local)
-    start_index: int  # index of hours[0] in the full tensor
     actual: np.ndarray  # [T_test, Z]
     pred: dict[str, np.ndarray] = field(default_factory=dict)  # name -> [T_test, Z]
     fit_seconds: dict[str, float] = field(default_factory=dict)
@@ -129,9 +128,7 @@ def rolling_forecasts(
         raise EvaluationError(msg)
     train = history_view(tensor, s, start=a)
     test_hours = tensor.hours[s:e]
-    out = RollingForecast(
-        hours=test_hours, start_index=s, actual=np.asarray(target_array(tensor, target)[s:e])
-    )
+    out = RollingForecast(hours=test_hours, actual=np.asarray(target_array(tensor, target)[s:e]))
     days = day_slices(test_hours)
     for model in models:
         t0 = time.perf_counter()

@@ -16,8 +16,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from forecasting.incidents.schema import shift_of_hour
-
 COVERAGES: tuple[float, ...] = (0.01, 0.05, 0.10)
 
 
@@ -121,8 +119,3 @@ def daily_ranking_scores(
         out[f"hit_rate@{pct}%"] = float(hr)
         out[f"pai@{pct}%"] = float(hr / c)
     return out
-
-
-def shift_hour_mask(hours_of_day: np.ndarray, shift: str) -> np.ndarray:
-    """Boolean mask of the hours (0-23, local) belonging to a DESIGN.md shift."""
-    return np.array([shift_of_hour(int(h)) == shift for h in hours_of_day])

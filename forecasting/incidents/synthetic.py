@@ -325,12 +325,6 @@ def block_points_from_net(net_path: str | Path) -> np.ndarray:
     return np.column_stack([lon, lat])
 
 
-def bbox_from_net(net_path: str | Path) -> tuple[float, float, float, float]:
-    from forecasting.space.net_geometry import read_net
-
-    return read_net(net_path).bbox_lonlat()
-
-
 def write_synthetic_log(
     out: str | Path,
     params: SynthParams,

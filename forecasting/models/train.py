@@ -256,22 +256,19 @@ def base_components(
 # --------------------------------------------------------------------------- losses
 
 
-def poisson_nll(log_rate: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    return (torch.exp(log_rate) - y * log_rate).mean()
+def nll(log_rate: torch.Tensor, y: torch.Tensor, log_r: torch.Tensor | None) -> torch.Tensor:
+    """Mean negative log-likelihood of ``y``: Poisson, or NB2 with dispersion r = exp(log_r).
 
-
-def negbin_nll(log_rate: torch.Tensor, y: torch.Tensor, log_r: torch.Tensor) -> torch.Tensor:
-    """NB2 NLL with dispersion r = exp(log_r) (terms constant in μ and r kept for r)."""
-    r = torch.exp(log_r)
-    mu = torch.exp(log_rate)
-    ll = (
-        torch.lgamma(y + r)
-        - torch.lgamma(r)
-        + r * (log_r - torch.logaddexp(log_r, log_rate))
-        + y * (log_rate - torch.logaddexp(log_r, log_rate))
+    Poisson omits the terms constant in the rate (``full=False``); NB2 keeps the
+    full log-density, so r is learned. Targets are severity-weighted (not
+    integers): the densities are their continuous extensions.
+    """
+    if log_r is None:
+        return torch.nn.functional.poisson_nll_loss(log_rate, y, log_input=True, full=False)
+    nb = torch.distributions.NegativeBinomial(
+        total_count=torch.exp(log_r), logits=log_rate - log_r, validate_args=False
     )
-    del mu
-    return -ll.mean()
+    return -nb.log_prob(y).mean()
 
 
 # --------------------------------------------------------------------------- forecaster
@@ -360,9 +357,7 @@ class STGCNForecaster(Forecaster):
             return x, y_all[tgt], lp_all[tgt].unsqueeze(-1), comp
 
         def loss_of(out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-            if log_r is not None:
-                return negbin_nll(out, y, log_r)
-            return poisson_nll(out, y)
+            return nll(out, y, log_r)
 
         areas = zone_areas_km2(train)
 

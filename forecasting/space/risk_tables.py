@@ -36,7 +36,6 @@ class HourOfWeekRates:
     timezone: str
     fit_start: pd.Timestamp
     fit_end: pd.Timestamp
-    n_incidents: int
 
 
 def fit_hour_of_week(
@@ -94,7 +93,6 @@ def fit_hour_of_week(
         timezone=timezone,
         fit_start=start,
         fit_end=end,
-        n_incidents=int(ok.sum()),
     )
 
 

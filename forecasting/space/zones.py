@@ -193,21 +193,6 @@ def h3_zones_for_net(
     return h3_zones_for_points(lon, lat, res=res)
 
 
-def h3_zones_for_bbox(
-    bbox: tuple[float, float, float, float], *, res: int = DEFAULT_H3_RES
-) -> Zones:
-    """H3 cells whose centre lies in a (min_lon, min_lat, max_lon, max_lat) box."""
-    x0, y0, x1, y1 = bbox
-    poly = h3.LatLngPoly([(y0, x0), (y0, x1), (y1, x1), (y1, x0)])
-    cells = sorted(h3.polygon_to_cells(poly, res))
-    if not cells:
-        msg = f"bbox {bbox} holds no H3 cell centre at resolution {res}: use a finer one"
-        raise ZoneError(msg)
-    geoms = [shapely.Polygon([(lo, la) for la, lo in h3.cell_to_boundary(c)]) for c in cells]
-    gdf = gpd.GeoDataFrame({"zone_id": cells}, geometry=geoms, crs="EPSG:4326")
-    return Zones(kind="h3", gdf=_finish(gdf), h3_res=res)
-
-
 def admin_zones(city: str, level: str, *, data_dir: str | Path) -> Zones:
     """Administrative polygons from the shared boundary files (zone_id = their own label)."""
     layers = ADMIN_LAYERS.get(city)

@@ -270,7 +270,3 @@ def write_outputs(
     pq.write_table(result.quarantine, paths["quarantine"], compression="zstd")
     paths["summary"].write_text(json.dumps(result.summary, indent=2))
     return paths
-
-
-def read_incidents(path: str | Path) -> pa.Table:
-    return pq.read_table(path)
