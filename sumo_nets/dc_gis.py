@@ -26,6 +26,7 @@ import numpy as np
 from patrol_io.sumo_home import binary, run_tool
 from patrol_io.vehicle import PATROL_VCLASS
 from sumo_nets import demand, osm, prune
+from sumo_nets.assemble import assemble_scenario
 
 BLOCKS_FILE = "dc/network/dc_street_blocks_citywide_crash2022.parquet"
 MAJOR_FILE = "dc/network/dc_ddot_major_roads_2016.geojson"
@@ -480,7 +481,7 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
     )
     sources = [{"file": f, "what": w, "licence": lic} for f, w in rel]
     box_txt = ",".join(f"{v:.6f}" for v in bbox) if bbox else "citywide"
-    return osm.assemble_scenario(
+    return assemble_scenario(
         out,
         name=name,
         net_file=net_file,
