@@ -25,6 +25,7 @@ from patrol_io.risk_tables import (
     edge_risk_table,
     hourly_table,
     read_risk_table,
+    table_path,
     window_hours,
     write_risk_table,
 )
@@ -95,8 +96,8 @@ def export_risk(
     er = edge_risk_table(zr, edge_zone)
     out = Path(out_dir)
     paths = {
-        "zone_risk": write_risk_table("zone_risk", zr, out / "zone_risk.parquet"),
-        "edge_risk": write_risk_table("edge_risk", er, out / "edge_risk.parquet"),
+        "zone_risk": write_risk_table("zone_risk", zr, table_path(out, "zone_risk")),
+        "edge_risk": write_risk_table("edge_risk", er, table_path(out, "edge_risk")),
     }
     summary = {
         "model": model.describe(),

@@ -1,7 +1,7 @@
 """Find SUMO from the `eclipse-sumo` wheel at run time (never at import).
 
 Users need not set SUMO_HOME; netconvert needs PROJ_LIB to find proj.db
-(NOTES.md: this build does not read PROJ_DATA alone).
+(this SUMO build does not read PROJ_DATA alone).
 """
 
 from __future__ import annotations

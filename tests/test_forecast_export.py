@@ -1,4 +1,4 @@
-"""Risk export: zone_risk / edge_risk of DESIGN.md from a fitted forecaster."""
+"""Risk export: the zone_risk / edge_risk tables (docs/risk.md) from a fitted forecaster."""
 
 from __future__ import annotations
 

@@ -108,7 +108,7 @@ def _ingest(args: argparse.Namespace) -> int:
 
 
 def _provenance(summary: dict) -> dict:
-    """What a run folder keeps (DESIGN.md): command, code version, packages, input hashes."""
+    """What a run folder keeps (docs/architecture.md): command, code version, packages, input hashes."""
     import sys
 
     from experiments.runinfo import git_sha, package_versions, sha256_file

@@ -16,6 +16,7 @@ from experiments.runinfo import write_run_info
 from forecasting.incidents.synthetic import SynthParams
 from forecasting.space.snap import DEFAULT_BANDWIDTH_M, DEFAULT_MAX_SNAP_M
 from forecasting.space.zones import DEFAULT_H3_RES
+from patrol_io.scenario_file import scenario_file
 
 
 def _bbox(text: str) -> tuple[float, float, float, float]:
@@ -120,7 +121,7 @@ def _risk(args: argparse.Namespace) -> int:
         out_dir,
         config={k: v for k, v in vars(args).items() if k != "func"},
         seed=None,
-        inputs=[args.incidents, Path(args.scenario_dir) / "scenario.yaml"],
+        inputs=[args.incidents, scenario_file(args.scenario_dir)],
         extra={"summary": res.summary},
     )
     print(json.dumps(res.summary, indent=2))

@@ -113,7 +113,7 @@ def _time_claims(t: pd.DatetimeIndex, basis: str) -> list[dict[str, Any]]:
 def claims_table(inc: pd.DataFrame) -> pd.DataFrame:
     """The study's statements beside the data's own figures, with a verdict each.
 
-    Hours and weekdays are computed on the incident time (occurred, DESIGN.md's
+    Hours and weekdays are computed on the incident time (occurred, docs/incidents.md's
     rule) and, where the file has it, on the report time too: the study does
     not say which it used.
     """

@@ -47,7 +47,7 @@ CORE_COLUMNS = [f.name for f in CORE_FIELDS]
 # Quarantine files hold the raw row (as strings) plus these.
 QUARANTINE_COLUMNS = ["source_file", "source_row", "reason", "detail"]
 
-# Shifts of DESIGN.md: DAY 07-15, EVENING 15-23, MIDNIGHT 23-07 (local time).
+# Patrol shifts (docs/environment.md): DAY 07-15, EVENING 15-23, MIDNIGHT 23-07 (local time).
 SHIFTS = {"DAY": (7, 15), "EVENING": (15, 23), "MIDNIGHT": (23, 31)}
 
 

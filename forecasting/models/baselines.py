@@ -8,7 +8,7 @@ after the origin, and anything static it learns (KDE shares, background
 rates, normalisation) comes from ``fit`` — the training months only.
 
 Predictions are the expected *target* per zone-hour (``"severity"``:
-severity-weighted incidents, the DESIGN.md risk; or ``"counts"``). Count-type
+severity-weighted incidents, the risk of docs/risk.md; or ``"counts"``). Count-type
 baselines are per-zone rates spread over the hours with the city-wide
 hour-of-week profile of the history, so their hourly errors are fair; their
 ranking of zones is that of the rate alone.

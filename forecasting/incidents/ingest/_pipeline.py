@@ -201,7 +201,7 @@ def ingest_frames(
     flag(dup, "duplicate")
     flag(~id_present, "missing_id")
     flag(~known, "unknown_offense", lambda i: [f"offense {v!r}" for v in raw_values(off_name, i)])
-    # The time of the incident (DESIGN.md): occurred when present and plausible, else reported.
+    # The time of the incident (docs/incidents.md): occurred when present and plausible, else reported.
     now = now if now is not None else np.datetime64(pd.Timestamp.now("UTC").tz_localize(None), "us")
     latest = now + np.timedelta64(1, "D")
     max_lag = np.timedelta64(int(max_report_lag_days * 86400e6), "us")
