@@ -123,53 +123,63 @@ def _series(arr: pa.ChunkedArray | pa.Array) -> pd.Series:
     return pd.Series(pd.array(arr, dtype="str"))
 
 
-def ingest_frames(
-    city: str,
-    inputs: list[Path],
-    *,
-    layers: dict[str, Any],
-    area: PolygonLayer | str | None,
-    crs: str,
-    max_report_lag_days: float = DEFAULT_MAX_REPORT_LAG_DAYS,
-    now: np.datetime64 | None = None,
-) -> IngestResult:
-    """``area``: a polygon layer for the out-of-area check, or the name of one of ``layers``."""
-    t0 = _time.perf_counter()
-    if city not in CITIES:
-        msg = f"unknown city {city!r}: choose one of {CITIES}"
-        raise IngestError(msg)
-    tz = sea_src.TIMEZONE if city == "seattle" else dc_src.TIMEZONE
-    laps: dict[str, float] = {}
-    t_lap = [t0]
+class _Quarantine:
+    """One reason per row (0 = kept, else 1 + index in REASONS) and its detail text."""
 
-    def lap(name: str) -> None:
-        now_ = _time.perf_counter()
-        laps[name] = round(now_ - t_lap[0], 3)
-        t_lap[0] = now_
+    def __init__(self, n: int) -> None:
+        self.reason = np.zeros(n, dtype=np.int8)
+        self.detail = np.full(n, None, dtype=object)
 
-    # Two files at a time: one is inflated while the other is parsed.
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        raws = list(pool.map(read_raw, inputs))
-    cols, files, pos, has_object_id = _stage(city, raws)
-    n = len(files)
-    reason = np.zeros(n, dtype=np.int8)  # 0 = kept, else 1 + index in REASONS
-    detail = np.full(n, None, dtype=object)
-
-    def flag(mask: np.ndarray, why: str, what: Any = None) -> None:
-        m = mask & (reason == 0)
-        reason[m] = REASONS.index(why) + 1
+    def flag(self, mask: np.ndarray, why: str, what: Any = None) -> None:
+        """Reject the rows of ``mask`` not rejected yet; ``what``: detail (or rows -> details)."""
+        m = mask & (self.reason == 0)
+        self.reason[m] = REASONS.index(why) + 1
         if what is not None and m.any():
             idx = np.flatnonzero(m)
-            detail[idx] = what(idx) if callable(what) else what
+            self.detail[idx] = what(idx) if callable(what) else what
 
-    def raw_values(name: str, idx: np.ndarray) -> list[Any]:
-        return cols[name].take(pa.array(idx)).to_pylist()
+    @property
+    def kept(self) -> np.ndarray:
+        return self.reason == 0
 
-    lap("read")
-    # Times (UTC instants).
+
+class _Laps:
+    """Wall seconds per stage, for the summary."""
+
+    def __init__(self) -> None:
+        self.t0 = self.t = _time.perf_counter()
+        self.laps: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = _time.perf_counter()
+        self.laps[name] = round(now - self.t, 3)
+        self.t = now
+
+
+@dataclass
+class _Parsed:
+    """The time, coordinate and id columns, parsed."""
+
+    occ: ParsedTimes
+    rep: ParsedTimes
+    lat: np.ndarray
+    lon: np.ndarray
+    coord_src: np.ndarray
+    coord_present: np.ndarray
+    coord_bad: np.ndarray
+    ids: pa.ChunkedArray
+    id_present: np.ndarray
+    dup: np.ndarray | None  # None: DC, whose duplicates need the times (see _dc_duplicates)
+    time_basis: dict[str, Any]
+
+
+def _parse(city: str, cols: Columns, files: np.ndarray, raws: list[RawFile], tz: str) -> _Parsed:
+    """Times (UTC instants), coordinates and ids, side by side.
+
+    The two time columns and the coordinates are independent: parsed in threads
+    (arrow and numpy release the GIL for the heavy parts).
+    """
     local_tz = tz if city == "seattle" else None
-    # The two time columns and the coordinates are independent: parse them side by side
-    # (arrow and numpy release the GIL for the heavy parts).
     with ThreadPoolExecutor(max_workers=3) as pool:
         f_occ = pool.submit(parse_times, cols["occurred"], local_tz=local_tz)
         f_rep = pool.submit(parse_times, cols["reported"], local_tz=local_tz)
@@ -181,10 +191,31 @@ def ingest_frames(
     time_basis: dict[str, Any] = {}
     if city != "seattle":
         time_basis = _fix_mislabelled_local_times(cols, files, raws, occ, rep, tz)
-    lap("times")
-    # Offenses -> NIBRS -> severity entries, once per distinct label.
-    off_name = "offense_code" if city == "seattle" else "offense"
-    codes, distinct = _encode(cols[off_name])
+    return _Parsed(
+        occ, rep, lat, lon, coord_src, coord_present, coord_bad, ids, id_present, dup, time_basis
+    )
+
+
+@dataclass
+class _Offenses:
+    """Each row's offense as a code into the distinct labels, and their severity entries."""
+
+    column: str  # the raw column the labels come from
+    codes: np.ndarray  # per row, -1 for null
+    norm: list[str | None]  # the distinct labels normalised (DC label / NIBRS code)
+    entries: list[Any]  # severity entry per distinct label (None: unknown)
+    known: np.ndarray  # per row: the offense is in the severity index
+
+    def per_row(self, attr: str, typ: pa.DataType, rows: np.ndarray) -> pa.Array:
+        """An attribute of the severity entry for each of ``rows``."""
+        table = pa.array([getattr(e, attr) if e is not None else None for e in self.entries], typ)
+        return table.take(pa.array(self.codes[rows]))
+
+
+def _offenses(city: str, cols: Columns) -> _Offenses:
+    """Offenses -> NIBRS -> severity entries, once per distinct label."""
+    column = "offense_code" if city == "seattle" else "offense"
+    codes, distinct = _encode(cols[column])
     labels = distinct.to_pylist()
     if city == "seattle":
         norm = [None if v is None else sev.normalise_nibrs_code(v) for v in labels]
@@ -194,14 +225,26 @@ def ingest_frames(
         nibrs = [None if v is None else sev.DC_OFFENSE_TO_NIBRS.get(v) for v in norm]
     entries = [sev.NIBRS.get(c) if c else None for c in nibrs]
     known = np.array([e is not None for e in entries] + [False])[codes]
+    return _Offenses(column, codes, norm, entries, known)
 
-    lap("offenses_coordinates")
-    if dup is None:
-        dup = _dc_duplicates(cols, ids, id_present, files, has_object_id, rep.utc)
-    flag(dup, "duplicate")
-    flag(~id_present, "missing_id")
-    flag(~known, "unknown_offense", lambda i: [f"offense {v!r}" for v in raw_values(off_name, i)])
-    # The time of the incident (docs/incidents.md): occurred when present and plausible, else reported.
+
+@dataclass
+class _TimeChoice:
+    """The time of each incident: occurred when present and plausible, else reported."""
+
+    chosen: np.ndarray  # UTC instants (NaT: no plausible time)
+    use_occ: np.ndarray
+    both: np.ndarray  # both times parsed
+    lag: np.ndarray  # reported - occurred (0 where not both)
+    occ_in: np.ndarray  # occurred inside the plausible window
+    occ_after_rep: np.ndarray
+    occ_too_early: np.ndarray
+
+
+def _choose_times(
+    occ: ParsedTimes, rep: ParsedTimes, *, now: np.datetime64 | None, max_report_lag_days: float
+) -> _TimeChoice:
+    """The rule of docs/incidents.md: occurred when present and plausible, else reported."""
     now = now if now is not None else np.datetime64(pd.Timestamp.now("UTC").tz_localize(None), "us")
     latest = now + np.timedelta64(1, "D")
     max_lag = np.timedelta64(int(max_report_lag_days * 86400e6), "us")
@@ -218,27 +261,62 @@ def ingest_frames(
     occ_too_early = both & (lag > max_lag)
     use_occ = occ_in & ~occ_after_rep & ~occ_too_early
     chosen = np.where(use_occ, occ.utc, np.where(rep_ok, rep.utc, NAT))
+    return _TimeChoice(chosen, use_occ, both, lag, occ_in, occ_after_rep, occ_too_early)
+
+
+def _check_rows(
+    q: _Quarantine,
+    p: _Parsed,
+    off: _Offenses,
+    times: _TimeChoice,
+    raw_values: Any,
+) -> None:
+    """Flag rows in the order of REASONS (duplicates first: see ``_dc_duplicates``)."""
+    assert p.dup is not None
+    q.flag(p.dup, "duplicate")
+    q.flag(~p.id_present, "missing_id")
+    q.flag(
+        ~off.known,
+        "unknown_offense",
+        lambda i: [f"offense {v!r}" for v in raw_values(off.column, i)],
+    )
 
     def raw_times(i: np.ndarray) -> list[str]:
         o, r = raw_values("occurred", i), raw_values("reported", i)
         return [f"occurred {a!r}, reported {b!r}" for a, b in zip(o, r, strict=True)]
 
-    flag(~occ.present & ~rep.present, "missing_time")
-    flag((occ.unparseable | rep.unparseable) & np.isnat(chosen), "unparseable_time", raw_times)
-    flag(np.isnat(chosen), "implausible_time", raw_times)
-    flag(~coord_present, "missing_coordinates")
-    flag(coord_bad, "bad_coordinates")
-    flag((lat == 0) | (lon == 0), "zero_coordinates")
-    lap("checks")
-    cand = np.flatnonzero(reason == 0)
-    label_cols = _Labels(cols)
-    cand_points = project_distinct(lon[cand], lat[cand], crs)
+    q.flag(~p.occ.present & ~p.rep.present, "missing_time")
+    q.flag(
+        (p.occ.unparseable | p.rep.unparseable) & np.isnat(times.chosen),
+        "unparseable_time",
+        raw_times,
+    )
+    q.flag(np.isnat(times.chosen), "implausible_time", raw_times)
+    q.flag(~p.coord_present, "missing_coordinates")
+    q.flag(p.coord_bad, "bad_coordinates")
+    q.flag((p.lat == 0) | (p.lon == 0), "zero_coordinates")
+
+
+def _check_area(
+    q: _Quarantine,
+    city: str,
+    p: _Parsed,
+    labels: _Labels,
+    *,
+    area: PolygonLayer | str | None,
+    layers: dict[str, Any],
+    crs: str,
+) -> tuple[np.ndarray, UniquePoints, dict[str, tuple[np.ndarray, Any]]]:
+    """Flag rows outside the area; (candidate rows, their distinct points, layers joined)."""
+    n = len(q.reason)
+    cand = np.flatnonzero(q.kept)
+    cand_points = project_distinct(p.lon[cand], p.lat[cand], crs)
     joined: dict[str, tuple[np.ndarray, Any]] = {}  # layer -> (index per candidate row, stats)
     if area is not None:
         inside = np.zeros(n, dtype=bool)
         if isinstance(area, str):  # the area is a join layer's (e.g. Seattle's beats)
             layer = layers[area]
-            hint = _hint(city, area, label_cols, cand)
+            hint = _hint(city, area, labels, cand)
             idx, st = layer.assign(cand_points, hint=hint)
             joined[area] = (idx, st)
             where = f"more than {layer.snap_m:g} m from any {area}"
@@ -246,52 +324,47 @@ def ingest_frames(
             idx, _ = area.assign(cand_points)
             where = f"more than {area.snap_m:g} m outside {area.name}"
         inside[cand] = idx >= 0
-        flag(~inside, "out_of_area", where)
-    lap("area")
-    keep_mask = reason == 0
-    keep = np.flatnonzero(keep_mask)
-    kmask = pa.array(keep_mask)
-    nk = len(keep)
-    in_cand = _positions(cand, keep, n)  # keep is a subset of cand
-    keep_points = cand_points.rows(in_cand)
-    k_utc = chosen[keep]
-    # The joins and the quarantine run beside the assembly of the core columns
-    # (arrow, numpy and shapely release the GIL for their heavy parts).
-    pool = ThreadPoolExecutor(max_workers=2)
-    joined = {k: (idx[in_cand], st) for k, (idx, st) in joined.items()}
-    f_admin = pool.submit(
-        _admin_columns, city, cols, label_cols, keep, kmask, keep_points, k_utc, layers, joined
-    )
-    f_quarantine = pool.submit(_quarantine_table, raws, reason, detail)
-    pool.shutdown(wait=False)
+        q.flag(~inside, "out_of_area", where)
+    return cand, cand_points, joined
 
-    # Assemble kept rows.
+
+def _core_columns(
+    city: str,
+    tz: str,
+    cols: Columns,
+    raws: list[RawFile],
+    files: np.ndarray,
+    pos: np.ndarray,
+    keep: np.ndarray,
+    kmask: pa.Array,
+    p: _Parsed,
+    off: _Offenses,
+    times: _TimeChoice,
+) -> dict[str, Any]:
+    """The CORE_FIELDS columns of the kept rows."""
+    nk = len(keep)
+    k_utc = times.chosen[keep]
     hours = local_hours(k_utc, tz)
     shift_code = _shift_of_hours(hours).astype(np.int8)
-    k_codes = codes[keep]
-
-    def per_offense(attr: str, typ: pa.DataType) -> pa.Array:
-        table = pa.array([getattr(e, attr) if e is not None else None for e in entries], typ)
-        return table.take(pa.array(k_codes))
-
-    source_id = ids.filter(kmask).combine_chunks()
+    k_codes = off.codes[keep]
+    source_id = p.ids.filter(kmask).combine_chunks()
     # Seattle ids are unique once duplicates are out; DC CCNs repeat (victims).
     incident_id = _incident_ids(city, source_id, known_unique=city == "seattle")
     file_names = pa.array([str(r.path) for r in raws], pa.string())
     src_rows = np.concatenate([r.source_row.to_numpy() for r in raws]) if raws else np.zeros(0)
     offsets = np.cumsum([0] + [r.table.num_rows for r in raws])
     gpos = offsets[files] + pos
-    lag_h = np.where(both, lag / np.timedelta64(1, "h"), np.nan)[keep]
+    lag_h = np.where(times.both, times.lag / np.timedelta64(1, "h"), np.nan)[keep]
     if city == "seattle":
         weapon = pa.nulls(nk, pa.string())
-        implies = per_offense("implies_weapon", pa.bool_()).to_numpy(zero_copy_only=False)
+        implies = off.per_row("implies_weapon", pa.bool_(), keep).to_numpy(zero_copy_only=False)
         # True where the offense is about a weapon; unknown (null) otherwise.
         weapon_involved = pa.array(implies.astype(bool), mask=~implies.astype(bool))
     else:
         weapon = pc.utf8_upper(pc.utf8_trim_whitespace(cols["method"].filter(kmask)))
         armed = pc.fill_null(pc.is_in(weapon, pa.array(["GUN", "KNIFE"])), False)
-        weapon_involved = pc.or_(armed, per_offense("implies_weapon", pa.bool_()))
-    core = {
+        weapon_involved = pc.or_(armed, off.per_row("implies_weapon", pa.bool_(), keep))
+    return {
         "incident_id": incident_id,
         "city": _const(city, nk),
         "source_id": source_id,
@@ -301,45 +374,52 @@ def ingest_frames(
         "source_row": pa.array(src_rows[gpos[keep]], pa.int64()),
         "time": _ts(k_utc),
         "time_source": pa.DictionaryArray.from_arrays(
-            pa.array(use_occ[keep].astype(np.int8)), pa.array(["reported", "occurred"])
+            pa.array(times.use_occ[keep].astype(np.int8)), pa.array(["reported", "occurred"])
         ).cast(pa.string()),
-        "occurred": _ts(occ.utc[keep]),
-        "reported": _ts(rep.utc[keep]),
+        "occurred": _ts(p.occ.utc[keep]),
+        "reported": _ts(p.rep.utc[keep]),
         "report_lag_h": pa.array(lag_h, pa.float64(), from_pandas=True),
         "timezone": _const(tz, nk),
         "offense": cols["offense"].filter(kmask),
         "offense_code": pa.DictionaryArray.from_arrays(
-            pa.array(k_codes, mask=k_codes < 0), pa.array(norm, pa.string())
+            pa.array(k_codes, mask=k_codes < 0), pa.array(off.norm, pa.string())
         ).cast(pa.string()),
-        "offense_group": per_offense("group", pa.string()),
-        "severity": per_offense("severity", pa.float64()),
-        "is_violent": per_offense("is_violent", pa.bool_()),
-        "is_property": per_offense("is_property", pa.bool_()),
+        "offense_group": off.per_row("group", pa.string(), keep),
+        "severity": off.per_row("severity", pa.float64(), keep),
+        "is_violent": off.per_row("is_violent", pa.bool_(), keep),
+        "is_property": off.per_row("is_property", pa.bool_(), keep),
         "weapon_involved": weapon_involved,
         "weapon": weapon,
         "shift": pa.DictionaryArray.from_arrays(
             pa.array(shift_code), pa.array(["DAY", "EVENING", "MIDNIGHT"])
         ).cast(pa.string()),
-        "lat": pa.array(lat[keep], pa.float64()),
-        "lon": pa.array(lon[keep], pa.float64()),
+        "lat": pa.array(p.lat[keep], pa.float64()),
+        "lon": pa.array(p.lon[keep], pa.float64()),
     }
-    schema_fields = list(CORE_FIELDS)
-    arrays: list[Any] = [core[f.name] for f in schema_fields]
-    lap("assemble")
-    admin, admin_stats = f_admin.result()
-    for name, values in admin.items():
-        schema_fields.append(pa.field(name, pa.string()))
-        arrays.append(values)
-    incidents = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields))
-    lap("admin_join")  # what it took beyond the assembly it ran beside
-    quarantine = f_quarantine.result()
-    lap("quarantine")
+
+
+def _summary(
+    city: str,
+    tz: str,
+    raws: list[RawFile],
+    incidents: pa.Table,
+    quarantine: pa.Table,
+    q: _Quarantine,
+    keep: np.ndarray,
+    p: _Parsed,
+    times: _TimeChoice,
+    admin_stats: dict[str, Any],
+    max_report_lag_days: float,
+    clock: _Laps,
+) -> dict[str, Any]:
+    """What the ingest did, counted: rows read = rows kept + rows quarantined, by reason."""
+    nk = len(keep)
     rows_read = sum(r.n_rows for r in raws)
-    counts = np.bincount(reason, minlength=len(REASONS) + 1)
+    counts = np.bincount(q.reason, minlength=len(REASONS) + 1)
     by_reason = {r: int(counts[i + 1]) for i, r in enumerate(REASONS)}
     by_reason["malformed_row"] = sum(len(r.bad_rows) for r in raws)
-    src_counts = np.bincount(coord_src[keep], minlength=len(COORD_SOURCES))
-    src_names = COORD_SOURCES
+    src_counts = np.bincount(p.coord_src[keep], minlength=len(COORD_SOURCES))
+    occ, rep, use_occ = p.occ, p.rep, times.use_occ
     summary: dict[str, Any] = {
         "city": city,
         "timezone": tz,
@@ -361,9 +441,9 @@ def ingest_frames(
             "reported": int(nk - use_occ[keep].sum()),
         },
         "occurred_rejected": {
-            "after_reported": int(occ_after_rep[keep].sum()),
-            "lag_over_max": int(occ_too_early[keep].sum()),
-            "outside_window": int((occ.present & ~occ_in & ~np.isnat(occ.utc))[keep].sum()),
+            "after_reported": int(times.occ_after_rep[keep].sum()),
+            "lag_over_max": int(times.occ_too_early[keep].sum()),
+            "outside_window": int((occ.present & ~times.occ_in & ~np.isnat(occ.utc))[keep].sum()),
             "unparseable": int(occ.unparseable[keep].sum()),
         },
         "dst": {
@@ -373,12 +453,14 @@ def ingest_frames(
             "nonexistent_reported": int(rep.nonexistent[keep].sum()),
             "rule": "repeated hour -> earlier (daylight) instant; skipped hour -> +1 h",
         },
-        "time_basis": time_basis,
-        "coordinate_source": {k: int(v) for k, v in zip(src_names, src_counts, strict=True) if v},
+        "time_basis": p.time_basis,
+        "coordinate_source": {
+            k: int(v) for k, v in zip(COORD_SOURCES, src_counts, strict=True) if v
+        },
         "admin_join": admin_stats,
         "max_report_lag_days": max_report_lag_days,
-        "seconds": round(_time.perf_counter() - t0, 3),
-        "stage_seconds": laps,
+        "seconds": round(_time.perf_counter() - clock.t0, 3),
+        "stage_seconds": clock.laps,
     }
     if rows_read != summary["rows_kept"] + summary["rows_quarantined"]:  # pragma: no cover
         msg = (
@@ -386,6 +468,93 @@ def ingest_frames(
             f"{summary['rows_quarantined']} quarantined"
         )
         raise IngestError(msg)
+    return summary
+
+
+def ingest_frames(
+    city: str,
+    inputs: list[Path],
+    *,
+    layers: dict[str, Any],
+    area: PolygonLayer | str | None,
+    crs: str,
+    max_report_lag_days: float = DEFAULT_MAX_REPORT_LAG_DAYS,
+    now: np.datetime64 | None = None,
+) -> IngestResult:
+    """Read, parse, check, join and assemble ``inputs``, stage by stage (each timed).
+
+    ``area``: a polygon layer for the out-of-area check, or the name of one of ``layers``.
+    """
+    clock = _Laps()
+    if city not in CITIES:
+        msg = f"unknown city {city!r}: choose one of {CITIES}"
+        raise IngestError(msg)
+    tz = sea_src.TIMEZONE if city == "seattle" else dc_src.TIMEZONE
+    # Two files at a time: one is inflated while the other is parsed.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        raws = list(pool.map(read_raw, inputs))
+    cols, files, pos, has_object_id = _stage(city, raws)
+    q = _Quarantine(len(files))
+
+    def raw_values(name: str, idx: np.ndarray) -> list[Any]:
+        return cols[name].take(pa.array(idx)).to_pylist()
+
+    clock.lap("read")
+    parsed = _parse(city, cols, files, raws, tz)
+    clock.lap("times")
+    off = _offenses(city, cols)
+    clock.lap("offenses_coordinates")
+    if parsed.dup is None:
+        parsed.dup = _dc_duplicates(
+            cols, parsed.ids, parsed.id_present, files, has_object_id, parsed.rep.utc
+        )
+    times = _choose_times(parsed.occ, parsed.rep, now=now, max_report_lag_days=max_report_lag_days)
+    _check_rows(q, parsed, off, times, raw_values)
+    clock.lap("checks")
+    label_cols = _Labels(cols)
+    cand, cand_points, joined = _check_area(
+        q, city, parsed, label_cols, area=area, layers=layers, crs=crs
+    )
+    clock.lap("area")
+    keep_mask = q.kept
+    keep = np.flatnonzero(keep_mask)
+    kmask = pa.array(keep_mask)
+    in_cand = _positions(cand, keep, len(q.reason))  # keep is a subset of cand
+    keep_points = cand_points.rows(in_cand)
+    # The joins and the quarantine run beside the assembly of the core columns
+    # (arrow, numpy and shapely release the GIL for their heavy parts).
+    pool = ThreadPoolExecutor(max_workers=2)
+    joined = {k: (idx[in_cand], st) for k, (idx, st) in joined.items()}
+    f_admin = pool.submit(
+        _admin_columns,
+        city,
+        cols,
+        label_cols,
+        keep,
+        kmask,
+        keep_points,
+        times.chosen[keep],
+        layers,
+        joined,
+    )
+    f_quarantine = pool.submit(_quarantine_table, raws, q.reason, q.detail)
+    pool.shutdown(wait=False)
+    core = _core_columns(city, tz, cols, raws, files, pos, keep, kmask, parsed, off, times)
+    schema_fields = list(CORE_FIELDS)
+    arrays: list[Any] = [core[f.name] for f in schema_fields]
+    clock.lap("assemble")
+    admin, admin_stats = f_admin.result()
+    for name, values in admin.items():
+        schema_fields.append(pa.field(name, pa.string()))
+        arrays.append(values)
+    incidents = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields))
+    clock.lap("admin_join")  # what it took beyond the assembly it ran beside
+    quarantine = f_quarantine.result()
+    clock.lap("quarantine")
+    summary = _summary(
+        city, tz, raws, incidents, quarantine, q, keep, parsed, times, admin_stats,
+        max_report_lag_days, clock,
+    )  # fmt: skip
     return IngestResult(incidents, quarantine, summary)
 
 
