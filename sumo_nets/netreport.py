@@ -8,6 +8,7 @@ from the routes; ``plot_network`` draws the network with that traffic.
 
 from __future__ import annotations
 
+import json
 import xml.etree.ElementTree as ET
 from collections import Counter
 from pathlib import Path
@@ -158,3 +159,36 @@ def summary_line(name: str, report: dict[str, Any]) -> str:
             f"counted edge-hours (median GEH {fit['geh_median']})"
         )
     return line
+
+
+def report_scenario(folder: str | Path, out_dir: str | Path) -> tuple[dict[str, Any], Path]:
+    """The report of a built scenario (with what its build recorded) and its PNG, in ``out_dir``.
+
+    Returns the report and the PNG's path; ``network_report.json`` is written beside it.
+    """
+    from patrol_io.scenario_file import read_scenario_file
+
+    folder, out = Path(folder), Path(out_dir)
+    doc = read_scenario_file(folder)
+    name = str(doc["name"])
+    net = folder / doc["net"]
+    routes = folder / doc["routes"][0]
+    out.mkdir(parents=True, exist_ok=True)
+    report = network_report(net, routes=routes)
+    built = folder / "network_report.json"
+    if built.exists():
+        prior = json.loads(built.read_text())
+        for key in ("scc_before_pruning", "source_fixes", "count_fit", "aadt", "stations"):
+            if key in prior:
+                report[key] = prior[key]
+    report["build"] = doc.get("build", {})
+    (out / "network_report.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
+    stations = station_points(folder / "patrol.add.xml", net)
+    fit = report.get("count_fit")
+    extra = f", GEH<5 {fit['geh_lt5_share']:.0%} of counted edge-hours" if fit else ""
+    title = (
+        f"{name}: {report['junctions']} junctions, {report['edges']} edges, "
+        f"{report['km_centreline']} km{extra}"
+    )
+    png = plot_network(net, out / f"{name}.png", routes=routes, stations=stations, title=title)
+    return report, png

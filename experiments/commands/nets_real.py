@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -87,38 +86,14 @@ def _report(args: argparse.Namespace) -> int:
     folder = resolve_scenario(args.scenario, args.build_dir)
     doc = read_scenario_file(folder)
     name = str(doc["name"])
-    net = folder / doc["net"]
-    routes = folder / doc["routes"][0]
     out = Path(args.runs_dir) / "nets" / name
-    out.mkdir(parents=True, exist_ok=True)
-    report = netreport.network_report(net, routes=routes)
-    built = folder / "network_report.json"
-    if built.exists():
-        prior = json.loads(built.read_text())
-        for key in ("scc_before_pruning", "source_fixes", "count_fit", "aadt", "stations"):
-            if key in prior:
-                report[key] = prior[key]
-    report["build"] = doc.get("build", {})
-    (out / "network_report.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
-    stations = netreport.station_points(folder / "patrol.add.xml", net)
-    png = netreport.plot_network(
-        net, out / f"{name}.png", routes=routes, stations=stations, title=_title(name, report)
-    )
+    report, png = netreport.report_scenario(folder, out)
     write_run_info(
         out,
         config={"scenario": name, "folder": str(folder)},
         seed=(doc.get("build") or {}).get("seed"),
-        inputs=[net, routes, scenario_file(folder)],
+        inputs=[folder / doc["net"], folder / doc["routes"][0], scenario_file(folder)],
     )
     print(netreport.summary_line(name, report))
     print(f"wrote {out / 'network_report.json'} and {png}")
     return 0
-
-
-def _title(name: str, report: dict) -> str:
-    fit = report.get("count_fit")
-    extra = f", GEH<5 {fit['geh_lt5_share']:.0%} of counted edge-hours" if fit else ""
-    return (
-        f"{name}: {report['junctions']} junctions, {report['edges']} edges, "
-        f"{report['km_centreline']} km{extra}"
-    )
