@@ -35,14 +35,14 @@ from forecasting.incidents.ingest._errors import (
     SchemaMismatchError,
     StrictQuarantineError,
 )
+from forecasting.incidents.ingest._parse import DEFAULT_MAX_REPORT_LAG_DAYS
 from forecasting.incidents.ingest._pipeline import (
     AREA_TOLERANCE_M,
     CITIES,
-    DEFAULT_MAX_REPORT_LAG_DAYS,
-    REASONS,
     IngestResult,
     ingest_frames,
 )
+from forecasting.incidents.ingest._quarantine import REASONS
 from patrol_io.data_dir import resolve_data_dir
 
 __all__ = [
