@@ -27,10 +27,9 @@ CRIME_FILE = "dc/crime/dc_crime_incidents_2024.csv.gz"  # under the data folder
 
 def run(*, runs_dir: str | Path, data_dir: str | Path | None) -> Path:
     from experiments.paths import data_dir as resolve
+    from forecasting.evaluation.city import Split, load_city
     from forecasting.evaluation.evaluate import (
-        Split,
         baseline_models,
-        load_city,
         local_index,
         rolling_forecasts,
         score,

@@ -1,7 +1,8 @@
 """`patrol forecast train | evaluate | export`: the ST-GCN, the leaderboard, risk tables.
 
-The work is in :mod:`forecasting.evaluation.evaluate` (data, training view, evaluation)
-and :mod:`forecasting.export`; defaults come from ``TrainConfig`` and ``STGCNConfig``.
+The work is in :mod:`forecasting.evaluation` (``city``: the data over the split;
+``evaluate``: the protocol; ``leaderboard``: its outputs) and :mod:`forecasting.export`;
+defaults come from ``TrainConfig`` and ``STGCNConfig``.
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def _stgcn(args: argparse.Namespace, **model: Any) -> Any:
 def _city(args: argparse.Namespace) -> tuple[Any, Any, Any, list[Path]]:
     """(tensor, incidents, split, input files) of the command's --incidents and dates."""
     from experiments.paths import data_dir
-    from forecasting.evaluation.evaluate import Split, load_city
+    from forecasting.evaluation.city import Split, load_city
     from forecasting.incidents.ingest import expand_inputs
 
     files = [Path(p) for p in args.incidents]
@@ -192,7 +193,7 @@ def _models(args: argparse.Namespace) -> list[Any]:
 def _evaluate(args: argparse.Namespace) -> int:
     from experiments.paths import resolve_scenario
     from experiments.runinfo import write_run_info
-    from forecasting.evaluation.evaluate import evaluate_models
+    from forecasting.evaluation.leaderboard import evaluate_models
 
     tensor, incidents, split, files = _city(args)
     out = Path(args.out or Path(args.runs_dir) / "forecast" / f"{args.city}-eval")

@@ -17,8 +17,6 @@ it included: that is what a daily deployment sees). Metrics:
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -29,8 +27,6 @@ import numpy as np
 import pandas as pd
 
 from forecasting.evaluation.metrics import (
-    COVERAGES,
-    coverage_curve,
     daily_ranking_scores,
     hit_rate,
     mae,
@@ -47,12 +43,9 @@ from forecasting.models.baselines import (
     StaticKDE,
     history_view,
     target_array,
-    zone_areas_km2,
 )
 from forecasting.models.mohler import MohlerGrid
 from forecasting.space.tensors import HourlyTensor
-
-CURVE_COVERAGES = np.array([0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.10, 0.15, 0.20, 0.30])
 
 
 class EvaluationError(ValueError):
@@ -150,7 +143,10 @@ def rolling_forecasts(
     return out
 
 
-def _daily(values: np.ndarray, days: list[tuple[int, int]], mask: np.ndarray | None = None):
+def daily_sums(
+    values: np.ndarray, days: list[tuple[int, int]], mask: np.ndarray | None = None
+) -> np.ndarray:
+    """Per-day totals ``[D, Z]`` of hourly ``values`` (only the hours of ``mask`` when given)."""
     rows = []
     for a, b in days:
         v = values[a:b]
@@ -168,7 +164,7 @@ def score(
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(leaderboard: one row per model, per-shift table: model × shift)."""
     days = day_slices(rf.hours)
-    actual_daily = _daily(rf.actual, days)
+    actual_daily = daily_sums(rf.actual, days)
     shift_of = np.array([shift_of_hour(int(h)) for h in rf.hours.hour])
     rows, shift_rows = [], []
     for name, pred in rf.pred.items():
@@ -178,7 +174,7 @@ def score(
             "rmse": rmse(pred, rf.actual),
             "poisson_deviance": poisson_deviance(pred, rf.actual),
         }
-        row.update(daily_ranking_scores(_daily(pred, days), actual_daily, area_km2))
+        row.update(daily_ranking_scores(daily_sums(pred, days), actual_daily, area_km2))
         if edge_eval is not None:
             row.update(edge_eval.scores(pred, days))
         row["fit_s"] = rf.fit_seconds.get(name)
@@ -189,7 +185,9 @@ def score(
             sr: dict[str, Any] = {"model": name, "shift": shift}
             sr["mae"] = mae(pred[m], rf.actual[m])
             sr.update(
-                daily_ranking_scores(_daily(pred, days, m), _daily(rf.actual, days, m), area_km2)
+                daily_ranking_scores(
+                    daily_sums(pred, days, m), daily_sums(rf.actual, days, m), area_km2
+                )
             )
             shift_rows.append(sr)
     board = pd.DataFrame(rows).sort_values("pai@5%", ascending=False).reset_index(drop=True)
@@ -208,42 +206,6 @@ def training_view(tensor: HourlyTensor, *, fit_start: str, test_start: str) -> H
     )
 
 
-def evaluate_models(
-    models: Sequence[Forecaster],
-    tensor: HourlyTensor,
-    incidents: pd.DataFrame,
-    *,
-    split: Split,
-    out_dir: Path,
-    target: str = "severity",
-    scenario_dir: str | Path | None = None,
-    log: Any = print,
-    **extra: Any,
-) -> tuple[pd.DataFrame, list[Path]]:
-    """Rolling-origin forecasts of ``models``, scored; leaderboard, plots and summary in ``out_dir``.
-
-    With ``scenario_dir``, also hit rate and PAI at 5 % of its road length. A
-    trained ST-GCN is saved beside the leaderboard (``stgcn.pt``).
-    """
-    rf = rolling_forecasts(
-        models, tensor, incidents=incidents, target=target, log=log, **split.as_dict()
-    )
-    edge = None
-    if scenario_dir is not None:
-        edge = edge_evaluation(scenario_dir, tensor, incidents, rf, target=target)
-    area = zone_areas_km2(tensor)
-    board, shifts = score(rf, area_km2=area, edge_eval=edge)
-    paths = write_leaderboard(board, shifts, out_dir)
-    paths.append(plot_curves(rf, area, out_dir))
-    show = [m for m in ("stgcn", "kde", "mohler") if m in rf.pred][:3] or list(rf.pred)[:2]
-    paths.append(plot_sample_day(rf, tensor, out_dir, models=show))
-    paths.append(write_summary(board, rf, out_dir, **extra, zones=tensor.n_zones))
-    for m in models:
-        if m.name == "stgcn" and hasattr(m, "save"):
-            paths.append(m.save(out_dir / "stgcn.pt"))
-    return board, paths
-
-
 # --------------------------------------------------------------------------- road length
 
 
@@ -259,8 +221,8 @@ class EdgeEvaluation:
 
     def scores(self, pred: np.ndarray, days: list[tuple[int, int]]) -> dict[str, float]:
         out: dict[str, float] = {}
-        edge_pred = (self.share @ _daily(pred, days).T).T  # [D, E]
-        edge_actual = _daily(self.actual_by_hour, days)
+        edge_pred = (self.share @ daily_sums(pred, days).T).T  # [D, E]
+        edge_actual = daily_sums(self.actual_by_hour, days)
         for c in self.coverages:
             caught = total = 0.0
             for d in range(len(days)):
@@ -350,239 +312,3 @@ def edge_evaluation(
         share=share,
         actual_by_hour=actual,
     )
-
-
-# --------------------------------------------------------------------------- outputs
-
-
-def write_leaderboard(board: pd.DataFrame, shifts: pd.DataFrame, out_dir: Path) -> list[Path]:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [out_dir / "leaderboard.csv", out_dir / "leaderboard.md", out_dir / "by_shift.csv"]
-    board.to_csv(paths[0], index=False)
-    shifts.to_csv(paths[2], index=False)
-    cols = [c for c in board.columns if c not in ("fit_s", "predict_s_per_day")]
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in board.iterrows():
-        cells = [str(r[c]) if c == "model" else f"{float(r[c]):.4g}" for c in cols]
-        lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "Per shift (hit rate / PAI at 5 % of area):", ""]
-    lines += ["| model | shift | hit_rate@5% | pai@5% | mae |", "|---|---|---|---|---|"]
-    for _, r in shifts.iterrows():
-        lines.append(
-            f"| {r['model']} | {r['shift']} | {r['hit_rate@5%']:.4g} | {r['pai@5%']:.4g} | "
-            f"{r['mae']:.4g} |"
-        )
-    paths[1].write_text("\n".join(lines) + "\n")
-    return paths
-
-
-def plot_curves(rf: RollingForecast, area_km2: np.ndarray, out_dir: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    days = day_slices(rf.hours)
-    actual = _daily(rf.actual, days)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for name, pred in rf.pred.items():
-        p = _daily(pred, days)
-        hr = np.zeros(len(CURVE_COVERAGES))
-        tot = actual.sum()
-        for d in range(len(days)):
-            if actual[d].sum() > 0:
-                hr += coverage_curve(p[d], actual[d], area_km2, coverages=list(CURVE_COVERAGES)) * (
-                    actual[d].sum() / tot
-                )
-        style = "-" if name == "stgcn" else "--"
-        ax1.plot(100 * CURVE_COVERAGES, hr, style, marker="o", ms=3, label=name)
-        ax2.plot(100 * CURVE_COVERAGES, hr / CURVE_COVERAGES, style, marker="o", ms=3, label=name)
-    ax1.plot(100 * CURVE_COVERAGES, CURVE_COVERAGES, ":", color="grey", label="random")
-    ax1.set(xlabel="area flagged (%)", ylabel="hit rate", title="Hit rate vs coverage")
-    ax2.set(xlabel="area flagged (%)", ylabel="PAI", title="PAI vs coverage")
-    ax1.legend(fontsize=8)
-    fig.tight_layout()
-    path = out_dir / "coverage_curves.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-def plot_sample_day(
-    rf: RollingForecast,
-    tensor: HourlyTensor,
-    out_dir: Path,
-    *,
-    models: Sequence[str],
-    day: int | None = None,
-) -> Path:
-    """Forecast vs actual maps of one test day (hexagons when zones are H3 cells)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import PolyCollection
-
-    days = day_slices(rf.hours)
-    actual = _daily(rf.actual, days)
-    d = int(np.argmax(actual.sum(axis=1))) if day is None else day
-    polys = _zone_polygons(tensor)
-    panels = [("actual", actual[d])] + [(m, _daily(rf.pred[m], days)[d]) for m in models]
-    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 4.4))
-    for ax, (title, values) in zip(np.atleast_1d(axes), panels, strict=True):
-        vmax = float(np.quantile(values, 0.995)) or 1.0
-        if polys is not None:
-            coll = PolyCollection(polys, array=values, cmap="magma_r", edgecolors="none")
-            coll.set_clim(0, vmax)
-            ax.add_collection(coll)
-            ax.autoscale_view()
-        else:
-            ax.scatter(tensor.zone_lon, tensor.zone_lat, c=values, s=8, cmap="magma_r", vmax=vmax)
-        ax.set_title(f"{title}\n{rf.hours[days[d][0]].date()}")
-        ax.set_aspect(1.3)
-        ax.set_xticks([])
-        ax.set_yticks([])
-    fig.tight_layout()
-    path = out_dir / "sample_day_maps.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def _zone_polygons(tensor: HourlyTensor) -> list[np.ndarray] | None:
-    try:
-        import h3
-
-        return [np.array([(lo, la) for la, lo in h3.cell_to_boundary(z)]) for z in tensor.zone_ids]
-    except Exception:
-        return None
-
-
-def write_summary(board: pd.DataFrame, rf: RollingForecast, out_dir: Path, **extra: Any) -> Path:
-    best = best_baseline(board) if "stgcn" in set(board["model"]) else None
-    summary: dict[str, Any] = {
-        "test_start": str(rf.hours[0]),
-        "test_end": str(rf.hours[-1]),
-        "test_days": len(day_slices(rf.hours)),
-        "models": rf.described,
-        **extra,
-    }
-    if best is not None:
-        st = board.set_index("model")
-        summary["best_baseline"] = best
-        for c in COVERAGES:
-            k = f"pai@{round(c * 100)}%"
-            best_k = best_baseline(board, metric=k)
-            summary[f"stgcn_{k}_vs_best_baseline"] = float(st.loc["stgcn", k] / st.loc[best_k, k])
-            summary[f"best_baseline_{k}"] = best_k
-    path = out_dir / "summary.json"
-    path.write_text(json.dumps(summary, indent=2, default=str))
-    return path
-
-
-# --------------------------------------------------------------------------- city data
-
-MAX_CATEGORIES = 8
-INCIDENT_COLUMNS = ["incident_id", "time", "lat", "lon", "severity", "offense_group"]
-
-
-@dataclass(frozen=True)
-class Split:
-    """Fit on local dates [fit_start, test_start), test on [test_start, test_end) (end exclusive)."""
-
-    fit_start: str
-    test_start: str
-    test_end: str
-
-    def as_dict(self) -> dict[str, str]:
-        return {
-            "fit_start": self.fit_start,
-            "test_start": self.test_start,
-            "test_end": self.test_end,
-        }
-
-
-def read_city_incidents(
-    city: str, inputs: Sequence[str | Path], *, data_dir: str | Path | None = None
-) -> pd.DataFrame:
-    """The incidents of ``inputs``: ingested Parquet files as they are, raw files ingested here."""
-    from forecasting.incidents.ingest import ingest
-    from forecasting.pipeline import read_incidents
-
-    paths = [Path(p) for p in inputs]
-    if paths and all(p.suffix == ".parquet" for p in paths):
-        frames = [read_incidents(p) for p in paths]
-        missing = [str(p) for p, f in zip(paths, frames, strict=True) if "offense_group" not in f]
-        if missing:
-            msg = f"{missing[0]}: no offense_group column; make it with `patrol data ingest`"
-            raise EvaluationError(msg)
-        return pd.concat([f[INCIDENT_COLUMNS] for f in frames], ignore_index=True)
-    return ingest(city, paths, data_dir=data_dir).incidents.select(INCIDENT_COLUMNS).to_pandas()
-
-
-def _cache_key(city: str, inputs: Sequence[str | Path], h3_res: int, split: Split) -> str:
-    """Names the cached tensor after everything it is built from (files by size and mtime)."""
-    files = []
-    for p in sorted(Path(i).resolve() for i in inputs):
-        st = p.stat()
-        files.append([str(p), st.st_size, st.st_mtime_ns])
-    doc = {"city": city, "h3_res": h3_res, "split": split.as_dict(), "files": files}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
-
-
-def load_city(
-    city: str,
-    inputs: Sequence[str | Path],
-    *,
-    split: Split,
-    data_dir: str | Path,
-    h3_res: int = 8,
-    cache_dir: str | Path | None = None,
-) -> tuple[HourlyTensor, pd.DataFrame]:
-    """The city's zone × hour tensor (H3 over its outline) over the split, and its incidents.
-
-    ``inputs`` are ingested Parquet files or raw crime files (ingested with the
-    boundary files of ``data_dir``); built with the project's own stages
-    (``forecasting.incidents.ingest`` → ``forecasting.pipeline.zones_for`` →
-    ``build_hourly_tensor``) and cached under ``cache_dir`` when given.
-    """
-    from forecasting.incidents.ingest import CITY_TIMEZONES
-
-    if city not in CITY_TIMEZONES:
-        msg = f"unknown city {city!r}: choose one of {sorted(CITY_TIMEZONES)}"
-        raise EvaluationError(msg)
-    missing = [str(f) for f in inputs if not Path(f).exists()]
-    if missing:
-        msg = f"incident files for {city} not found: {missing[:3]}"
-        raise FileNotFoundError(msg)
-    cache = None
-    if cache_dir is not None:
-        cache = Path(cache_dir) / f"{city}-h3r{h3_res}-{_cache_key(city, inputs, h3_res, split)}"
-        if (cache.with_suffix(".npz")).is_file() and (cache.with_suffix(".parquet")).is_file():
-            return HourlyTensor.load(cache.with_suffix(".npz")), pd.read_parquet(
-                cache.with_suffix(".parquet")
-            )
-    from forecasting.pipeline import zones_for
-    from forecasting.space.build_tensors import build_hourly_tensor
-
-    incidents = read_city_incidents(city, inputs, data_dir=data_dir)
-    # category arrays are [T, Z] each: keep the main offense groups, pool the rest
-    top = incidents["offense_group"].value_counts().index[:MAX_CATEGORIES]
-    incidents["offense_group"] = incidents["offense_group"].where(
-        incidents["offense_group"].isin(top), "other"
-    )
-    tz = CITY_TIMEZONES[city]
-    zones = zones_for(city=city, level="h3", h3_res=h3_res, data_dir=data_dir)
-    tensor = build_hourly_tensor(
-        incidents,
-        zones,
-        start=pd.Timestamp(split.fit_start, tz=tz),
-        end=pd.Timestamp(split.test_end, tz=tz),
-        timezone=tz,
-    )
-    tensor.hours = tensor.hours.as_unit("ns")  # HourlyTensor.save stores asi8 as nanoseconds
-    if cache is not None:
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tensor.save(cache.with_suffix(".npz"))
-        incidents.to_parquet(cache.with_suffix(".parquet"))
-    return tensor, incidents
