@@ -13,7 +13,7 @@ import itertools
 import os
 from typing import TYPE_CHECKING, Any
 
-from patrol_sim.sumo_home import binary, ensure_sumo_env
+from patrol_io.sumo_home import binary, ensure_sumo_env
 
 if TYPE_CHECKING:
     from patrol_sim.scenario import Scenario
