@@ -296,7 +296,6 @@ class PatrolEnv(gym.Env):
         if self._replay is not None:
             self._speeds = self._replay.shift_speeds(shift)
             self._speed_now = self.road.speed  # what load left on the edges
-            self._replay_k = -1
             self._replay_next = self.t0  # set interval 0 before the first step
             self.t = self.t0
             self._replay_interval()
@@ -435,7 +434,6 @@ class PatrolEnv(gym.Env):
         for j in np.flatnonzero(target != self._speed_now).tolist():
             set_speed(ids[j], float(target[j]))
         self._speed_now = target
-        self._replay_k = k
         self._replay_next = self.t0 + (k + 1) * self._replay.period_s
 
     # -------------------------------------------------------------------- step

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from patrol_io.sumo_home import binary, sumo_env
 from patrol_sim.scenario import Scenario, load_scenario
 from patrol_sim.sumo_backend import episode_sumo_args
-from patrol_sim.sumo_home import binary, sumo_env
 
 TRAFFIC_DIR = "traffic"
 META_FILE = "recording.json"

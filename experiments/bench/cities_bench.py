@@ -32,9 +32,9 @@ import numpy as np
 from agents.baselines import make_policy
 from experiments.bench._common import BenchResult
 from experiments.bench.nets_bench import DATES, _uniform_risk
-from experiments.commands.nets import build_scenario
 from patrol_sim.env import PatrolEnv
 from patrol_sim.traffic import TrafficRecordingError, record_traffic
+from sumo_nets.recipes import build_scenario
 
 CITIES = ("seattle-downtown", "dc-downtown")
 MODES = ("micro", "replay", "none")
