@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import datetime as dt
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 from pathlib import Path
@@ -295,8 +296,12 @@ class PatrolEnv(gym.Env):
         self._conn = conn
         if self._replay is not None:
             self._speeds = self._replay.shift_speeds(shift)
-            self._speed_now = self.road.speed  # what load left on the edges
-            self._replay_next = self.t0  # set interval 0 before the first step
+            nominal = (SHIFTS[shift][1] - SHIFTS[shift][0]) * 3600
+            if self._replay.recorded_s(shift) < nominal:  # a partial recording ends the shift
+                self.t_end = min(self.t_end, self.t0 + self._replay.recorded_s(shift))
+            self._speed_now = self.road.speed.copy()  # what load left on the edges
+            self._route_edges: tuple[int, ...] | None = ()
+            self._replay_next = self.t0  # interval 0 from the first step
             self.t = self.t0
             self._replay_interval()
         self.date, self.shift, self.start_edge, self.sumo_seed = date, shift, start_edge, sumo_seed
@@ -403,6 +408,9 @@ class PatrolEnv(gym.Env):
         )  # fmt: skip
         c.vehicle.subscribe(PATROL_ID, PATROL_VARS)
         c.simulation.subscribe(SIM_VARS)
+        if self._replay is not None:
+            self._route_edges = (self.road.index[edge_id],)
+            self._sync_speeds(self._route_edges)
         self._vmax = self.scenario.patrol.max_speed
         self._last_odo = 0.0
         # run until SUMO has inserted it (a blocked lane can delay departure)
@@ -425,16 +433,31 @@ class PatrolEnv(gym.Env):
             self._replay_interval()
 
     def _replay_interval(self) -> None:
-        """Set the recorded speeds of the interval the simulation enters now (replay mode)."""
+        """Enter the next recording interval (replay mode).
+
+        Lazily: SUMO gets the interval's speed only on the edges the patrol can
+        feel — its route (set again at each decision) and the exits it observes —
+        not on every edge of the city at every boundary. Routing (to a station,
+        out of a dead end) first brings every edge up to date.
+        """
         assert self._replay is not None
         # by time since the shift's start; a longer (DST) shift keeps the last interval
         k = min(int((self.t - self.t0) // self._replay.period_s), len(self._speeds) - 1)
-        target = self._speeds[k]
-        set_speed, ids = self._conn.edge.setMaxSpeed, self.road.ids
-        for j in np.flatnonzero(target != self._speed_now).tolist():
-            set_speed(ids[j], float(target[j]))
-        self._speed_now = target
+        self._speed_target = self._speeds[k]
         self._replay_next = self.t0 + (k + 1) * self._replay.period_s
+        self._sync_speeds(self._route_edges)
+
+    def _sync_speeds(self, edges: Sequence[int] | None) -> None:
+        """Give these edges (None: all) the current interval's replayed speed in SUMO."""
+        if self._replay is None:
+            return
+        target, now = self._speed_target, self._speed_now
+        todo = np.flatnonzero(target != now).tolist() if edges is None else edges
+        set_speed, ids = self._conn.edge.setMaxSpeed, self.road.ids
+        for j in todo:
+            if now[j] != target[j]:
+                set_speed(ids[j], float(target[j]))
+                now[j] = target[j]
 
     # -------------------------------------------------------------------- step
     def action_masks(self) -> np.ndarray:
@@ -509,6 +532,9 @@ class PatrolEnv(gym.Env):
         ``setRouteID`` costs a sixth of ``setRoute`` with a new edge list (which
         builds a new route each call; measured in docs/benchmarks.md).
         """
+        if self._replay is not None:
+            self._route_edges = (cur, nxt)
+            self._sync_speeds(self._route_edges)
         rid = self._pair_routes.get((cur, nxt))
         if rid is None:
             rid = self._pair_routes[(cur, nxt)] = f"patrol_next_{cur}_{nxt}"
@@ -723,6 +749,7 @@ class PatrolEnv(gym.Env):
 
     def _go_refuel(self, road: str) -> None:
         c = self._conn
+        self._sync_speeds(None)  # routing reads every edge's speed
         best = None
         for st in self.scenario.stations:
             r = c.simulation.findRoute(road, st.edge, vType=self.scenario.patrol.vtype)
@@ -731,15 +758,18 @@ class PatrolEnv(gym.Env):
         if best is None:
             return  # no station reachable from here: keep patrolling, try at the next junction
         _, st, edges = best
+        self._route_edges = None  # a long route: every edge follows the recording
         c.vehicle.setRoute(PATROL_ID, edges)
         c.vehicle.setParkingAreaStop(PATROL_ID, st.id, duration=1e7)
         self.mode = Mode.REFUEL_TRIP
 
     def _reroute_from_dead_end(self, road: str) -> bool:
         c = self._conn
+        self._sync_speeds(None)  # routing reads every edge's speed
         for target in self.scenario.patrol.start_edges:
             r = c.simulation.findRoute(road, target, vType=self.scenario.patrol.vtype)
             if r.edges:
+                self._route_edges = None
                 c.vehicle.setRoute(PATROL_ID, list(r.edges))
                 return True
         return False
@@ -817,6 +847,7 @@ class PatrolEnv(gym.Env):
         cap = self.cfg.reward.idle_cap_s
         noise_sd = self.cfg.telemetry.gnss_risk_noise * (1.0 - gamma)
         travel_time = self._conn.edge.getTraveltime
+        self._sync_speeds(self.road.succ[self.cur])  # replay: the exits' travel times
         succ, ids, last, t = self.road.succ, self.road.ids, self.idle.last, self.t
         rows = [[0.0, 0.0, 0.0, 0.0] for _ in range(self.K + 1)]
         for s, j in enumerate(succ[self.cur]):

@@ -87,12 +87,15 @@ def record_traffic(
     shifts: Sequence[str] = tuple(SHIFT_WINDOWS),
     period_s: int = 300,
     seed: int = 0,
+    hours: float | None = None,
 ) -> Path:
     """Run the scenario's background traffic over each shift and store edge speeds.
 
     One SUMO run per shift, from the shift's start (the network starts empty, as
     in a ``micro`` episode) with the env's SUMO options, writing ``edgeData``
-    every ``period_s``. Returns the recording's ``recording.json``.
+    every ``period_s``. ``hours`` records only the first hours of each shift (a
+    city whose micro run takes hours): replay episodes then end there, truncated.
+    Returns the recording's ``recording.json``.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     unknown = [s for s in shifts if s not in SHIFT_WINDOWS]
@@ -107,6 +110,11 @@ def record_traffic(
     frames, runs = [], {}
     for shift in shifts:
         begin, end = SHIFT_WINDOWS[shift]
+        if hours is not None:
+            if not 0 < hours * 3600 <= end - begin:
+                msg = f"hours must be in (0, {(end - begin) / 3600:g}], got {hours}"
+                raise ValueError(msg)
+            end = begin + int(round(hours * 3600))
         if end > sc.demand_end_s:
             msg = f"{sc.root}: demand ends at {sc.demand_end_s} s, before the {shift} shift's end"
             raise ValueError(msg)
@@ -247,6 +255,11 @@ class SpeedReplay:
             )
             raise TrafficRecordingError(msg)
         return cls(meta, table, edge_ids, free_speed)
+
+    def recorded_s(self, shift: str) -> float:
+        """Seconds of ``shift`` the recording covers (its whole length unless recorded with hours)."""
+        run = self.meta["shifts"][shift]
+        return float(run["end_s"] - run["begin_s"])
 
     def shift_speeds(self, shift: str) -> np.ndarray:
         """[intervals, E] speed limits (m/s) of ``shift``; the edge's own where none was recorded.

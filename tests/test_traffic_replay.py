@@ -43,34 +43,39 @@ def _rollout(env: PatrolEnv, seed: int, n: int) -> list[tuple]:
     return out
 
 
-def _sumo_speeds(env: PatrolEnv) -> np.ndarray:
-    lane = env.backend.conn.lane
-    return np.array([lane.getMaxSpeed(lanes[0]) for lanes in env.road.lanes])
+def _sumo_speed(env: PatrolEnv, j: int) -> float:
+    return float(env.backend.conn.lane.getMaxSpeed(env.road.lanes[j][0]))
 
 
-def test_recording_round_trips_into_the_edges_speeds(recorded: Path) -> None:
-    """Record -> replay: SUMO's edges carry the recorded speeds, interval by interval."""
+@pytest.mark.parametrize("obs_mode", ["local", "paper"])
+def test_recording_round_trips_into_the_edges_speeds(recorded: Path, obs_mode: str) -> None:
+    """Record -> replay: the edges the patrol drives and sees carry the recorded speeds.
+
+    (The env sets them lazily, on the patrol's route and, in ``local`` observations,
+    on the exits whose travel time it observes.)
+    """
     table = read_edgedata(recorded / TRAFFIC_DIR / f"{SHIFT}.edgedata.xml.gz")
     factor = congestion_factor(table)
-    env = PatrolEnv(recorded, traffic="replay", shift=SHIFT, incidents="none")
+    env = PatrolEnv(recorded, traffic="replay", shift=SHIFT, incidents="none", obs_mode=obs_mode)
     try:
         env.reset(seed=0)
-        free = env.road.speed
-        index = env.road.index
-        begin = env.t0
-        seen_slow = 0
-        for k in range(3):  # the first three 10-min intervals
-            while env.t < begin + k * 600 + 1:
-                env.step(0)
-            now = _sumo_speeds(env)
-            rows = (table["begin"] == begin + k * 600).to_numpy()
-            expected = free.copy()
-            for e, f in zip(table["edge_id"][rows], factor[rows], strict=True):
-                if e in index:
-                    expected[index[e]] = max(f * free[index[e]], MIN_REPLAY_SPEED)
-            np.testing.assert_allclose(now, expected, rtol=1e-9)
-            seen_slow += int((now < free - 1e-6).sum())
-        assert seen_slow > 0  # the recording did slow some edges down
+        free, ids = env.road.speed, env.road.ids
+        seen = env.exits() if obs_mode == "local" else []
+        slowed = checked = 0
+        for _ in range(200):
+            k = int((env.t - env.t0) // 600)
+            rows = (table["begin"] == env.t0 + k * 600).to_numpy()
+            recorded_k = dict(zip(table["edge_id"][rows], factor[rows], strict=True))
+            for j in [env.current_edge(), *seen]:
+                f = recorded_k.get(ids[j])
+                expected = free[j] if f is None else max(f * free[j], MIN_REPLAY_SPEED)
+                assert _sumo_speed(env, j) == pytest.approx(expected, rel=1e-9), (k, ids[j])
+                slowed += int(expected < free[j] - 1e-6)
+                checked += 1
+            env.step(0)
+            seen = env.exits() if obs_mode == "local" else []
+        assert env.t - env.t0 > 1200  # three intervals at least
+        assert slowed > 0 and checked >= 200  # the recording did slow edges the patrol drove
     finally:
         env.close()
 

@@ -21,6 +21,10 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--shift", nargs="+", default=list(SHIFT_WINDOWS), choices=list(SHIFT_WINDOWS))
     p.add_argument("--period", type=int, default=300, help="recording interval, s")
     p.add_argument("--seed", type=int, default=0, help="SUMO seed of the recording run")
+    p.add_argument(
+        "--hours", type=float, default=None,
+        help="record only the first hours of each shift (replay episodes end there)",
+    )  # fmt: skip
     p.add_argument("--build-dir", default=None)
     p.set_defaults(func=_record)
 
@@ -28,7 +32,9 @@ def register(verbs: argparse._SubParsersAction) -> None:
 def _record(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     sdir = resolve_scenario(args.scenario, args.build_dir)
-    meta = record_traffic(sdir, shifts=args.shift, period_s=args.period, seed=args.seed)
+    meta = record_traffic(
+        sdir, shifts=args.shift, period_s=args.period, seed=args.seed, hours=args.hours
+    )
     shifts = json.loads(meta.read_text())["shifts"]
     print(f"wrote {meta.parent} (shifts {', '.join(shifts)}) in {time.perf_counter() - t0:.1f} s")
     return 0
