@@ -163,8 +163,15 @@ def _compare(mic: list[dict[str, Any]], rep: list[dict[str, Any]]) -> dict[str, 
         "edge_tt_rel_err_p90": float(np.quantile(e, 0.9)),
         "edge_tt_rel_bias_median": float(np.median(bias)),
         "path_tt_rel_err_median": float(np.median(path_errs)),
-        "l_per_km_micro": float(np.nanmedian([m["l_per_km"] for m in mic])),
-        "l_per_km": float(np.nanmedian([r["l_per_km"] for r in rep])),
+        # over the pairs driven whole: after a reinsertion replay stops following the path
+        "l_per_km_micro": float(
+            np.nanmedian([m["l_per_km"] for m in mic if m["clean"]] or [np.nan])
+        ),
+        "l_per_km": float(
+            np.nanmedian(
+                [r["l_per_km"] for m, r in zip(mic, rep, strict=True) if m["clean"]] or [np.nan]
+            )
+        ),
         "pairs_without_teleport": float(sum(m["clean"] for m in mic)),
     }
 

@@ -18,9 +18,9 @@ netconvert_extra: ["--tls.guess.threshold", "40"]
 traffic:
   mode: counts          # route flows fitted to DDOT 2024 AADT x the hourly profile
   # Share of the counted volume simulated. At 1.0 (~600 k vehicles/day) this network,
-  # which has no signal timings from DDOT, gridlocks in the peak (7 800 vehicles queued
-  # after 15 min); 0.25 keeps the counted pattern free-flowing. The fit is reported
-  # against the scaled targets (count_fit.json); set 1.0 to study congestion.
+  # which has no lane or signal data from DDOT, gridlocks in the peak; even 0.25 jams
+  # within the DAY shift's first hour or two (docs/networks.md, "Why dc-downtown jams").
+  # The fit is reported against the scaled targets (count_fit.json).
   scale: 0.25
   candidates: 4000      # candidate routes (randomTrips, fringe factor 10) the fit draws on
 stations:
