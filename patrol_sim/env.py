@@ -35,6 +35,7 @@ import pandas as pd
 from gymnasium import spaces
 from traci import constants as tc
 
+from patrol_io.scenario_file import scenario_file
 from patrol_sim.idleness import IdlenessTracker
 from patrol_sim.incidents import (
     EpisodeIncidents,
@@ -181,7 +182,7 @@ class PatrolEnv(gym.Env):
         if cfg.obs_mode == "paper":
             if "zone_risk" not in sc.risk:
                 raise RiskTableError(
-                    f"{sc.root / 'scenario.yaml'}: obs_mode 'paper' needs risk.zone_risk"
+                    f"{scenario_file(sc.root)}: obs_mode 'paper' needs risk.zone_risk"
                 )
             self.zone_risk = HourlyRisk.from_parquet(sc.risk["zone_risk"], "zone_id")
             znz = self.zone_risk.risk[self.zone_risk.risk > 0]

@@ -68,7 +68,7 @@ def test_no_import_statement_breaks_the_rules(package: str) -> None:
 
 # Files of the cities branch (issue 12) that still name scenario.yaml in a message or an
 # existence check; they import patrol_io.scenario_file once that branch is merged.
-PENDING = {"patrol_sim/env.py", "experiments/bench/env_bench.py"}
+PENDING: set[str] = set()
 
 
 def test_contract_files_are_opened_by_the_contract_package_only() -> None:

@@ -32,6 +32,7 @@ import numpy as np
 from agents.baselines import make_policy
 from experiments.bench._common import BenchResult
 from experiments.bench.nets_bench import DATES, _uniform_risk
+from patrol_io.scenario_file import is_built
 from patrol_sim.env import PatrolEnv
 from patrol_sim.traffic import TrafficRecordingError, record_traffic
 from sumo_nets.recipes import build_scenario
@@ -220,7 +221,7 @@ def _order(rewards: dict[str, float]) -> list[str]:
 
 def _ensure(name: str, build: Path, data: Path | None) -> Path:
     folder = build / "scenarios" / name
-    if not (folder / "scenario.yaml").exists():
+    if not is_built(folder):
         build_scenario(name, build=build, data=data, seed=0)
     _uniform_risk(folder, DATES[name])
     try:

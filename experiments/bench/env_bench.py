@@ -27,6 +27,7 @@ import numpy as np
 
 from agents.baselines import GreedyRiskPolicy
 from experiments.bench._common import BenchResult
+from patrol_io.scenario_file import is_built
 from patrol_io.sumo_home import binary, sumo_env
 from patrol_sim.env import PATROL_ID, PatrolEnv
 from patrol_sim.parallel import EnvFactory, ProcessVectorEnv
@@ -171,7 +172,7 @@ def run(
 ) -> Path:
     res = BenchResult("env")
     sdir = Path(build) / "scenarios" / "synthetic"
-    if not (sdir / "scenario.yaml").exists():
+    if not is_built(sdir):
         build_scenario("synthetic", build=build, seed=0)
     scenario = str(sdir)
 
