@@ -431,6 +431,7 @@ class PatrolEnv(gym.Env):
             terminated, truncated = False, False
         else:
             terminated, truncated = self._advance(acct)
+        acct.hours = (self.t - t_start) / 3600.0
         reward = acct.reward(self.cfg.reward)
         self.stats["reward"] += float(reward)
         obs = self._observe()
