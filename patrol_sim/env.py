@@ -508,7 +508,8 @@ class PatrolEnv(gym.Env):
                 continue
             if not road:  # teleporting: not on the network this step
                 continue
-            fuel = res[VAR_FUELCONSUMPTION] * dt_s / 1000.0 / density  # mg/s -> l
+            # mg/s -> l; the last step of a drying tank drains what is left, no more
+            fuel = min(res[VAR_FUELCONSUMPTION] * dt_s / 1000.0 / density, self.fuel_l)
             self.fuel_l -= fuel
             acct.fuel_l += fuel
             self.stats["fuel_l"] += fuel
