@@ -1,4 +1,4 @@
-"""Shared fixtures: a built synthetic city (real netconvert/randomTrips), data paths."""
+"""Shared fixtures: the real data folder, the built synthetic city, the hand-made crossroads."""
 
 from __future__ import annotations
 
@@ -6,8 +6,10 @@ import shutil
 from pathlib import Path
 
 import pytest
+from testkit import crossroads_scenario
 
 from experiments.paths import data_dir
+from patrol_sim.env import PatrolEnv
 
 
 @pytest.fixture(scope="session")
@@ -34,3 +36,21 @@ def synthetic_copy(synthetic_build: Path, tmp_path: Path) -> Path:
     dst = tmp_path / "synthetic"
     shutil.copytree(synthetic_build, dst)
     return dst
+
+
+@pytest.fixture
+def crossroads_env(tmp_path: Path):
+    """Factory: a PatrolEnv on a fresh crossroads scenario (no traffic, no incidents)."""
+    envs: list[PatrolEnv] = []
+
+    def make(scenario: dict | None = None, **settings) -> PatrolEnv:
+        for env in envs:
+            env.close()  # libsumo: one simulation per process
+        folder = crossroads_scenario(tmp_path / f"x{len(envs)}", **(scenario or {}))
+        env = PatrolEnv(folder, **{"background_traffic": False, "incidents": "none", **settings})
+        envs.append(env)
+        return env
+
+    yield make
+    for env in envs:
+        env.close()

@@ -69,12 +69,6 @@ def test_decisions_only_at_junctions_with_choice(quiet_env: PatrolEnv) -> None:
         assert not (term or trunc)
 
 
-def test_slots_follow_turning_angle(quiet_env: PatrolEnv) -> None:
-    road = quiet_env.road
-    for angles in road.succ_angle:
-        assert angles == sorted(angles)
-
-
 def test_same_seed_same_episode_with_traffic(synthetic_build: Path) -> None:
     env = PatrolEnv(synthetic_build)
     try:
@@ -110,9 +104,14 @@ def test_second_libsumo_env_in_one_process_is_refused(
 
 def test_invalid_actions_are_mapped_and_counted(quiet_env: PatrolEnv) -> None:
     obs, _ = quiet_env.reset(seed=2)
-    bad = int(np.flatnonzero(obs["action_mask"] == 0)[-1])
+    mask = obs["action_mask"].astype(bool)
+    n_exits = len(quiet_env.exits())
+    bad = int(np.flatnonzero(~mask)[-1])  # the widest slot's scan action: beyond every exit
+    assert bad == 2 * quiet_env.K - 1
     obs, _, _, _, info = quiet_env.step(bad)
-    assert info["invalid_action"] and obs["action_mask"][info["mapped_action"]] in (0, 1)
+    # mapped to the nearest valid slot (the last exit), keeping the scan flag
+    assert info["invalid_action"] and info["mapped_action"] == 2 * (n_exits - 1) + 1
+    assert mask[info["mapped_action"]]
     obs, _, _, _, info = quiet_env.step(10_000)
     assert info["invalid_action"]
     obs, _, _, _, info = quiet_env.step(-3)
@@ -194,13 +193,6 @@ def test_removed_patrol_is_reinserted_and_counted(quiet_env: PatrolEnv) -> None:
     obs, _, term, trunc, info = quiet_env.step(0)
     assert quiet_env.stats["reinsertions"] == 1
     assert not term and PATROL_ID in quiet_env._conn.vehicle.getIDList()
-
-
-def test_midnight_shift_crosses_midnight_and_dst(
-    quiet_env: PatrolEnv, synthetic_copy: Path
-) -> None:
-    obs, info = quiet_env.reset(seed=0, options={"shift": "MIDNIGHT", "date": "2024-10-10"})
-    assert quiet_env.t0 == 23 * 3600 and quiet_env.t_end == 31 * 3600
 
 
 def test_risk_table_not_covering_the_episode_is_refused(quiet_env: PatrolEnv) -> None:

@@ -1,0 +1,478 @@
+"""What PatrolEnv computes, proven on a hand-made crossroads in real SUMO.
+
+Every junction of the crossroads (tests/testkit.py) has at least two exits, so
+each macro step enters exactly one edge at ``info["sim_time"]``: rewards,
+idleness and interception can be computed by hand from the public ``info``
+and compared with what the env says.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import subprocess
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import sumolib
+from testkit import STATION_EDGE, TZ, WEST_IN, crossroads_net
+
+from patrol_sim.env import PatrolEnv
+from patrol_sim.reward import RewardWeights
+from patrol_sim.sumo_home import binary, sumo_env
+
+DATE = "2024-10-01"
+T0 = 15 * 3600.0  # the EVENING shift starts at 15:00 local = SUMO second 54 000
+ONLY = dict.fromkeys(
+    ("coverage", "revisit", "fuel_per_l", "time_per_h", "intercept", "dry"), 0.0
+)  # every weight off: a test switches on the term it checks
+
+
+def _weights(**on: float) -> RewardWeights:
+    return RewardWeights(**{**ONLY, **on})
+
+
+def _edge_names(env: PatrolEnv, indices: list[int]) -> list[str]:
+    return [env.road.ids[j] for j in indices]
+
+
+# ---------------------------------------------------------------- actions
+
+
+EXITS_FROM_WEST = {  # eastbound into the centre
+    0: "n1_1-n1_2",  # sharpest left: north
+    1: "n1_1-n2_1",  # straight: east
+    2: "n1_1-n1_0",  # right: south
+    3: "n1_1-n0_1",  # U-turn: back west
+}
+
+
+@pytest.mark.parametrize("scan", [0, 1])
+def test_slot_s_drives_onto_exit_s(crossroads_env, scan: int) -> None:
+    """Slot 0 is the sharpest left, then straight, right, and the U-turn last."""
+    env = crossroads_env()
+    for slot, expected in EXITS_FROM_WEST.items():
+        obs, info = env.reset(seed=0, options={"date": DATE})
+        assert info["edge"] == WEST_IN
+        assert _edge_names(env, env.exits()) == list(EXITS_FROM_WEST.values())
+        mask = obs["action_mask"].astype(bool)
+        assert mask.tolist() == [True] * 8 + [False] * (2 * env.K - 8) + [True, True]
+        _, _, _, _, info = env.step(2 * slot + scan)
+        assert not info["invalid_action"]
+        assert info["edge"] == expected  # the patrol entered the edge the slot names
+
+
+def test_corner_exits_are_the_turn_and_the_u_turn(crossroads_env) -> None:
+    """At a corner (two exits) the mask opens slots 0-1 and dwell; slot 1 is the U-turn."""
+    env = crossroads_env()
+    env.reset(seed=0, options={"date": DATE})
+    _, _, _, _, info = env.step(2)  # straight, east
+    _, _, _, _, info = env.step(0)  # left at n2_1: north, onto the edge into corner n2_2
+    assert info["edge"] == "n2_1-n2_2"
+    assert _edge_names(env, env.exits()) == ["n2_2-n1_2", "n2_2-n2_1"]
+    assert env.action_masks().tolist() == [True] * 4 + [False] * (2 * env.K - 4) + [True, True]
+    _, _, _, _, info = env.step(2)
+    assert info["edge"] == "n2_2-n2_1"
+
+
+# ----------------------------------------------------------------- reward
+
+
+def _drive(env: PatrolEnv, actions: list[int], *, seed: int = 0) -> list[dict]:
+    """Infos of the reset and each step, each with the step's reward."""
+    _, info = env.reset(seed=seed, options={"date": DATE})
+    out = [dict(info, reward=0.0)]
+    for a in actions:
+        _, r, term, trunc, info = env.step(a)
+        out.append(dict(info, reward=r))
+        assert not (term or trunc)
+    return out
+
+
+def _random_walk(n: int, seed: int = 3) -> list[int]:
+    """Exit slots 0-1 (every junction has two), with and without scan."""
+    return [int(a) for a in np.random.default_rng(seed).integers(0, 4, size=n)]
+
+
+def test_coverage_is_risk_times_capped_idleness_on_each_entered_edge(crossroads_env) -> None:
+    rho = {"n1_1-n2_1": 3.6, "n2_1-n1_1": 1.8, "n1_1-n0_1": 7.2, WEST_IN: 0.9}
+    cap = 60.0
+    env = crossroads_env(
+        {"risk": rho}, reward=_weights(coverage=2.0, idle_cap_s=cap), dwell_s=120.0
+    )
+    # east, U-turn, straight west, U-turn, straight east, U-turn, ... : the same edges again
+    steps = _drive(env, [2, 4, 2, 4, 2, 4, 2, 4] + _random_walk(30))
+    last = dict.fromkeys(env.road.ids, T0)
+    capped = 0
+    for info in steps[1:]:
+        e, t = info["edge"], info["sim_time"]
+        idle = t - last[e]
+        capped += idle > cap
+        expected = 2.0 * rho.get(e, 0.0) * min(idle, cap) / 3600.0
+        assert info["reward"] == pytest.approx(expected, rel=1e-6, abs=1e-12), e
+        assert info["covered"] == pytest.approx(expected / 2.0, rel=1e-6, abs=1e-12)
+        last[e] = t
+    assert 0 < capped < len(steps) - 1  # both sides of the cap were exercised
+    np.testing.assert_allclose(
+        env.idleness_now(), env.t - np.array([last[e] for e in env.road.ids])
+    )
+
+
+def test_revisit_penalty_inside_its_window_only(crossroads_env) -> None:
+    window = 45.0
+    env = crossroads_env(reward=_weights(revisit=3.0, revisit_window_s=window))
+    steps = _drive(env, [2, 4, 2, 4, 2, 4] + _random_walk(30, seed=5))
+    last = dict.fromkeys(env.road.ids, T0)
+    inside = outside = 0
+    for info in steps[1:]:
+        e, t = info["edge"], info["sim_time"]
+        idle = t - last[e]
+        inside += idle < window
+        outside += idle >= window
+        assert info["reward"] == pytest.approx(-3.0 * max(0.0, 1.0 - idle / window), abs=1e-12)
+        last[e] = t
+    assert inside and outside
+
+
+def test_time_cost_is_elapsed_hours(crossroads_env) -> None:
+    env = crossroads_env(reward=_weights(time_per_h=0.5))
+    steps = _drive(env, [2, 2 * env.K] + _random_walk(10))  # a dwell among the drives
+    for info in steps[1:]:
+        assert info["elapsed_s"] > 0
+        assert info["reward"] == pytest.approx(-0.5 * info["elapsed_s"] / 3600.0, rel=1e-12)
+
+
+def test_fuel_cost_is_litres_drained(crossroads_env) -> None:
+    env = crossroads_env(reward=_weights(fuel_per_l=0.2))
+    steps = _drive(env, _random_walk(12))
+    for before, info in zip(steps, steps[1:], strict=False):
+        used = before["fuel_l"] - info["fuel_l"]
+        assert used > 0
+        assert info["reward"] == pytest.approx(-0.2 * used, rel=1e-9)
+    assert env.episode_metrics()["fuel_l"] == pytest.approx(env.tank_l - steps[-1]["fuel_l"])
+
+
+def test_running_dry_costs_the_penalty_and_terminates(crossroads_env) -> None:
+    env = crossroads_env(reward=_weights(dry=50.0), tank_l=0.05, refuel_threshold=0.0)
+    env.reset(seed=0, options={"date": DATE})
+    rewards, term, trunc = [], False, False
+    while not (term or trunc):
+        _, r, term, trunc, info = env.step(0)
+        rewards.append(r)
+    assert term and not trunc  # terminated (no value beyond), not truncated
+    assert rewards[-1] == -50.0 and all(r == 0.0 for r in rewards[:-1])
+    assert info["ran_dry"] and info["fuel_l"] == 0.0
+    assert info["episode"]["ran_dry"] and info["episode"]["fuel_l"] == pytest.approx(0.05)
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step(0)
+
+
+# ------------------------------------------------------------------ dwell
+
+
+def test_dwell_length_credit_and_the_block_counts_as_patrolled(crossroads_env) -> None:
+    rho = 3.6
+    dwell_s = 200.0
+    env = crossroads_env(
+        {"risk": dict.fromkeys(EXITS_FROM_WEST.values(), rho) | {WEST_IN: rho}},
+        reward=_weights(coverage=1.0, idle_cap_s=1e9),
+        dwell_s=dwell_s,
+        record_every_s=1.0,
+    )
+    env.reset(seed=0, options={"date": DATE})
+    _, _, _, _, entered = env.step(2)  # onto n1_1-n2_1
+    _, r, _, _, info = env.step(2 * env.K)  # dwell at the end of the block
+    assert info["edge"] == entered["edge"] == "n1_1-n2_1"
+    assert env.stats["dwells"] == 1
+    # driving to the end of the block (<= 200 m) and the stop itself
+    assert dwell_s <= info["elapsed_s"] <= dwell_s + 30.0
+    traj = env.trajectory()
+    moved = np.hypot(*np.diff(traj[:, 1:], axis=0).T) > 0.01
+    still = traj[1:][~moved, 0]
+    still = still[still > entered["sim_time"]]
+    assert still.max() - still.min() == pytest.approx(dwell_s, abs=2.0)  # stopped, for dwell_s
+    # the credit is the risk watched while stopped: rho x dwell time, nothing else
+    assert r == pytest.approx(rho * dwell_s / 3600.0, rel=1e-6)
+    # the block was patrolled until the dwell ended: its idleness restarts there
+    assert env.idleness_now()[env.current_edge()] == 0.0
+    _, r2, _, _, after = env.step(2)  # drive on: right turn off the dwelled block
+    assert after["edge"] != info["edge"]
+
+
+def test_dwell_is_cut_and_credited_at_the_end_of_the_shift(crossroads_env, tmp_path: Path) -> None:
+    env = crossroads_env(
+        {"risk": {"n1_1-n2_1": 3.6}}, reward=_weights(coverage=1.0, idle_cap_s=1e9), dwell_s=1e6
+    )
+    env.reset(seed=0, options={"date": DATE})
+    _, _, _, _, entered = env.step(2)
+    _, r, term, trunc, info = env.step(2 * env.K)
+    assert trunc and not term
+    assert info["sim_time"] == T0 + 8 * 3600
+    stopped_from = info["sim_time"] - info["elapsed_s"]  # at most one block's drive before
+    assert r == pytest.approx(3.6 * (info["sim_time"] - stopped_from) / 3600.0, rel=0.01)
+    assert info["episode"]["sim_hours"] == pytest.approx(8.0)
+
+
+# ---------------------------------------------------------- interception
+
+
+def _point(net: sumolib.net.Net, edge: str, *, along: float, left_m: float = 0.0):
+    """(lon, lat) at ``along`` (share of the edge) and ``left_m`` to the left of its lane."""
+    shape = np.asarray(net.getEdge(edge).getLanes()[0].getShape())
+    a, b = shape[0], shape[-1]
+    d = (b - a) / np.linalg.norm(b - a)
+    p = a + along * (b - a) + left_m * np.array([-d[1], d[0]])
+    return net.convertXY2LonLat(float(p[0]), float(p[1]))
+
+
+def _incidents_file(path: Path, rows: list[tuple[float, tuple[float, float], float]]) -> str:
+    """Incidents at (seconds after the shift start, (lon, lat), severity)."""
+    start = pd.Timestamp(f"{DATE} 15:00", tz=TZ)
+    pd.DataFrame(
+        {
+            "time": [start + pd.Timedelta(seconds=s) for s, _, _ in rows],
+            "lon": [p[0] for _, p, _ in rows],
+            "lat": [p[1] for _, p, _ in rows],
+            "severity": [sev for _, _, sev in rows],
+        }
+    ).to_parquet(path)
+    return str(path)
+
+
+@pytest.fixture
+def west_incidents(tmp_path: Path) -> str:
+    """On the start edge: one on the road, one 60 m off it, one 100 m off it."""
+    net = sumolib.net.readNet(str(crossroads_net(tmp_path / "net")))
+    mid = {k: _point(net, WEST_IN, along=0.5, left_m=k) for k in (0.0, 60.0, 100.0)}
+    return _incidents_file(
+        tmp_path / "inc.parquet",
+        [(1.0, mid[0.0], 1.0), (1.0, mid[60.0], 10.0), (1.0, mid[100.0], 100.0)],
+    )
+
+
+@pytest.mark.parametrize(("action", "caught"), [(2, 1.0), (3, 11.0)])
+def test_interception_radius_and_scan_radius(
+    crossroads_env, west_incidents: str, action: int, caught: float
+) -> None:
+    """Within 40 m is caught; 60 m off the road only when scanning (80 m); 100 m never."""
+    env = crossroads_env(
+        incidents="replay", incidents_file=west_incidents, reward=_weights(intercept=5.0)
+    )
+    env.reset(seed=0, options={"date": DATE})
+    _, r, _, _, info = env.step(action)
+    assert info["intercepted"] == caught
+    assert r == 5.0 * caught
+    # back over the same spot within the window: nothing is counted twice
+    for a in (4, 2, 4):  # U-turn at the centre onto the westbound lane, U-turn, ...
+        _, r, _, _, info = env.step(a)
+        assert info["intercepted"] == 0.0 and r == 0.0
+    m = env.episode_metrics()
+    assert m["incidents"] == 3 and m["intercepted"] == int(caught > 1) + 1
+    assert env.stats["intercepted_severity"] == caught
+
+
+@pytest.mark.parametrize(("window_s", "caught"), [(3.0, 0.0), (900.0, 1.0)])
+def test_interception_window(crossroads_env, west_incidents: str, window_s: float, caught: float):
+    """The patrol reaches the incident ~10 s after it occurred: caught only within the window."""
+    env = crossroads_env(
+        incidents="replay", incidents_file=west_incidents, intercept_window_s=window_s
+    )
+    env.reset(seed=0, options={"date": DATE})
+    _, _, _, _, info = env.step(2)
+    assert info["intercepted"] == caught
+
+
+def test_incident_during_a_dwell_is_intercepted(crossroads_env, tmp_path: Path) -> None:
+    """A dwelling patrol watches its block: an incident there mid-dwell is caught."""
+    net = sumolib.net.readNet(str(crossroads_net(tmp_path / "net")))
+    end_of_block = _point(net, "n1_1-n2_1", along=0.97)
+    inc = _incidents_file(tmp_path / "inc.parquet", [(150.0, end_of_block, 2.0)])
+    env = crossroads_env(incidents="replay", incidents_file=inc, dwell_s=300.0)
+    env.reset(seed=0, options={"date": DATE})
+    _, _, _, _, info = env.step(2)
+    assert info["intercepted"] == 0.0
+    _, _, _, _, info = env.step(2 * env.K)
+    assert info["intercepted"] == 2.0
+
+
+# --------------------------------------------------------------- fuel
+
+
+def test_fuel_drained_matches_sumos_fuel_rate_on_the_same_trip(crossroads_env, tmp_path) -> None:
+    """The env's litres equal SUMO's own HBEFA fuel output of the same drive (±3 %)."""
+    env = crossroads_env()
+    steps = _drive(env, [2, 0, 0, 2, 0, 2])
+    scenario = env.scenario
+    path = [s["edge"] for s in steps]
+    env.close()
+    depart = steps[0]["sim_time"]  # the env's patrol is on its edge from this second
+    routes = tmp_path / "trip.rou.xml"
+    routes.write_text(
+        f'<routes><vehicle id="p" type="{scenario.patrol.vtype}" depart="{depart}" '
+        f'departLane="best" departPos="base" departSpeed="0"><route edges="{" ".join(path)}"/>'
+        "</vehicle></routes>"
+    )
+    out = tmp_path / "emissions.xml"
+    subprocess.run(
+        [binary("sumo"), "-n", str(scenario.net), "-a", str(scenario.additional[0]),
+         "-r", str(routes), "--begin", str(int(depart)), "--emission-output", str(out),
+         "--no-step-log", "true", "--no-warnings", "true"],
+        check=True, capture_output=True, env=sumo_env(),
+    )  # fmt: skip
+    rows = [
+        (float(ts.get("time")), float(v.get("fuel")), v.get("lane").rsplit("_", 1)[0])
+        for ts in ET.parse(out).getroot()
+        for v in ts
+    ]  # fuel in mg/s, one row per 1 s step
+    density = scenario.patrol.fuel_density_g_l
+    for k, info in enumerate(steps[1:], start=1):
+        entered = next(t for t, _, e in rows if e == path[k])
+        sumo_l = sum(f for t, f, _ in rows if t <= entered) / 1000.0 / density
+        env_l = env.tank_l - info["fuel_l"]
+        assert env_l == pytest.approx(sumo_l, rel=0.03), (k, path[k])
+
+
+def test_low_tank_detours_to_the_station_stops_and_fills_up(crossroads_env) -> None:
+    env = crossroads_env(tank_l=0.5, refuel_threshold=0.99, refuel_time_s=240.0, record_every_s=1.0)
+    env.reset(seed=0, options={"date": DATE})
+    # the first block drains > 1 % of the tank: entering the next one, the env takes over,
+    # drives to the station, parks and fills up; the next decision is on the station's edge
+    _, _, term, _, info = env.step(2)
+    assert not term
+    assert env.stats["refuels"] == 1
+    assert info["edge"] == STATION_EDGE and info["fuel_l"] == env.tank_l
+    assert info["elapsed_s"] > 240.0
+    # parked inside the station's parkingArea (60-90 m along its lane) for refuel_time_s
+    traj = env.trajectory()
+    moved = np.hypot(*np.diff(traj[:, 1:], axis=0).T) > 0.01
+    still = traj[1:][~moved]
+    assert still[-1, 0] - still[0, 0] == pytest.approx(240.0, abs=2.0)
+    lane = sumolib.net.readNet(str(env.scenario.net)).getLane(f"{STATION_EDGE}_0")
+    pos, _ = sumolib.geomhelper.polygonOffsetAndDistanceToPoint(
+        tuple(still[-1, 1:]), lane.getShape()
+    )
+    assert 60.0 - 1.0 <= pos <= 90.0 + 1.0
+
+
+# ------------------------------------------------- teleports and removal
+
+
+def _blockers(specs: list[tuple[str, float, float, float]]) -> str:
+    """Routes of vehicles that stop for good: (edge, front position, length, depart)."""
+    types = "".join(
+        f'<vType id="blk{k}" vClass="passenger" length="{length}" minGap="1"/>'
+        for k, (_, _, length, _) in enumerate(specs)
+    )
+    vehicles = "".join(
+        f'<vehicle id="blk{k}" type="blk{k}" depart="{dep}" departPos="{front}" departSpeed="0">'
+        f'<route edges="{e}"/><stop lane="{e}_0" endPos="{front}" duration="100000"/></vehicle>'
+        for k, (e, front, _, dep) in enumerate(specs)
+    )
+    return f"<routes>{types}{vehicles}</routes>\n"
+
+
+def test_a_real_teleport_is_counted_and_survived(crossroads_env) -> None:
+    """A car stopped for good mid-block: SUMO teleports the patrol past it after 20 s."""
+    env = crossroads_env(
+        {"time_to_teleport": 20, "routes_xml": _blockers([("n1_1-n2_1", 150.0, 5.0, T0)])},
+        background_traffic=True,
+    )
+    env.reset(seed=0, options={"date": DATE})
+    _, _, _, _, info = env.step(2)  # east, onto the blocked block
+    assert info["edge"] == "n1_1-n2_1" and env.stats["teleports"] == 0
+    _, _, term, trunc, info = env.step(0)
+    assert env.stats["teleports"] == 1 and not (term or trunc)
+    assert info["edge"] == "n2_1-n2_2"  # carried on along its route
+    assert info["elapsed_s"] > 20.0
+    for a in (0, 2, 0, 2, 0):  # west along the north row, south along the west one: unblocked
+        _, _, term, trunc, info = env.step(a)
+        assert not (term or trunc)
+    assert env.episode_metrics()["teleports"] == 1 and info["edge"] == "n0_0-n1_0"
+
+
+def test_a_patrol_that_cannot_be_reinserted_ends_the_episode(crossroads_env, tmp_path) -> None:
+    """Every lane full: the teleport drops the patrol at its route's end and no edge takes it
+    back; after ``max_reinsert_wait_s`` of trying, the episode terminates (the patrol is lost)."""
+    net = sumolib.net.readNet(str(crossroads_net(tmp_path / "net")))
+    lengths = {e.getID(): e.getLength() for e in net.getEdges()}
+    jams = [(e, n - 0.5, n - 4.0, T0) for e, n in lengths.items() if e != WEST_IN]
+    n = lengths[WEST_IN]
+    jams.append((WEST_IN, n - 20.0, n - 24.0, T0 + 30))  # behind the patrol once it has left
+    elapsed = {}
+    for wait_s in (10.0, 60.0):
+        env = crossroads_env(
+            {"time_to_teleport": 20, "routes_xml": _blockers(jams)},
+            background_traffic=True,
+            max_reinsert_wait_s=wait_s,
+        )
+        env.reset(seed=0, options={"date": DATE})
+        _, _, term, trunc, info = env.step(2)
+        assert term and not trunc
+        ep = info["episode"]
+        assert ep["teleports"] == 1 and ep["reinsertions"] == 1 and ep["lost"]
+        elapsed[wait_s] = info["elapsed_s"]
+    assert elapsed[60.0] - elapsed[10.0] == pytest.approx(50.0, abs=1.0)  # the wait is the setting
+
+
+# ------------------------------------------------------- DST and calendar
+
+DST_WINDOW = {"start": dt.date(2024, 3, 9), "end": dt.date(2024, 11, 2)}
+
+
+@pytest.mark.parametrize(
+    ("date", "hours", "inside", "outside"),
+    [
+        # spring forward (02:00 EST -> 03:00 EDT on 10 March): 23:00 -> 07:00 is 7 h
+        ("2024-03-09", 7, ["2024-03-10 01:59-05:00", "2024-03-10 03:00-04:00",
+                           "2024-03-10 06:59-04:00"],
+         ["2024-03-09 22:59-05:00", "2024-03-10 07:00-04:00"]),
+        # fall back (02:00 EDT -> 01:00 EST on 3 November): 9 h, 01:30 happens twice
+        ("2024-11-02", 9, ["2024-11-03 01:30-04:00", "2024-11-03 01:30-05:00",
+                           "2024-11-03 06:59-05:00"],
+         ["2024-11-02 22:59-04:00", "2024-11-03 07:00-05:00"]),
+        ("2024-10-10", 8, ["2024-10-11 01:30-04:00"], ["2024-10-11 07:00-04:00"]),
+    ],
+)  # fmt: skip
+def test_midnight_shift_across_dst_lasts_its_real_hours_and_replays_its_incidents(
+    crossroads_env, tmp_path: Path, date: str, hours: int, inside: list, outside: list
+) -> None:
+    """The patrol dwells at one spot all shift; incidents there are replayed at their real time."""
+    net = sumolib.net.readNet(str(crossroads_net(tmp_path / "net")))
+    spot = _point(net, WEST_IN, along=0.97)  # where the patrol stops (end of its block)
+    times = pd.to_datetime(inside + outside, utc=True)
+    pd.DataFrame({"time": times, "lon": spot[0], "lat": spot[1], "severity": 1.0}).to_parquet(
+        tmp_path / "inc.parquet"
+    )
+    env = crossroads_env(
+        DST_WINDOW, incidents="replay", incidents_file=str(tmp_path / "inc.parquet"),
+        dwell_s=1e6, shift="MIDNIGHT",
+    )  # fmt: skip
+    _, info = env.reset(seed=0, options={"date": date})
+    start = info["sim_time"]
+    _, _, term, trunc, info = env.step(2 * env.K)
+    assert trunc and not term
+    ep = info["episode"]
+    assert ep["sim_hours"] == pytest.approx(hours, abs=1 / 3600)
+    assert info["sim_time"] == 31 * 3600 + (hours - 8) * 3600  # SUMO s since local midnight
+    assert start == 23 * 3600 + 1  # (one second to insert the patrol)
+    assert ep["incidents"] == len(inside) and ep["intercepted"] == len(inside)
+
+
+@pytest.mark.parametrize("date", ["2024-03-09", "2024-11-02"])
+def test_risk_of_each_real_hour_across_dst(crossroads_env, date: str) -> None:
+    """Every edge's risk is the table's hour number: the env must read the hour it is in."""
+    env = crossroads_env(DST_WINDOW | {"by_hour": True}, dwell_s=1700.0, shift="MIDNIGHT")
+    first = pd.Timestamp(DST_WINDOW["start"]).tz_localize(TZ)
+    midnight = pd.Timestamp(date).tz_localize(TZ)
+    _, info = env.reset(seed=0, options={"date": date})
+    seen, trunc = [], False
+    while not trunc:
+        now = midnight + pd.Timedelta(seconds=info["sim_time"])  # absolute time: DST-safe
+        hour_number = (now.tz_convert("UTC").floor("h") - first) / pd.Timedelta(hours=1)
+        assert env.edge_risk_now()[0] == hour_number, now
+        seen.append(now.tz_convert(TZ).hour)
+        _, _, _, trunc, info = env.step(2 * env.K)
+    assert seen[0] == 23 and seen[-1] == 6
+    assert (1 in seen) and (3 in seen)  # the hours around the change were both lived

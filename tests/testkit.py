@@ -1,0 +1,161 @@
+"""Helpers shared by the tests: CSV files, and small hand-made SUMO scenarios.
+
+The crossroads city is a 3 × 3 grid of two-way, one-lane streets (200 m
+blocks) with U-turns allowed at every junction, so every junction has at
+least two exits and every edge the patrol enters is a decision: a macro step
+then covers exactly one edge, entered at ``info["sim_time"]``, which is what
+lets a test compute rewards and idleness by hand. Junction ``n{i}_{j}`` is
+column i (west → east), row j (south → north); edge ``a-b`` drives a → b.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import gzip
+import io
+import subprocess
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from pyproj import Transformer
+
+from patrol_sim.sumo_home import binary, sumo_env
+from sumo_nets.common import PatrolType, ScenarioSpec, Station, write_scenario
+
+TZ = "America/New_York"
+LAT0, LON0 = 40.0, -76.0  # farmland in UTM zone 18N, like the synthetic city
+BLOCK_M = 200.0
+SPEED_MS = 13.89
+CENTER = "n1_1"
+WEST_IN = "n0_1-n1_1"  # eastbound into the centre: left N, straight E, right S, U-turn W
+STATION_EDGE = "n2_1-n2_2"
+
+
+def write_rows(
+    path: Path, header: Sequence[str], rows: Sequence[Sequence[object]], *, delimiter: str = ","
+) -> Path:
+    """A CSV (gzipped when the name ends in .gz), written by the csv module."""
+    buf = io.StringIO()
+    w = csv.writer(buf, delimiter=delimiter)
+    w.writerow(header)
+    w.writerows(rows)
+    data = buf.getvalue().encode("utf-8")
+    path.write_bytes(gzip.compress(data) if path.name.endswith(".gz") else data)
+    return path
+
+
+def _lonlat(i: int, j: int) -> tuple[float, float]:
+    to_utm = Transformer.from_crs(4326, 32618, always_xy=True)
+    to_geo = Transformer.from_crs(32618, 4326, always_xy=True)
+    cx, cy = to_utm.transform(LON0, LAT0)
+    return to_geo.transform(cx + (i - 1) * BLOCK_M, cy + (j - 1) * BLOCK_M)
+
+
+def crossroads_net(folder: Path, *, n: int = 3) -> Path:
+    """The n × n two-way grid as a georeferenced SUMO net (real netconvert)."""
+    nodes = []
+    for i in range(n):
+        for j in range(n):
+            lon, lat = _lonlat(i, j)
+            nodes.append(f'<node id="n{i}_{j}" x="{lon:.8f}" y="{lat:.8f}" type="priority"/>')
+    edges = []
+    for i in range(n):
+        for j in range(n):
+            for a, b in ((i + 1, j), (i, j + 1)):
+                if a < n and b < n:
+                    for f, t in ((f"n{i}_{j}", f"n{a}_{b}"), (f"n{a}_{b}", f"n{i}_{j}")):
+                        edges.append(
+                            f'<edge id="{f}-{t}" from="{f}" to="{t}" numLanes="1" '
+                            f'speed="{SPEED_MS}"/>'
+                        )
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "x.nod.xml").write_text("<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
+    (folder / "x.edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
+    out = folder / "crossroads.net.xml"
+    subprocess.run(
+        [binary("netconvert"), "--node-files", str(folder / "x.nod.xml"),
+         "--edge-files", str(folder / "x.edg.xml"), "--proj.plain-geo", "true",
+         "--proj.utm", "true", "--no-turnarounds.geometry", "false", "--no-warnings", "true",
+         "-o", str(out)],
+        check=True, capture_output=True, env=sumo_env(),
+    )  # fmt: skip
+    (folder / "x.nod.xml").unlink()
+    (folder / "x.edg.xml").unlink()
+    return out
+
+
+def write_edge_risk(
+    folder: Path,
+    edges: Sequence[str],
+    *,
+    start: dt.date,
+    end: dt.date,
+    risk: Mapping[str, float] | None = None,
+    by_hour: bool = False,
+) -> Path:
+    """``risk/edge_risk.parquet`` over every local hour from ``start`` to the morning after ``end``.
+
+    ``risk`` gives edges a constant rate (others get 0); ``by_hour`` instead sets
+    every edge's risk to the hour's ordinal number since the first hour (UTC), so a
+    test can read which hour the env looked up.
+    """
+    first = pd.Timestamp(start).tz_localize(TZ)
+    last = pd.Timestamp(end + dt.timedelta(days=1)).tz_localize(TZ) + pd.Timedelta(hours=8)
+    hours = pd.date_range(first, last, freq="h", inclusive="left")
+    ids = list(edges)
+    if by_hour:
+        values = np.tile(np.arange(len(hours), dtype=float), len(ids))
+    else:
+        rates = risk or {}
+        values = np.repeat([float(rates.get(e, 0.0)) for e in ids], len(hours))
+    df = pd.DataFrame(
+        {
+            "edge_id": np.repeat(ids, len(hours)),
+            "hour_start": np.tile(hours, len(ids)),
+            "risk": values,
+        }
+    )
+    target = folder / "risk" / "edge_risk.parquet"
+    target.parent.mkdir(exist_ok=True)
+    df.to_parquet(target)
+    return target
+
+
+def crossroads_scenario(
+    folder: Path,
+    *,
+    start: dt.date = dt.date(2024, 10, 1),
+    end: dt.date = dt.date(2024, 10, 3),
+    risk: Mapping[str, float] | None = None,
+    by_hour: bool = False,
+    tank_l: float = 45.0,
+    time_to_teleport: float = 300,
+    routes_xml: str = "<routes/>\n",
+    incidents: str | None = None,
+) -> Path:
+    """A complete scenario folder on the crossroads net (patrol type, a station, risk)."""
+    net = crossroads_net(folder)
+    (folder / "bg.rou.xml").write_text(routes_xml)
+    import sumolib
+
+    edges = sorted(e.getID() for e in sumolib.net.readNet(str(net)).getEdges())
+    spec = ScenarioSpec(
+        name="crossroads",
+        city="crossroads",
+        timezone=TZ,
+        net_file=net.name,
+        route_files=["bg.rou.xml"],
+        start_edges=[WEST_IN],
+        stations=[Station(id="fuel_0", lane=f"{STATION_EDGE}_0", start_pos=60.0, end_pos=90.0)],
+        date_window=(start, end),
+        patrol=PatrolType(tank_l=tank_l),
+        risk={"edge_risk": "risk/edge_risk.parquet"},
+        incidents=incidents,
+        sim={"step_length": 1.0, "time_to_teleport": time_to_teleport},
+    )
+    write_scenario(folder, spec)
+    write_edge_risk(folder, edges, start=start, end=end, risk=risk, by_hour=by_hour)
+    return folder
