@@ -48,6 +48,10 @@ def _worker(conn: Connection, factory: Callable[[], Any], index: int) -> None:
         conn.close()
 
 
+class WorkerError(RuntimeError):
+    """A worker process died (its env crashed, or it was killed)."""
+
+
 def _lite(info: dict[str, Any]) -> dict[str, Any]:
     """Only what crosses the pipe cheaply (the mask is already in the observation)."""
     return {k: v for k, v in info.items() if k != "action_mask"}
@@ -74,13 +78,34 @@ class ProcessVectorEnv:
         self, seeds: list[int | None] | None = None, options: dict | None = None
     ) -> list[Any]:
         seeds = seeds or [None] * self.n
-        for c, s in zip(self.conns, seeds, strict=True):
-            c.send(("reset", (s, options)))
-        return [c.recv() for c in self.conns]
+        for i, s in enumerate(seeds):
+            self._send(i, ("reset", (s, options)))
+        return [self._recv(i) for i in range(self.n)]
 
     def send(self, i: int, action: int) -> None:
-        self.conns[i].send(("step", int(action)))
+        self._send(i, ("step", int(action)))
         self._busy[i] = True
+
+    def _send(self, i: int, msg: tuple[str, Any]) -> None:
+        try:
+            self.conns[i].send(msg)
+        except (BrokenPipeError, ConnectionResetError, EOFError) as exc:
+            raise self._died(i) from exc
+
+    def _recv(self, i: int) -> Any:
+        try:
+            return self.conns[i].recv()
+        except (EOFError, ConnectionResetError) as exc:
+            raise self._died(i) from exc
+
+    def _died(self, i: int) -> WorkerError:
+        proc = self.procs[i]
+        proc.join(timeout=5)
+        msg = (
+            f"worker {i} (pid {proc.pid}) died (exit code {proc.exitcode}): its env crashed "
+            "(see the traceback it printed above) or the process was killed"
+        )
+        return WorkerError(msg)
 
     def poll(self, timeout: float | None = None) -> list[tuple[int, Any]]:
         """Results of the workers that have finished their step: [(i, (obs, r, term, trunc, info))]."""
@@ -89,7 +114,7 @@ class ProcessVectorEnv:
         for c in ready:
             i = self.conns.index(c)  # type: ignore[arg-type]
             self._busy[i] = False
-            out.append((i, self.conns[i].recv()))
+            out.append((i, self._recv(i)))
         return out
 
     def step(self, actions: np.ndarray | list[int]) -> list[Any]:
@@ -101,9 +126,9 @@ class ProcessVectorEnv:
         return [results[i] for i in range(self.n)]
 
     def call(self, name: str, *args: Any) -> list[Any]:
-        for c in self.conns:
-            c.send(("call", (name, args)))
-        return [c.recv() for c in self.conns]
+        for i in range(self.n):
+            self._send(i, ("call", (name, args)))
+        return [self._recv(i) for i in range(self.n)]
 
     def close(self) -> None:
         for c in self.conns:
