@@ -132,8 +132,22 @@ def test_pipeline_tables_keep_the_contract(synthetic_copy: Path, synth_incidents
     per_hour_z = zr.groupby("hour_start")["risk"].sum()
     per_hour_e = er.groupby("hour_start")["risk"].sum()
     assert np.allclose(per_hour_z.to_numpy(), per_hour_e.reindex(per_hour_z.index).to_numpy())
-    # and per zone: Σ_e share·zone risk over the zone's edges = the zone's risk
+    # and edge by edge: ρ_e(t) = Σ_z ρ_z(t)·share(z, e), recomputed here from the two tables
     assert zr["risk"].sum() > 0
+    want = (
+        ez.merge(zr, on="zone_id")
+        .assign(risk=lambda d: d["risk"] * d["share"])
+        .groupby(["edge_id", "hour_start"])["risk"]
+        .sum()
+    )
+    got = er.set_index(["edge_id", "hour_start"])["risk"]
+    got, want = got.align(want, fill_value=0.0)
+    np.testing.assert_allclose(got.to_numpy(), want.to_numpy(), rtol=1e-9, atol=1e-12)
+    # so each zone's risk is shared out over its edges exactly: Σ_e share·ρ_z = ρ_z
+    per_zone = ez.merge(zr, on="zone_id").assign(part=lambda d: d["risk"] * d["share"])
+    shared = per_zone.groupby(["zone_id", "hour_start"])["part"].sum()
+    zone = zr.set_index(["zone_id", "hour_start"])["risk"].reindex(shared.index)
+    np.testing.assert_allclose(shared.to_numpy(), zone.to_numpy(), rtol=1e-9, atol=1e-12)
     s = res.summary
     assert (
         s["snap"]["rows"] == s["snap"]["snapped"] + s["snap"]["too_far"] + s["snap"]["outside_area"]

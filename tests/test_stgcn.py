@@ -57,13 +57,18 @@ def test_graph_conv_mixes_neighbours_only() -> None:
         dropout=0.0,
     )
     model = STGCN(cfg)
+    with torch.no_grad():  # an untrained model outputs its baseline (zero head): wake it up
+        for p in model.parameters():
+            p.normal_(0.0, 0.5, generator=torch.Generator().manual_seed(p.numel()))
     z = 12
     op = graph_operator(_ring(z), "first_order")
     x = torch.zeros(1, 1, 5, z, requires_grad=True)
     out = model(x, torch.zeros(z, 0), torch.zeros(1, cfg.horizon, z), op)
     out[0, :, 0].sum().backward()
     touched = (x.grad.abs().sum(dim=(0, 1, 2)) > 0).nonzero().ravel().tolist()
-    assert set(touched) <= {11, 0, 1}
+    # zone 0's forecast reads zone 0 and its ring neighbours 11 and 1, and nothing further:
+    # a conv that never mixed zones would give {0}, one that mixed everything all twelve
+    assert set(touched) == {11, 0, 1}
 
 
 def test_untrained_model_forecasts_its_baseline() -> None:
