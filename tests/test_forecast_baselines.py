@@ -42,33 +42,69 @@ def _models():
     ]
 
 
-@pytest.mark.parametrize("model", _models(), ids=lambda m: m.name)
-def test_no_leak_from_after_the_origin(model) -> None:
-    """Fit on the training months, predict at an origin; then make the test months absurd.
+def _poisoned(tensor, start: int):
+    """The same tensor with absurd counts from hour ``start`` on (a copy, views share it)."""
+    out = _tensor()
+    out.counts[start:] = 1000.0
+    out.severity[start:] = 5000.0
+    for v in out.by_category.values():
+        v[start:] = 1000.0
+    return out
 
-    If fitting or predicting read anything after the origin, the forecast would move.
+
+def assert_no_leak(make_model) -> None:
+    """Fit on the training months, predict at an origin; then make everything later absurd.
+
+    The histories a model gets are views that end at the cut, but their arrays are the
+    whole tensor's (``.base``), so a model that reads past the cut sees the poison and
+    its forecast moves: fitting must not read after ``train_end``, predicting not after
+    the origin.
     """
     tensor = _tensor()
     midnights = np.flatnonzero(tensor.hours.hour == 0)
     train_end, origin = midnights[60], midnights[75]
+    model = make_model()
     model.fit(history_view(tensor, train_end))
     before = model.predict(history_view(tensor, origin))
     assert before.shape == (24, tensor.n_zones) and np.all(before >= 0)
-
-    poisoned = _tensor()
-    poisoned.counts[train_end:] = 0
-    poisoned.counts[origin:] = 1000.0
-    poisoned.severity[origin:] = 1000.0
-    poisoned.severity[train_end:origin] = tensor.severity[train_end:origin]
-    poisoned.counts[train_end:origin] = tensor.counts[train_end:origin]
-    again = type(model).__new__(type(model))
-    again.__dict__.update(model.__dict__)
-    after = again.predict(history_view(poisoned, origin))
-    np.testing.assert_array_equal(before, after)
-    # and fitting on the same training months of the poisoned tensor changes nothing
-    refit = _models()[[m.name for m in _models()].index(model.name)]
-    refit.fit(history_view(poisoned, train_end))
+    after = model.predict(history_view(_poisoned(tensor, origin), origin))
+    np.testing.assert_array_equal(before, after)  # predicting read nothing after the origin
+    refit = make_model()
+    refit.fit(history_view(_poisoned(tensor, train_end), train_end))
+    # fitting read nothing after the training months
     np.testing.assert_allclose(refit.predict(history_view(tensor, origin)), before, rtol=1e-5)
+
+
+@pytest.mark.parametrize("index", range(len(_models())), ids=[m.name for m in _models()])
+def test_no_leak_from_after_the_origin(index: int) -> None:
+    assert_no_leak(lambda: _models()[index])
+
+
+class _PeeksWhenPredicting(RecentCounts):
+    """Leaks: forecasts the day after the origin from the array behind the history view."""
+
+    def predict(self, history, *, horizon: int = 24):
+        whole = history.counts.base if history.counts.base is not None else history.counts
+        n = len(history.hours)
+        return np.asarray(whole[n : n + horizon], dtype=float)
+
+
+class _PeeksWhenFitting(LongTermCounts):
+    """Leaks: scales its forecast by the mean of the months after training."""
+
+    def fit(self, train, *, incidents=None):
+        whole = train.counts.base if train.counts.base is not None else train.counts
+        self.scale = 1.0 + float(whole[len(train.hours) :].mean())
+        return self
+
+    def predict(self, history, *, horizon: int = 24):
+        return self.scale * super().predict(history, horizon=horizon)
+
+
+@pytest.mark.parametrize("leaky", [_PeeksWhenPredicting, _PeeksWhenFitting])
+def test_the_leak_check_catches_a_leaking_forecaster(leaky) -> None:
+    with pytest.raises(AssertionError):
+        assert_no_leak(leaky)
 
 
 def test_kde_ignores_incidents_outside_the_training_months_and_prefers_small_bandwidths() -> None:
