@@ -115,6 +115,7 @@ def test_grid_survives_the_disk_cache(
     assert np.array_equal(built.assign(pts)[0], loaded.assign(pts)[0])
 
 
+@pytest.mark.realdata
 @pytest.mark.parametrize(
     ("rel", "label", "exclude"),
     [

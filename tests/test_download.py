@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from testkit import write_rows
 
 from experiments.cli import main
 from forecasting.download import SEATTLE_API_TO_PORTAL, DownloadError, download_dc
@@ -40,14 +41,6 @@ def read_rows(path: Path, n: int) -> tuple[list[str], list[list[str]]]:
         header = next(reader)
         rows = [r for _, r in zip(range(n), reader, strict=False)]
     return header, rows
-
-
-def write_rows(path: Path, header: list[str], rows: list[list[str]]) -> Path:
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows(rows)
-    return path
 
 
 class PortalServer:

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from testkit import write_rows
 
 from forecasting.ingest import REASONS, ingest, write_outputs
 from forecasting.schema import CORE_COLUMNS
@@ -35,15 +36,6 @@ def read_rows(path: Path) -> tuple[list[str], list[list[str]], str]:
     delim = "\t" if text.split("\n", 1)[0].count("\t") > 1 else ","
     rows = list(csv.reader(io.StringIO(text), delimiter=delim))
     return rows[0], rows[1:], delim
-
-
-def write_rows(path: Path, header: list[str], rows: list[list[str]], delim: str = ",") -> Path:
-    opener = gzip.open if path.name.endswith(".gz") else open
-    with opener(path, "wt", encoding="utf-8", newline="") as fh:
-        w = csv.writer(fh, delimiter=delim)
-        w.writerow(header)
-        w.writerows(rows)
-    return path
 
 
 @pytest.mark.parametrize("name", sorted(DC_FILES))

@@ -8,8 +8,6 @@ rows read = kept + quarantined and a reason on every quarantined row.
 from __future__ import annotations
 
 import csv
-import gzip
-import io
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +15,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from testkit import write_rows
 
 from forecasting.ingest import (
     REASONS,
@@ -121,20 +120,8 @@ SEA_ROW = [
 ]
 
 
-def write(path: Path, header: list[str], rows: list[list[str]]) -> Path:
-    buf = io.StringIO()
-    w = csv.writer(buf)
-    w.writerow(header)
-    w.writerows(rows)
-    if path.name.endswith(".gz"):
-        path.write_bytes(gzip.compress(buf.getvalue().encode()))
-    else:
-        path.write_text(buf.getvalue(), encoding="utf-8")
-    return path
-
-
 def test_truncated_gzip_names_the_file(tmp_path: Path) -> None:
-    good = write(tmp_path / "full.csv.gz", DC_HEADER, [DC_ROW] * 3000)
+    good = write_rows(tmp_path / "full.csv.gz", DC_HEADER, [DC_ROW] * 3000)
     cut = tmp_path / "cut.csv.gz"
     cut.write_bytes(good.read_bytes()[: len(good.read_bytes()) // 2])
     with pytest.raises(MalformedFileError, match=r"cut\.csv\.gz.*(truncated|gzip)"):
@@ -154,18 +141,18 @@ def test_empty_and_header_only_files(tmp_path: Path) -> None:
     empty.write_text("")
     with pytest.raises(MalformedFileError, match="empty.csv"):
         ingest("synthetic", [empty])
-    only = write(tmp_path / "header.csv", DC_HEADER, [])
+    only = write_rows(tmp_path / "header.csv", DC_HEADER, [])
     res = ingest("synthetic", [only])
     assert res.summary["rows_read"] == 0 and res.incidents.num_rows == 0
 
 
 def test_wrong_columns_name_what_is_missing(tmp_path: Path) -> None:
-    p = write(tmp_path / "other.csv", ["id", "when", "what"], [["1", "2024-01-01", "x"]])
+    p = write_rows(tmp_path / "other.csv", ["id", "when", "what"], [["1", "2024-01-01", "x"]])
     with pytest.raises(SchemaMismatchError) as exc:
         ingest("synthetic", [p])
     msg = str(exc.value)
     assert "other.csv" in msg and "CCN" in msg and "REPORT_DAT" in msg and "LATITUDE" in msg
-    dup = write(tmp_path / "dup.csv", ["CCN", "CCN"], [["1", "2"]])
+    dup = write_rows(tmp_path / "dup.csv", ["CCN", "CCN"], [["1", "2"]])
     with pytest.raises(MalformedFileError, match="duplicate column"):
         ingest("synthetic", [dup])
 
@@ -174,7 +161,7 @@ def test_ragged_rows_quarantined_with_their_row_number(tmp_path: Path) -> None:
     rows = [DC_ROW, DC_ROW[:5], DC_ROW + ["extra"], DC_ROW]
     rows[3] = list(DC_ROW)
     rows[3][2] = "05094765"
-    p = write(tmp_path / "ragged.csv", DC_HEADER, rows)
+    p = write_rows(tmp_path / "ragged.csv", DC_HEADER, rows)
     res = ingest("synthetic", [p])
     q = res.quarantine.to_pandas().sort_values("source_row")
     assert q["reason"].tolist() == ["malformed_row", "malformed_row"]
@@ -200,7 +187,7 @@ def test_each_reason_is_reported(tmp_path: Path) -> None:
         row(CCN="8", LATITUDE="north", LONGITUDE="-77", XBLOCK="", YBLOCK="", X="", Y=""),
         row(CCN="9", LATITUDE="0", LONGITUDE="0", XBLOCK="0", YBLOCK="0", X="0", Y="0"),
     ]
-    res = ingest("synthetic", [write(tmp_path / "reasons.csv", DC_HEADER, rows)])
+    res = ingest("synthetic", [write_rows(tmp_path / "reasons.csv", DC_HEADER, rows)])
     got = res.quarantine.to_pandas().set_index("CCN")["reason"].to_dict()
     assert res.summary["rows_kept"] == 1
     assert res.summary["quarantined_by_reason"] == {
@@ -221,7 +208,7 @@ def test_each_reason_is_reported(tmp_path: Path) -> None:
 
 def test_strict_makes_quarantine_an_error(tmp_path: Path) -> None:
     rows = [DC_ROW, DC_ROW[:3]]
-    p = write(tmp_path / "s.csv", DC_HEADER, rows)
+    p = write_rows(tmp_path / "s.csv", DC_HEADER, rows)
     with pytest.raises(StrictQuarantineError, match="malformed_row: 1"):
         ingest("synthetic", [p], strict=True)
     out = tmp_path / "out" / "incidents.parquet"
@@ -313,7 +300,7 @@ def _check(city: str, path: Path, n_rows: int, data: Path | None) -> None:
 def test_dc_reader_never_crashes_or_loses_rows(
     tmp_path_factory: pytest.TempPathFactory, rows: list[list[str]]
 ) -> None:
-    path = write(tmp_path_factory.mktemp("dc") / "gen.csv", DC_HEADER, rows)
+    path = write_rows(tmp_path_factory.mktemp("dc") / "gen.csv", DC_HEADER, rows)
     _check("synthetic", path, len(rows), None)
 
 
@@ -327,5 +314,5 @@ def test_dc_reader_never_crashes_or_loses_rows(
 def test_seattle_reader_never_crashes_or_loses_rows(
     tmp_path_factory: pytest.TempPathFactory, data: Path, rows: list[list[str]]
 ) -> None:
-    path = write(tmp_path_factory.mktemp("sea") / "gen.csv", SEA_HEADER, rows)
+    path = write_rows(tmp_path_factory.mktemp("sea") / "gen.csv", SEA_HEADER, rows)
     _check("seattle", path, len(rows), data)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from testkit import write_rows
 
 from forecasting.ingest import REASONS, SchemaMismatchError, ingest
 from forecasting.schema import CORE_COLUMNS
@@ -24,15 +25,6 @@ def read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
     with gzip.open(path, "rt", encoding="utf-8") as fh:
         rows = list(csv.reader(io.StringIO(fh.read())))
     return rows[0], rows[1:]
-
-
-def write_rows(path: Path, header: list[str], rows: list[list[str]]) -> Path:
-    opener = gzip.open if path.name.endswith(".gz") else open
-    with opener(path, "wt", encoding="utf-8", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows(rows)
-    return path
 
 
 @pytest.fixture(scope="module")

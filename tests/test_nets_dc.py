@@ -9,23 +9,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from testkit import need
 
-from experiments.paths import data_dir
 from patrol_sim.risk import write_uniform_edge_risk
 
-DATA = data_dir()
 # Farragut Square / K-H-I streets NW: one-way H and I St, two-way K St, 16th and 17th.
 SMALL_BBOX = [-77.0420, 38.8990, -77.0340, 38.9035]
 
 pytestmark = pytest.mark.realdata
 
 
-def _need_data() -> Path:
+def _need_data(data: Path) -> Path:
     from sumo_nets import dc_gis
 
-    if DATA is None or not (DATA / dc_gis.BLOCKS_FILE).exists():
-        pytest.skip("shared data (../shared/data) not present")
-    return DATA
+    return need(data, dc_gis.BLOCKS_FILE)
 
 
 def _recipe(name: str) -> dict:
@@ -36,10 +33,10 @@ def _recipe(name: str) -> dict:
 
 
 @pytest.fixture(scope="module")
-def small_dc(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def small_dc(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
     from sumo_nets import dc_gis
 
-    data = _need_data()
+    _need_data(data)
     recipe = _recipe("dc-downtown")
     recipe.update(name="dc-small", bbox=SMALL_BBOX, min_scc_share=0.5)
     recipe["traffic"] = {**recipe["traffic"], "candidates": 1500}
@@ -48,7 +45,7 @@ def small_dc(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def test_one_way_major_segment_is_one_edge_two_way_is_two(small_dc: Path) -> None:
+def test_one_way_major_segment_is_one_edge_two_way_is_two(small_dc: Path, data: Path) -> None:
     """The DDOT DIRECTIONALITY decides: one-way -> one edge, in the travel direction."""
     import geopandas as gpd
     import sumolib
@@ -60,7 +57,7 @@ def test_one_way_major_segment_is_one_edge_two_way_is_two(small_dc: Path) -> Non
     net = sumolib.net.readNet(str(net_file))
     params = dc_gis.edge_params(net_file)
     ids = set(params)
-    major = gpd.read_file(_need_data() / dc_gis.MAJOR_FILE).set_index("ROADWAYSEGID")
+    major = gpd.read_file(_need_data(data) / dc_gis.MAJOR_FILE).set_index("ROADWAYSEGID")
     one_way = two_way = 0
     for eid, p in params.items():
         if "dc.roadwaysegid" not in p:
@@ -117,14 +114,14 @@ def test_background_covers_32_hours_with_a_profile(small_dc: Path) -> None:
     assert per_hour[17] > 3 * per_hour[3]  # evening peak vs. night
 
 
-def test_rebuild_gives_identical_routes(small_dc: Path, tmp_path: Path) -> None:
+def test_rebuild_gives_identical_routes(small_dc: Path, tmp_path: Path, data: Path) -> None:
     from sumo_nets import dc_gis
 
     recipe = _recipe("dc-downtown")
     recipe.update(name="dc-small", bbox=SMALL_BBOX, min_scc_share=0.5)
     recipe["traffic"] = {**recipe["traffic"], "candidates": 1500}
     again = tmp_path / "dc-small"
-    dc_gis.build(recipe, out_dir=again, data_dir=_need_data(), seed=1)
+    dc_gis.build(recipe, out_dir=again, data_dir=_need_data(data), seed=1)
     for name in ("dc-small.rou.xml", "count_fit.json", "patrol.add.xml", "scenario.yaml"):
         assert (again / name).read_text() == (small_dc / name).read_text(), name
 
@@ -151,11 +148,11 @@ def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # a build and two hours of a shift
-def test_full_dc_downtown(tmp_path: Path) -> None:
+def test_full_dc_downtown(tmp_path: Path, data: Path) -> None:
     from experiments.commands.nets import build_scenario
     from patrol_sim.env import PatrolEnv
 
-    data = _need_data()
+    _need_data(data)
     path = build_scenario("dc-downtown", build=tmp_path, data=data, seed=0)
     report = json.loads((path.parent / "network_report.json").read_text())
     assert report["scc_before_pruning"]["share"] >= 0.95
@@ -180,10 +177,10 @@ def test_full_dc_downtown(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # a city-wide build
-def test_dc_city_builds(tmp_path: Path) -> None:
+def test_dc_city_builds(tmp_path: Path, data: Path) -> None:
     from experiments.commands.nets import build_scenario
 
-    path = build_scenario("dc-city", build=tmp_path, data=_need_data(), seed=0)
+    path = build_scenario("dc-city", build=tmp_path, data=_need_data(data), seed=0)
     report = json.loads((path.parent / "network_report.json").read_text())
     assert report["scc_before_pruning"]["share"] >= 0.95
     assert report["junctions"] > 7000 and report["km_centreline"] > 1500

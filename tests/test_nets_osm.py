@@ -12,11 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from testkit import need
 
-from experiments.paths import data_dir
 from patrol_sim.risk import write_uniform_edge_risk
 
-DATA = data_dir()
 OSM_DIR = "seattle/network/osm"
 DOWNTOWN_GZ = f"{OSM_DIR}/seattle_osm_downtown_telenav_2020_clean.osm.gz"
 DOWNTOWN_PBF = f"{OSM_DIR}/seattle_osm_downtown_telenav_2020.osm.pbf"
@@ -26,10 +25,8 @@ SMALL_BBOX = (-122.3420, 47.6080, -122.3360, 47.6120)
 pytestmark = pytest.mark.realdata
 
 
-def _need_data() -> Path:
-    if DATA is None or not (DATA / DOWNTOWN_GZ).exists():
-        pytest.skip("shared data (../shared/data) not present")
-    return DATA
+def _need_data(data: Path) -> Path:
+    return need(data, DOWNTOWN_GZ)
 
 
 def run_short_episode(folder: Path, date: str, *, decisions: int, shift: str = "DAY") -> dict:
@@ -57,10 +54,10 @@ def run_short_episode(folder: Path, date: str, *, decisions: int, shift: str = "
 
 
 @pytest.fixture(scope="module")
-def small_seattle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def small_seattle(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
     from sumo_nets import osm
 
-    data = _need_data()
+    _need_data(data)
     out = tmp_path_factory.mktemp("sea") / "sea-small"
     recipe = yaml.safe_load(
         (Path(osm.__file__).parent / "seattle-downtown" / "recipe.yaml").read_text()
@@ -111,10 +108,10 @@ def _corners(net) -> tuple[tuple[float, float], tuple[float, float]]:
     return (xmin, ymin), (xmax, ymax)
 
 
-def test_rebuild_gives_identical_files(small_seattle: Path, tmp_path: Path) -> None:
+def test_rebuild_gives_identical_files(small_seattle: Path, tmp_path: Path, data: Path) -> None:
     from sumo_nets import osm
 
-    data = _need_data()
+    _need_data(data)
     recipe = yaml.safe_load(
         (Path(osm.__file__).parent / "seattle-downtown" / "recipe.yaml").read_text()
     )
@@ -136,10 +133,10 @@ def _strip_generated(text: str) -> str:
     return re.sub(r"<!-- generated on .*?-->", "", text, flags=re.DOTALL)
 
 
-def test_pbf_gives_the_same_network_as_osm_xml(tmp_path: Path) -> None:
+def test_pbf_gives_the_same_network_as_osm_xml(tmp_path: Path, data: Path) -> None:
     from sumo_nets import osm, prune
 
-    data = _need_data()
+    _need_data(data)
     nets = {}
     for label, rel in [("gz", DOWNTOWN_GZ), ("pbf", DOWNTOWN_PBF)]:
         xml = tmp_path / f"{label}.osm"
@@ -151,11 +148,11 @@ def test_pbf_gives_the_same_network_as_osm_xml(tmp_path: Path) -> None:
     assert nets["gz"] == nets["pbf"] and len(nets["gz"]) > 25
 
 
-def test_buildings_roundabouts_and_real_fuel_stations(tmp_path: Path) -> None:
+def test_buildings_roundabouts_and_real_fuel_stations(tmp_path: Path, data: Path) -> None:
     """Montlake has buildings and a roundabout; the slip-lane extract has two fuel stations."""
     from sumo_nets import osm
 
-    data = _need_data()
+    _need_data(data)
     rb = osm.build_from_file(
         data / OSM_DIR / "seattle_osm_montlake_roundabout.osm",
         name="montlake", bbox=None, out_dir=tmp_path / "montlake", data_dir=data, seed=0,
@@ -192,8 +189,8 @@ def test_patrol_episode_runs_on_small_seattle(small_seattle: Path, tmp_path: Pat
     assert res["steps"] >= 10 and res["km"] > 0.5 and res["elapsed_s"] > 30
 
 
-def test_build_osm_cli_and_report(tmp_path: Path) -> None:
-    data = _need_data()
+def test_build_osm_cli_and_report(tmp_path: Path, data: Path) -> None:
+    _need_data(data)
     build = tmp_path / "build"
     cmd = [sys.executable, "-m", "experiments.cli", "nets"]
     res = subprocess.run(
@@ -218,11 +215,11 @@ def test_build_osm_cli_and_report(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # a build and a whole 8 h shift
-def test_full_seattle_downtown(tmp_path: Path) -> None:
+def test_full_seattle_downtown(tmp_path: Path, data: Path) -> None:
     """The recipe build: >= 95 % of edges strongly connected before pruning; an episode runs."""
     from experiments.commands.nets import build_scenario
 
-    data = _need_data()
+    _need_data(data)
     path = build_scenario("seattle-downtown", build=tmp_path, data=data, seed=0)
     report = json.loads((path.parent / "network_report.json").read_text())
     scc = report["scc_before_pruning"]

@@ -9,18 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from testkit import need
 
-from experiments.paths import data_dir
-
-DATA = data_dir()
 TRIANGLE = "seattle/network/osm/seattle_osm_seattle_triangle.osm"
 DOWNTOWN_GZ = "seattle/network/osm/seattle_osm_downtown_telenav_2020_clean.osm.gz"
-
-
-def _need(rel: str) -> Path:
-    if DATA is None or not (DATA / rel).exists():
-        pytest.skip("shared data (../shared/data) not present")
-    return DATA / rel
 
 
 @pytest.mark.parametrize(
@@ -56,10 +48,10 @@ def test_missing_file_and_bad_bbox(tmp_path: Path) -> None:
 
 
 @pytest.mark.realdata
-def test_bbox_with_no_roads(tmp_path: Path) -> None:
+def test_bbox_with_no_roads(tmp_path: Path, data: Path) -> None:
     from sumo_nets import osm
 
-    src = _need(DOWNTOWN_GZ)
+    src = need(data, DOWNTOWN_GZ)
     with pytest.raises(osm.OsmInputError, match=r"no roads inside bbox .* the data covers"):
         osm.build_from_file(
             src, name="sound", bbox=(-122.45, 47.60, -122.44, 47.61), out_dir=tmp_path / "s"
@@ -106,10 +98,10 @@ def test_network_falling_apart_is_refused(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def triangle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def triangle(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
     from sumo_nets import osm
 
-    src = _need(TRIANGLE)
+    src = need(data, TRIANGLE)
     out = tmp_path_factory.mktemp("tri") / "tri"
     osm.build_from_file(
         src, name="tri", bbox=None, out_dir=out, seed=0,
@@ -140,13 +132,13 @@ def test_scenario_without_patrol_type_or_stations(
 
 
 @pytest.mark.realdata
-def test_dc_bbox_without_blocks(tmp_path: Path) -> None:
+def test_dc_bbox_without_blocks(tmp_path: Path, data: Path) -> None:
     from sumo_nets import dc_gis
 
-    _need(dc_gis.BLOCKS_FILE)
+    need(data, dc_gis.BLOCKS_FILE)
     recipe = {"name": "dc-nowhere", "bbox": [-77.30, 38.70, -77.29, 38.71]}
     with pytest.raises(dc_gis.DcGisError, match="no street blocks inside bbox"):
-        dc_gis.build(recipe, out_dir=tmp_path / "x", data_dir=DATA, seed=0)
+        dc_gis.build(recipe, out_dir=tmp_path / "x", data_dir=data, seed=0)
 
 
 def test_dc_without_data_dir(tmp_path: Path) -> None:

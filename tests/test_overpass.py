@@ -12,10 +12,8 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
+from testkit import need
 
-from experiments.paths import data_dir
-
-DATA = data_dir()
 TRIANGLE = "seattle/network/osm/seattle_osm_seattle_triangle.osm"
 BBOX = "-122.3417,47.6127,-122.3322,47.6277"
 
@@ -57,10 +55,9 @@ class _Overpass(BaseHTTPRequestHandler):
 
 
 @pytest.fixture
-def server() -> Iterator[tuple[str, type[_Overpass]]]:
-    if DATA is None or not (DATA / TRIANGLE).exists():
-        pytest.skip("shared data (../shared/data) not present")
-    handler = type("H", (_Overpass,), {"body": (DATA / TRIANGLE).read_bytes(), "queries": []})
+def server(data: Path) -> Iterator[tuple[str, type[_Overpass]]]:
+    body = need(data, TRIANGLE).read_bytes()
+    handler = type("H", (_Overpass,), {"body": body, "queries": []})
     httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=httpd.serve_forever, daemon=True)
     thread.start()

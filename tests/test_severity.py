@@ -10,7 +10,7 @@ import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 import pytest
 
-from experiments.paths import REPO_ROOT, data_dir
+from experiments.paths import REPO_ROOT
 from forecasting import severity as sev
 
 
@@ -46,10 +46,8 @@ def test_unknown_code_raises_with_advice() -> None:
 
 
 @pytest.mark.realdata
-def test_every_offense_in_the_shared_files_has_a_severity() -> None:
-    root = data_dir()
-    if root is None:
-        pytest.skip("shared data not available")
+def test_every_offense_in_the_shared_files_has_a_severity(data: Path) -> None:
+    root = data
     dc_labels: set[str] = set()
     for path in sorted((root / "dc" / "crime").glob("*.gz")):
         delim = "\t" if ".tsv" in path.name else ","

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from pyproj import Transformer
 
 from patrol_sim.sumo_home import binary, sumo_env
@@ -34,8 +35,16 @@ WEST_IN = "n0_1-n1_1"  # eastbound into the centre: left N, straight E, right S,
 STATION_EDGE = "n2_1-n2_2"
 
 
+def need(data: Path, rel: str) -> Path:
+    """``data / rel``, or skip the test when the shared data lacks that file."""
+    path = data / rel
+    if not path.exists():
+        pytest.skip(f"{rel} is not in the shared data ({data})")
+    return path
+
+
 def write_rows(
-    path: Path, header: Sequence[str], rows: Sequence[Sequence[object]], *, delimiter: str = ","
+    path: Path, header: Sequence[str], rows: Sequence[Sequence[object]], delimiter: str = ","
 ) -> Path:
     """A CSV (gzipped when the name ends in .gz), written by the csv module."""
     buf = io.StringIO()
