@@ -22,7 +22,8 @@ pytestmark = pytest.mark.realdata
 def _need_data(data: Path) -> Path:
     from sumo_nets import dc_gis
 
-    return need(data, dc_gis.BLOCKS_FILE)
+    need(data, dc_gis.BLOCKS_FILE)
+    return data
 
 
 def _recipe(name: str) -> dict:

@@ -26,7 +26,8 @@ pytestmark = pytest.mark.realdata
 
 
 def _need_data(data: Path) -> Path:
-    return need(data, DOWNTOWN_GZ)
+    need(data, DOWNTOWN_GZ)
+    return data
 
 
 def run_short_episode(folder: Path, date: str, *, decisions: int, shift: str = "DAY") -> dict:
