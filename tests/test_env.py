@@ -180,7 +180,12 @@ def test_shift_end_truncates_with_metrics(quiet_env: PatrolEnv) -> None:
     for key in ("km", "fuel_l", "refuels", "risk_covered", "idleness_top_avg_min",
                 "idleness_top_worst_min", "intercepted", "invalid_actions", "teleports"):  # fmt: skip
         assert key in ep
-    assert ep["km"] > 20 and 0 < ep["fuel_l"] < 45
+    assert ep["km"] > 20
+    # litres drained: the tank's level plus what refuels put back, at a petrol car's urban rate
+    # (the rate itself is checked against SUMO's own output in test_env_semantics)
+    assert 4.0 < 100 * ep["fuel_l"] / ep["km"] < 15.0
+    if ep["refuels"] == 0:
+        assert ep["fuel_l"] == pytest.approx(quiet_env.tank_l - info["fuel_l"], rel=1e-9)
     assert ep["idleness_top_worst_min"] <= 480.0 + 1e-6
     with pytest.raises(RuntimeError, match="call reset"):
         quiet_env.step(0)

@@ -164,7 +164,9 @@ def test_overlapping_files_quarantine_duplicates(data: Path, tmp_path: Path) -> 
     res = ingest("dc", [a, b], data_dir=data)
     q = res.quarantine.to_pandas()
     dups = q[q["reason"] == "duplicate"]
-    assert len(dups) >= 0.9 * len(adw24)
+    overlap = {r[h24.index("CCN")] for r in y24}  # (one ADW CCN is not in the yearly file)
+    repeats = sum(r[hadw.index("CCN")] in overlap for r in adw24)
+    assert repeats >= 140 and len(dups) == repeats  # every repeat is caught, nothing else
     assert (dups["source_file"] == str(b)).all()
     assert res.summary["rows_read"] == len(y24) + len(adw24)
 
