@@ -20,7 +20,8 @@ import sumolib
 from testkit import STATION_EDGE, TZ, WEST_IN, crossroads_net
 
 from patrol_sim.env import PatrolEnv
-from patrol_sim.reward import RewardWeights
+from patrol_sim.incidents import EpisodeIncidents, InterceptionTracker
+from patrol_sim.reward import RewardWeights, StepAccount
 from patrol_sim.sumo_home import binary, sumo_env
 
 DATE = "2024-10-01"
@@ -78,6 +79,42 @@ def test_corner_exits_are_the_turn_and_the_u_turn(crossroads_env) -> None:
 
 
 # ----------------------------------------------------------------- reward
+
+
+def test_reward_of_a_hand_built_macro_step() -> None:
+    """Two edges entered, fuel, time, an interception, the tank dry: each term by hand."""
+    w = RewardWeights()  # the documented defaults
+    acct = StepAccount()
+    acct.traversal(w, risk_per_h=2.0, idle_s=1800.0)  # 2/h x 0.5 h unwatched = 1.0
+    acct.traversal(w, risk_per_h=2.0, idle_s=10_000.0)  # capped at 2 h: 4.0
+    acct.traversal(w, risk_per_h=0.0, idle_s=300.0)  # 5 min after the last pass: revisit 2/3
+    acct.traversal(w, risk_per_h=0.0, idle_s=900.0)  # at the window's end: no penalty
+    assert acct.covered == pytest.approx(5.0)
+    assert acct.revisit == pytest.approx(2.0 / 3.0)
+    acct.covered += 3.6 * 600.0 / 3600.0  # a 10-minute dwell on a 3.6/h block: 0.6
+    acct.fuel_l, acct.hours, acct.intercepted, acct.ran_dry = 0.5, 0.25, 3.0, True
+    expected = 100 * 5.6 - 0.05 * (2 / 3) - 0.2 * 0.5 - 0.5 * 0.25 + 5 * 3.0 - 50
+    assert acct.reward(w) == pytest.approx(expected)
+    assert StepAccount().reward(w) == 0.0
+
+
+def test_interception_tracker_radius_window_and_once() -> None:
+    inc = EpisodeIncidents(
+        t=np.array([0.0, 0.0, 10.0]),
+        x=np.array([0.0, 50.0, 0.0]),
+        y=np.zeros(3),
+        severity=np.array([1.0, 2.0, 4.0]),
+        edge=np.full(3, -1),
+    )
+    tr = InterceptionTracker(inc, window_s=60.0)
+    assert tr.update(5.0, 0.0, 40.0, radius=40.0) == 1.0  # exactly on the radius: caught
+    assert tr.update(6.0, 0.0, 0.0, radius=40.0) == 0.0  # not twice; the 50 m one is out
+    assert tr.update(9.0, 10.0, 0.0, radius=40.0) == 2.0  # 40 m: caught; #2 not yet occurred
+    assert tr.update(71.0, 0.0, 0.0, radius=40.0) == 0.0  # #2 occurred at 10: 61 s > window
+    tr2 = InterceptionTracker(inc, window_s=60.0)
+    # at 70 s, #0 and #1 (70 s old) expired unseen; #2, exactly 60 s old, is still open
+    assert tr2.update(70.0, 0.0, 0.0, radius=1.0) == 4.0
+    assert tr2.caught.tolist() == [False, False, True]
 
 
 def _drive(env: PatrolEnv, actions: list[int], *, seed: int = 0) -> list[dict]:
