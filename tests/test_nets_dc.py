@@ -94,7 +94,9 @@ def test_small_dc_report_and_count_fit(small_dc: Path) -> None:
     assert {"zero_length_removed", "duplicates_removed", "loops_split"} <= set(fixes)
     fit = json.loads((small_dc / "count_fit.json").read_text())
     assert fit["counted_edges"] > 20
-    assert fit["geh_lt5_share"] >= 0.6, fit["geh_lt5_share"]
+    # the usual calibration criterion (GEH < 5 on >= 85 % of the counts); seeds 1-3 give 96-98 %
+    assert fit["geh_lt5_share"] >= 0.85, fit["geh_lt5_share"]
+    assert fit["geh_median"] < 2.0, fit["geh_median"]
     # The per-edge fit is GEH on daily totals; targets come from the AADT file.
     row = next(iter(fit["per_edge"].values()))
     assert {"target_day", "achieved_day", "geh_mean_hour"} <= set(row)
