@@ -148,7 +148,7 @@ def test_empty_tank_terminates_with_penalty(synthetic_build: Path) -> None:
         assert term and not trunc
         assert info["ran_dry"] and info["episode"]["ran_dry"]
         assert r < -env.cfg.reward.dry / 2
-        assert info["episode"]["fuel_l"] == pytest.approx(0.2, rel=0.05)
+        assert info["episode"]["fuel_l"] == pytest.approx(0.2, rel=1e-9)  # the tank, no more
     finally:
         env.close()
 
