@@ -1,41 +1,25 @@
-"""Where data, runs and builds live (DESIGN.md "Contracts": Paths)."""
+"""Where data, runs and builds live (docs/architecture.md, "Paths")."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from patrol_io.data_dir import resolve_data_dir
+from patrol_io.scenario_file import SCENARIO_FILE, is_built
+from sumo_nets.recipes import scenario_folder
 
 
 def data_dir(
     explicit: str | os.PathLike[str] | None = None, *, required: bool = False
 ) -> Path | None:
     """Real data: ``--data-dir``, else ``$PATROL_DATA_DIR``, else ``../shared/data`` if present."""
-    if explicit:
-        path = Path(explicit)
-    elif os.environ.get("PATROL_DATA_DIR"):
-        path = Path(os.environ["PATROL_DATA_DIR"])
-    else:
-        candidates = [Path.cwd().parent / "shared" / "data", REPO_ROOT.parent / "shared" / "data"]
-        path = next((c for c in candidates if c.is_dir()), candidates[0])
-    if not path.is_dir():
-        if required:
-            msg = (
-                f"data directory {path} does not exist: pass --data-dir, set "
-                "PATROL_DATA_DIR, or fetch the public sources with `patrol data download`"
-            )
-            raise FileNotFoundError(msg)
-        return None
-    return path.resolve()
-
-
-def build_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
-    return Path(explicit) if explicit else Path("build")
+    return resolve_data_dir(explicit, required=required)
 
 
 def scenario_dir(name: str, build: str | os.PathLike[str] | None = None) -> Path:
-    return build_dir(build) / "scenarios" / name
+    """``<build>/scenarios/<name>`` (default build/), where `patrol nets build` puts it."""
+    return scenario_folder(name, None if build is None else Path(build))
 
 
 def resolve_scenario(
@@ -43,10 +27,10 @@ def resolve_scenario(
 ) -> Path:
     """A built scenario folder from a folder path or a scenario name (build/scenarios/<name>)."""
     p = Path(name_or_dir)
-    folder = p if (p / "scenario.yaml").exists() else scenario_dir(str(name_or_dir), build)
-    if not (folder / "scenario.yaml").exists():
+    folder = p if is_built(p) else scenario_dir(str(name_or_dir), build)
+    if not is_built(folder):
         msg = (
-            f"no built scenario at {folder} (scenario.yaml missing): run "
+            f"no built scenario at {folder} ({SCENARIO_FILE} missing): run "
             f"`patrol nets build --scenario {p.name}` first"
         )
         raise FileNotFoundError(msg)

@@ -4,7 +4,7 @@
   built scenario (bbox and block points from its net), ingested like DC.
 - :func:`risk_from_incidents`: zones over the scenario's net, snapping, KDE
   edge shares and hour-of-week rates fitted on the given dates, and the three
-  risk tables of DESIGN.md written into ``<scenario_dir>/risk/``.
+  risk tables (:mod:`patrol_io.risk_tables`) written into ``<scenario_dir>/risk/``.
 - :func:`tensors_from_incidents`: the zone × hour :class:`HourlyTensor`.
 
 Dates are inclusive local calendar dates (``fit_end=2024-09-30`` fits
@@ -20,18 +20,28 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import yaml
 
-from forecasting import risk_tables as rt
-from forecasting.snap import (
+from forecasting.space import risk_tables as rt
+from forecasting.space.net_geometry import read_net
+from forecasting.space.snap import (
     DEFAULT_BANDWIDTH_M,
     DEFAULT_LENGTH_PRIOR,
     DEFAULT_MAX_SNAP_M,
     edge_zone_shares,
-    read_net,
     snap_incidents,
 )
-from forecasting.zones import DEFAULT_H3_RES, Zones, admin_zones, h3_zones_for_net
+from forecasting.space.zones import DEFAULT_H3_RES, Zones, admin_zones, h3_zones_for_net
+from patrol_io.risk_tables import (
+    check_edge_zone,
+    table_path,
+    window_hours,
+    write_edge_risk,
+    write_risk_table,
+    write_table,
+)
+from patrol_io.scenario_file import read_scenario_file
+
+SCENARIO_KEYS = ("net", "timezone")  # what the data stage needs of scenario.yaml
 
 
 class PipelineError(ValueError):
@@ -39,17 +49,8 @@ class PipelineError(ValueError):
 
 
 def read_scenario(scenario_dir: str | Path) -> dict[str, Any]:
-    scenario_dir = Path(scenario_dir)
-    path = scenario_dir / "scenario.yaml"
-    if not path.is_file():
-        msg = f"{path}: no scenario.yaml; build the scenario first (`patrol nets build`)"
-        raise PipelineError(msg)
-    spec = yaml.safe_load(path.read_text()) or {}
-    missing = [k for k in ("net", "timezone") if k not in spec]
-    if missing:
-        msg = f"{path}: missing key(s) {missing}; see docs/scenario.md"
-        raise PipelineError(msg)
-    return spec
+    """The scenario's scenario.yaml, with the keys the data stage needs."""
+    return read_scenario_file(scenario_dir, required=SCENARIO_KEYS)
 
 
 def _day_start(date: str | pd.Timestamp, tz: str) -> pd.Timestamp:
@@ -69,7 +70,7 @@ def read_incidents(path: str | Path) -> pd.DataFrame:
     need = ["incident_id", "time", "lat", "lon", "severity"]
     missing = [c for c in need if c not in df.columns]
     if missing:
-        msg = f"{path}: columns {missing} missing; expected the schema of forecasting/schema.py"
+        msg = f"{path}: columns {missing} missing; expected the schema of forecasting/incidents/schema.py"
         raise PipelineError(msg)
     return df
 
@@ -120,7 +121,7 @@ def risk_from_incidents(
     ws = window_start or window.get("start")
     we = window_end or window.get("end")
     if ws is None or we is None:
-        msg = f"{scenario_dir}/scenario.yaml has no date_window: pass window_start/window_end"
+        msg = f"{scenario_dir}: scenario.yaml has no date_window: pass window_start/window_end"
         raise PipelineError(msg)
     out = Path(out_dir) if out_dir is not None else scenario_dir / "risk"
     net = read_net(scenario_dir / str(spec["net"]))
@@ -143,7 +144,7 @@ def risk_from_incidents(
         length_prior=length_prior,
         max_distance_m=max_snap_m,
     )
-    rt.check_edge_zone(edge_zone)
+    check_edge_zone(edge_zone)
     clock.lap("edge_zone")
     zone_of = zones.assign(incidents["lon"].to_numpy(), incidents["lat"].to_numpy())
     rates = rt.fit_hour_of_week(
@@ -155,22 +156,22 @@ def risk_from_incidents(
         timezone=tz,
         shrink_weeks=shrink_weeks,
     )
-    hours = rt.window_hours(str(ws), str(we), tz)
+    hours = window_hours(str(ws), str(we), tz)
     zone_risk = rt.zone_risk_table(rates, hours)
     clock.lap("zone_risk")
     snap = snap_incidents(incidents, net, max_distance_m=max_snap_m)
     clock.lap("snap")
 
     paths = {
-        "edge_risk": rt.write_edge_risk(zone_risk, edge_zone, out / "edge_risk.parquet"),
+        "edge_risk": write_edge_risk(zone_risk, edge_zone, table_path(out, "edge_risk")),
     }
     clock.lap("edge_risk")
     paths |= {
-        "zone_risk": rt.write_table(zone_risk, out / "zone_risk.parquet"),
-        "edge_zone": rt.write_table(edge_zone, out / "edge_zone.parquet"),
+        "zone_risk": write_risk_table("zone_risk", zone_risk, table_path(out, "zone_risk")),
+        "edge_zone": write_risk_table("edge_zone", edge_zone, table_path(out, "edge_zone")),
         "zones": zones.save(out / "zones.parquet"),
-        "zone_adjacency": rt.write_table(zones.adjacency_table(), out / "zone_adjacency.parquet"),
-        "snap": rt.write_table(snap.table.drop(columns=["x", "y"]), out / "snap.parquet"),
+        "zone_adjacency": write_table(zones.adjacency_table(), out / "zone_adjacency.parquet"),
+        "snap": write_table(snap.table.drop(columns=["x", "y"]), out / "snap.parquet"),
     }
     times = pd.to_datetime(incidents["time"], utc=True)
     in_fit = (times >= f0) & (times < f1)
@@ -187,7 +188,7 @@ def risk_from_incidents(
         "kde_bandwidth_m": bandwidth_m,
         "length_prior": length_prior,
         "shrink_weeks": shrink_weeks,
-        "method": "hour-of-week historical average (forecasting/risk_tables.py)",
+        "method": "hour-of-week historical average (forecasting/space/risk_tables.py)",
         "seconds": clock.laps,
     }
     (out / "risk_summary.json").write_text(json.dumps(summary, indent=2))
@@ -214,7 +215,7 @@ def zones_for(
         msg = f"{city} zones need the boundary files: pass --data-dir or set PATROL_DATA_DIR"
         raise PipelineError(msg)
     if level == "h3":
-        from forecasting.zones import city_outline, h3_zones_for_polygon
+        from forecasting.space.zones import city_outline, h3_zones_for_polygon
 
         return h3_zones_for_polygon(city_outline(city, data_dir=data_dir), res=h3_res)
     return admin_zones(city, level, data_dir=data_dir)
@@ -234,7 +235,7 @@ def tensors_from_incidents(
     data_dir: str | Path | None = None,
 ) -> Path:
     """Zone × hour tensor (counts, severity, categories, calendar) for [start, end] dates."""
-    from forecasting.build_tensors import build_hourly_tensor
+    from forecasting.space.build_tensors import build_hourly_tensor
 
     zones = zones_for(
         scenario_dir=scenario_dir, city=city, level=level, h3_res=h3_res, data_dir=data_dir
@@ -257,37 +258,45 @@ def tensors_from_incidents(
 
 
 def synthetic_incidents_for_scenario(
-    scenario_dir: str | Path,
+    scenario_dir: str | Path | None,
     *,
     start: str,
     end: str,
     seed: int = 0,
     out_csv: str | Path,
     incidents_parquet: str | Path | None = None,
+    bbox: tuple[float, float, float, float] | None = None,
+    timezone: str | None = None,
     **params: Any,
 ) -> dict[str, Path]:
-    """The synthetic MPD-schema CSV for a built scenario, and (if asked) its ingested parquet."""
-    from forecasting.synthetic_incidents import (
+    """The synthetic MPD-schema CSV, and (if asked) its ingested parquet.
+
+    Over a built scenario (its net's bounding box and block points, its
+    timezone) or, with ``scenario_dir`` None, over ``bbox`` (W, S, E, N degrees).
+    """
+    from forecasting.incidents.synthetic import (
         SynthParams,
         block_points_from_net,
         write_synthetic_log,
     )
 
-    spec = read_scenario(scenario_dir)
-    net_path = Path(scenario_dir) / str(spec["net"])
-    net = read_net(net_path)
-    p = SynthParams(
-        bbox=net.bbox_lonlat(),
-        start=start,
-        end=end,
-        seed=seed,
-        timezone=str(spec["timezone"]),
-        **params,
-    )
-    csv, _ = write_synthetic_log(out_csv, p, block_points_lonlat=block_points_from_net(net_path))
+    blocks = None
+    if scenario_dir is not None:
+        spec = read_scenario(scenario_dir)
+        net_path = Path(scenario_dir) / str(spec["net"])
+        bbox = read_net(net_path).bbox_lonlat()
+        blocks = block_points_from_net(net_path)
+        timezone = timezone or str(spec["timezone"])
+    elif bbox is None:
+        msg = "synthetic incidents need a scenario folder or a bbox (W,S,E,N)"
+        raise PipelineError(msg)
+    if timezone is not None:
+        params["timezone"] = timezone
+    p = SynthParams(bbox=bbox, start=start, end=end, seed=seed, **params)
+    csv, _ = write_synthetic_log(out_csv, p, block_points_lonlat=blocks)
     paths = {"csv": csv}
     if incidents_parquet is not None:
-        from forecasting.ingest import ingest, write_outputs
+        from forecasting.incidents.ingest import ingest, write_outputs
 
         result = ingest("synthetic", [csv], strict=True)
         write_outputs(result, incidents_parquet)

@@ -25,8 +25,8 @@ import pytest
 from testkit import write_rows
 
 from experiments.cli import main
-from forecasting.download import SEATTLE_API_TO_PORTAL, DownloadError, download_dc
-from forecasting.ingest import ingest
+from forecasting.incidents.download import SEATTLE_API_TO_PORTAL, DownloadError, download_dc
+from forecasting.incidents.ingest import ingest
 
 pytestmark = pytest.mark.realdata
 

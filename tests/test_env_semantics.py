@@ -19,10 +19,10 @@ import pytest
 import sumolib
 from testkit import STATION_EDGE, TZ, WEST_IN, crossroads_net
 
+from patrol_io.sumo_home import binary, sumo_env
 from patrol_sim.env import PatrolEnv
 from patrol_sim.incidents import EpisodeIncidents, InterceptionTracker
 from patrol_sim.reward import RewardWeights, StepAccount
-from patrol_sim.sumo_home import binary, sumo_env
 
 DATE = "2024-10-01"
 T0 = 15 * 3600.0  # the EVENING shift starts at 15:00 local = SUMO second 54 000

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from testkit import write_rows
 
-from forecasting.ingest import (
+from forecasting.incidents.ingest import (
     REASONS,
     IngestError,
     MalformedFileError,

@@ -23,7 +23,7 @@ import pandas as pd
 import pytest
 from pyproj import Transformer
 
-from patrol_sim.sumo_home import binary, sumo_env
+from patrol_io.sumo_home import binary, sumo_env
 from sumo_nets.common import PatrolType, ScenarioSpec, Station, write_scenario
 
 TZ = "America/New_York"
