@@ -352,7 +352,7 @@ class PatrolEnv(gym.Env):
 
     def _insert_patrol(self, edge_id: str) -> None:
         c = self._conn
-        rid = f"patrol_route_{self.stats['reinsertions']}"
+        rid = f"patrol_route_{self.stats['reinsertions']}_{edge_id}"  # one per edge tried
         c.route.add(rid, [edge_id])
         c.vehicle.add(
             PATROL_ID, rid, typeID=self.scenario.patrol.vtype, depart="now", departLane="best",
@@ -382,6 +382,7 @@ class PatrolEnv(gym.Env):
                 return
             waited += self.step_len
             if waited > self.cfg.max_reinsert_wait_s:
+                c.vehicle.remove(PATROL_ID)  # still waiting to depart: withdraw it
                 msg = f"patrol could not be inserted on {edge_id!r} within {waited:.0f} s"
                 raise RuntimeError(msg)
 

@@ -115,7 +115,9 @@ def test_send_and_poll_keep_each_workers_order(crossroads_dir: Path) -> None:
         for i in (0, 1):
             venv.send(i, plans[i][0])
         while any(len(got[i]) < len(plans[i]) for i in (0, 1)):
-            for i, (_obs, r, _term, _trunc, info) in venv.poll():
+            ready = venv.poll(timeout=60)
+            assert ready, "a worker sent nothing for 60 s"
+            for i, (_obs, r, _term, _trunc, info) in ready:
                 got[i].append((info["edge"], info["sim_time"], r))
                 if len(got[i]) < len(plans[i]):
                     venv.send(i, plans[i][len(got[i])])
