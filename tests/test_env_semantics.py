@@ -429,18 +429,25 @@ def test_a_real_teleport_is_counted_and_survived(crossroads_env) -> None:
     assert env.episode_metrics()["teleports"] == 1 and info["edge"] == "n0_0-n1_0"
 
 
-def test_a_patrol_that_cannot_be_reinserted_ends_the_episode(crossroads_env, tmp_path) -> None:
-    """Every lane full: the teleport drops the patrol at its route's end and no edge takes it
-    back; after ``max_reinsert_wait_s`` of trying, the episode terminates (the patrol is lost)."""
+def _jammed(tmp_path: Path, *, free: tuple[str, ...] = ()) -> str:
+    """Every lane full (but ``free``'s); the start edge fills behind the patrol once it has left."""
     net = sumolib.net.readNet(str(crossroads_net(tmp_path / "net")))
     lengths = {e.getID(): e.getLength() for e in net.getEdges()}
-    jams = [(e, n - 0.5, n - 4.0, T0) for e, n in lengths.items() if e != WEST_IN]
+    jams = [(e, n - 0.5, n - 4.0, T0) for e, n in lengths.items() if e not in (WEST_IN, *free)]
     n = lengths[WEST_IN]
-    jams.append((WEST_IN, n - 20.0, n - 24.0, T0 + 30))  # behind the patrol once it has left
+    jams.append((WEST_IN, n - 20.0, n - 24.0, T0 + 30))
+    return _blockers(jams)
+
+
+def test_a_patrol_that_cannot_be_reinserted_ends_the_episode(crossroads_env, tmp_path) -> None:
+    """Stuck at the centre, the patrol is teleported to its route's end and removed; no edge
+    takes it back: each candidate (its edge and the three ahead) is tried for
+    ``max_reinsert_wait_s``, then the episode terminates (the patrol is lost)."""
+    routes = _jammed(tmp_path)
     elapsed = {}
     for wait_s in (10.0, 60.0):
         env = crossroads_env(
-            {"time_to_teleport": 20, "routes_xml": _blockers(jams)},
+            {"time_to_teleport": 20, "routes_xml": routes},
             background_traffic=True,
             max_reinsert_wait_s=wait_s,
         )
@@ -450,7 +457,23 @@ def test_a_patrol_that_cannot_be_reinserted_ends_the_episode(crossroads_env, tmp
         ep = info["episode"]
         assert ep["teleports"] == 1 and ep["reinsertions"] == 1 and ep["lost"]
         elapsed[wait_s] = info["elapsed_s"]
-    assert elapsed[60.0] - elapsed[10.0] == pytest.approx(50.0, abs=1.0)  # the wait is the setting
+    assert elapsed[60.0] - elapsed[10.0] == pytest.approx(4 * 50.0, abs=4.0)
+
+
+def test_a_removed_patrol_is_reinserted_on_the_next_free_edge(crossroads_env, tmp_path) -> None:
+    """As above, but the third exit ahead is free: the patrol goes on from there."""
+    free = "n1_1-n1_0"
+    env = crossroads_env(
+        {"time_to_teleport": 20, "routes_xml": _jammed(tmp_path, free=(free,))},
+        background_traffic=True,
+        max_reinsert_wait_s=10.0,
+    )
+    env.reset(seed=0, options={"date": DATE})
+    _, _, term, trunc, info = env.step(2)
+    assert not (term or trunc)
+    assert info["edge"] == free  # re-inserted there, and driven to its end: a decision
+    assert env.stats["teleports"] == 1 and env.stats["reinsertions"] == 1
+    assert "lost" not in env.stats
 
 
 # ------------------------------------------------------- DST and calendar

@@ -79,6 +79,7 @@ def _factory(folder: Path, **settings) -> EnvFactory:
     return EnvFactory(str(folder), background_traffic=False, incidents="none", **settings)
 
 
+@pytest.mark.timeout(120)  # a pipe mix-up hangs rather than fails
 def test_workers_auto_reset_and_hand_back_the_final_info(crossroads_dir: Path) -> None:
     """A tank that runs dry in seconds: every few steps an episode ends in a worker."""
     with ProcessVectorEnv(_factory(crossroads_dir, tank_l=0.04, refuel_threshold=0.0), 2) as venv:
@@ -97,6 +98,7 @@ def test_workers_auto_reset_and_hand_back_the_final_info(crossroads_dir: Path) -
         assert ended >= 4
 
 
+@pytest.mark.timeout(120)  # a pipe mix-up hangs rather than fails
 def test_a_dead_worker_is_reported_by_number(crossroads_dir: Path) -> None:
     with ProcessVectorEnv(_factory(crossroads_dir), 2) as venv:
         venv.reset(seeds=[1, 2])
@@ -106,6 +108,7 @@ def test_a_dead_worker_is_reported_by_number(crossroads_dir: Path) -> None:
             venv.step([0, 0])
 
 
+@pytest.mark.timeout(120)  # a pipe mix-up hangs rather than fails
 def test_send_and_poll_keep_each_workers_order(crossroads_dir: Path) -> None:
     """Workers driven out of step with each other give each its own in-process episode."""
     plans = {0: _random_slots(14, seed=1), 1: _random_slots(9, seed=2)}
