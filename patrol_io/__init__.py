@@ -9,5 +9,7 @@ project (docs/architecture.md):
 - :mod:`patrol_io.risk_tables`: the ``zone_risk`` / ``edge_zone`` / ``edge_risk``
   tables — columns, dtypes, the window rule, the one writer, the one reader;
 - :mod:`patrol_io.vehicle`: the patrol vehicle's SUMO names;
-- :mod:`patrol_io.sumo_home`: SUMO's binaries and tools, found at run time.
+- :mod:`patrol_io.sumo_home`: SUMO's binaries and tools, found at run time;
+- :mod:`patrol_io.data_dir`: where the real data is;
+- :mod:`patrol_io.shifts`: the patrol shifts (DAY, EVENING, MIDNIGHT).
 """

@@ -33,7 +33,6 @@ from forecasting.evaluation.metrics import (
     poisson_deviance,
     rmse,
 )
-from forecasting.incidents.schema import SHIFTS, shift_of_hour
 from forecasting.models.baselines import (
     Forecaster,
     HourOfWeekAverage,
@@ -46,6 +45,7 @@ from forecasting.models.baselines import (
 )
 from forecasting.models.mohler import MohlerGrid
 from forecasting.space.tensors import HourlyTensor
+from patrol_io.shifts import SHIFTS, shift_codes
 
 
 class EvaluationError(ValueError):
@@ -165,7 +165,7 @@ def score(
     """(leaderboard: one row per model, per-shift table: model × shift)."""
     days = day_slices(rf.hours)
     actual_daily = daily_sums(rf.actual, days)
-    shift_of = np.array([shift_of_hour(int(h)) for h in rf.hours.hour])
+    shift_of = np.array(list(SHIFTS))[shift_codes(np.asarray(rf.hours.hour))]
     rows, shift_rows = [], []
     for name, pred in rf.pred.items():
         row: dict[str, Any] = {

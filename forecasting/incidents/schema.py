@@ -46,14 +46,3 @@ CORE_COLUMNS = [f.name for f in CORE_FIELDS]
 
 # Quarantine files hold the raw row (as strings) plus these.
 QUARANTINE_COLUMNS = ["source_file", "source_row", "reason", "detail"]
-
-# Patrol shifts (docs/environment.md): DAY 07-15, EVENING 15-23, MIDNIGHT 23-07 (local time).
-SHIFTS = {"DAY": (7, 15), "EVENING": (15, 23), "MIDNIGHT": (23, 31)}
-
-
-def shift_of_hour(hour: int) -> str:
-    if 7 <= hour < 15:
-        return "DAY"
-    if 15 <= hour < 23:
-        return "EVENING"
-    return "MIDNIGHT"

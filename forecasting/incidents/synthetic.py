@@ -27,6 +27,8 @@ import pandas as pd
 import pyproj
 from scipy.spatial import cKDTree
 
+from patrol_io.shifts import SHIFTS, shift_codes
+
 MPD_COLUMNS = [
     "X", "Y", "CCN", "REPORT_DAT", "SHIFT", "METHOD", "OFFENSE", "BLOCK", "XBLOCK", "YBLOCK",
     "WARD", "ANC", "DISTRICT", "PSA", "NEIGHBORHOOD_CLUSTER", "BLOCK_GROUP", "CENSUS_TRACT",
@@ -259,11 +261,7 @@ def to_mpd_rows(events: pd.DataFrame, params: SynthParams) -> pd.DataFrame:
     report = start + pd.to_timedelta(np.round(lag_h * 3600), unit="s")
     end = start + pd.to_timedelta(np.round(rng.exponential(3600.0, n)), unit="s")
     local_report_hour = report.dt.tz_convert(params.timezone).dt.hour.to_numpy()
-    shift = np.where(
-        (local_report_hour >= 7) & (local_report_hour < 15),
-        "DAY",
-        np.where((local_report_hour >= 15) & (local_report_hour < 23), "EVENING", "MIDNIGHT"),
-    )
+    shift = np.array(list(SHIFTS))[shift_codes(local_report_hour)]
     method = np.empty(n, dtype=object)
     for name, counts in DC2024_METHOD_COUNTS.items():
         m = (events["offense"] == name).to_numpy()

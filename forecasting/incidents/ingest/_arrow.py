@@ -48,13 +48,6 @@ def _series(arr: pa.ChunkedArray | pa.Array) -> pd.Series:
     return pd.Series(pd.array(arr, dtype="str"))
 
 
-_SHIFT_CODES = {"DAY": 0, "EVENING": 1, "MIDNIGHT": 2}
-
-
-def _shift_of_hours(hours: np.ndarray) -> np.ndarray:
-    return np.where((hours >= 7) & (hours < 15), 0, np.where((hours >= 15) & (hours < 23), 1, 2))
-
-
 def _ts(values: np.ndarray) -> pa.Array:
     return pa.array(values.astype("datetime64[us]"), pa.timestamp("us")).cast(TS)
 

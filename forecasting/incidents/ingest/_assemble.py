@@ -20,13 +20,13 @@ from forecasting.incidents.ingest._arrow import (
     _const,
     _dictionary,
     _series,
-    _shift_of_hours,
     _strip_float,
     _ts,
     local_hours,
 )
 from forecasting.incidents.ingest._parse import _Offenses, _Parsed, _TimeChoice
 from forecasting.incidents.ingest._read import RawFile
+from patrol_io.shifts import SHIFTS, shift_codes
 
 DC_WARDS_2022_FROM = pd.Timestamp("2022-01-01", tz=dc_src.TIMEZONE)
 
@@ -48,7 +48,7 @@ def _core_columns(
     nk = len(keep)
     k_utc = times.chosen[keep]
     hours = local_hours(k_utc, tz)
-    shift_code = _shift_of_hours(hours).astype(np.int8)
+    shift_code = shift_codes(hours).astype(np.int8)
     k_codes = off.codes[keep]
     source_id = p.ids.filter(kmask).combine_chunks()
     # Seattle ids are unique once duplicates are out; DC CCNs repeat (victims).
@@ -93,9 +93,9 @@ def _core_columns(
         "is_property": off.per_row("is_property", pa.bool_(), keep),
         "weapon_involved": weapon_involved,
         "weapon": weapon,
-        "shift": pa.DictionaryArray.from_arrays(
-            pa.array(shift_code), pa.array(["DAY", "EVENING", "MIDNIGHT"])
-        ).cast(pa.string()),
+        "shift": pa.DictionaryArray.from_arrays(pa.array(shift_code), pa.array(list(SHIFTS))).cast(
+            pa.string()
+        ),
         "lat": pa.array(p.lat[keep], pa.float64()),
         "lon": pa.array(p.lon[keep], pa.float64()),
     }

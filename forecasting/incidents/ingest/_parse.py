@@ -18,16 +18,15 @@ from forecasting.incidents.admin_join import (
 )
 from forecasting.incidents.ingest import dc as dc_src
 from forecasting.incidents.ingest._arrow import (
-    _SHIFT_CODES,
     Columns,
     _encode,
     _np_bool,
     _present,
     _series,
-    _shift_of_hours,
 )
 from forecasting.incidents.ingest._read import RawFile
 from forecasting.incidents.ingest._times import NAT, ParsedTimes, parse_times
+from patrol_io.shifts import SHIFTS, shift_codes
 
 EARLIEST_PLAUSIBLE = np.datetime64("1990-01-01T00:00:00", "us")
 
@@ -175,7 +174,8 @@ def _fix_mislabelled_local_times(
     SHIFT far better than the converted one; the summary says which files.
     """
     shift = pc.utf8_upper(pc.utf8_trim_whitespace(cols["shift"]))
-    src = pd.Series(pd.array(shift, dtype="str")).map(_SHIFT_CODES).to_numpy(dtype=float)
+    codes = {name: i for i, name in enumerate(SHIFTS)}
+    src = pd.Series(pd.array(shift, dtype="str")).map(codes).to_numpy(dtype=float)
     out: dict[str, Any] = {}
     for i, raw in enumerate(raws):
         rows = np.flatnonzero((files == i) & ~np.isnan(src) & ~np.isnat(rep.utc))
@@ -184,9 +184,9 @@ def _fix_mislabelled_local_times(
             continue
         t = pd.DatetimeIndex(rep.utc[rows])
         as_utc = (
-            _shift_of_hours(np.asarray(t.tz_localize("UTC").tz_convert(tz).hour)) == src[rows]
+            shift_codes(np.asarray(t.tz_localize("UTC").tz_convert(tz).hour)) == src[rows]
         ).mean()
-        as_local = (_shift_of_hours(np.asarray(t.hour)) == src[rows]).mean()
+        as_local = (shift_codes(np.asarray(t.hour)) == src[rows]).mean()
         entry: dict[str, Any] = {
             "shift_agreement_if_utc": round(float(as_utc), 4),
             "shift_agreement_if_local": round(float(as_local), 4),
