@@ -21,8 +21,3 @@ def shift_codes(hours: np.ndarray) -> np.ndarray:
         inside = ((hours >= a) & (hours < b)) | ((hours + 24 >= a) & (hours + 24 < b))
         codes[inside & (codes < 0)] = i
     return codes
-
-
-def shift_of_hour(hour: int) -> str:
-    """The shift a local hour of the day (0-23) belongs to."""
-    return list(SHIFTS)[int(shift_codes(np.array([hour]))[0])]
