@@ -401,7 +401,7 @@ class PatrolEnv(gym.Env):
 
     def _insert_patrol(self, edge_id: str) -> None:
         c = self._conn
-        rid = f"patrol_route_{self.stats['reinsertions']}"
+        rid = f"patrol_route_{self.stats['reinsertions']}_{edge_id}"  # one per edge tried
         c.route.add(rid, [edge_id])
         c.vehicle.add(
             PATROL_ID, rid, typeID=self.scenario.patrol.vtype, depart="now", departLane="best",
@@ -424,6 +424,7 @@ class PatrolEnv(gym.Env):
                 return
             waited += self.step_len
             if waited > self.cfg.max_reinsert_wait_s:
+                c.vehicle.remove(PATROL_ID)  # still waiting to depart: withdraw it
                 msg = f"patrol could not be inserted on {edge_id!r} within {waited:.0f} s"
                 raise RuntimeError(msg)
 
@@ -502,6 +503,7 @@ class PatrolEnv(gym.Env):
             terminated, truncated = False, False
         else:
             terminated, truncated = self._advance(acct)
+        acct.hours = (self.t - t_start) / 3600.0
         reward = acct.reward(self.cfg.reward)
         self.stats["reward"] += float(reward)
         obs = self._observe()
@@ -608,7 +610,8 @@ class PatrolEnv(gym.Env):
                 continue
             if not road:  # teleporting: not on the network this step
                 continue
-            fuel = res[FUEL] * dt_s / 1000.0 / density  # mg/s -> l
+            # mg/s -> l; the last step of a drying tank drains what is left, no more
+            fuel = min(res[FUEL] * dt_s / 1000.0 / density, self.fuel_l)
             self.fuel_l -= fuel
             acct.fuel_l += fuel
             stats["fuel_l"] += fuel
