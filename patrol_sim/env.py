@@ -782,6 +782,11 @@ class PatrolEnv(gym.Env):
     def idleness_now(self) -> np.ndarray:
         return self.t - self.idle.last
 
+    def travel_times_now(self) -> np.ndarray:
+        """SUMO's current travel time of every edge (s), as its routing sees the traffic."""
+        edge_api = self._conn.edge
+        return np.array([edge_api.getTraveltime(e) for e in self.road.ids], dtype=float)
+
     # ---------------------------------------------------------------- results
     def episode_metrics(self) -> dict[str, Any]:
         """Operational metrics of the episode so far (DESIGN.md "Evaluation")."""
