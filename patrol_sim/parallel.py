@@ -13,7 +13,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
@@ -54,16 +54,25 @@ def _lite(info: dict[str, Any]) -> dict[str, Any]:
 
 
 class ProcessVectorEnv:
-    """``n`` copies of an env made by ``factory`` (picklable), each in its own process."""
+    """``n`` copies of an env made by ``factory`` (picklable), each in its own process.
 
-    def __init__(self, factory: Callable[[], Any], n: int) -> None:
+    ``factory`` may also be a sequence of ``n`` factories, one per worker (e.g.
+    each with its own seed schedule).
+    """
+
+    def __init__(
+        self, factory: Callable[[], Any] | Sequence[Callable[[], Any]], n: int
+    ) -> None:
         ctx = mp.get_context("spawn")
+        factories = list(factory) if isinstance(factory, Sequence) else [factory] * n
+        if len(factories) != n:
+            raise ValueError(f"{len(factories)} env factories for {n} workers")
         self.n = n
         self.conns: list[Connection] = []
         self.procs = []
         for i in range(n):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, factory, i), daemon=True)
+            p = ctx.Process(target=_worker, args=(child, factories[i], i), daemon=True)
             p.start()
             child.close()
             self.conns.append(parent)
