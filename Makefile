@@ -11,7 +11,7 @@ RUNS_DIR ?= runs
 STAMP    := $(VENV)/.installed
 
 .PHONY: setup run test test-slow smoke lint type format bench nets sim ingest risk explore \
-	forecast forecast-train nets-report nets-download clean
+	forecast forecast-train nets-report nets-download clean train evaluate
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -60,6 +60,18 @@ nets: $(STAMP)
 EPISODES ?= 5
 sim: $(STAMP)
 	$(PATROL) sim run --scenario $(SCENARIO) --policy $(ALGO) --episodes $(EPISODES) --seed $(firstword $(SEEDS)) --runs-dir $(RUNS_DIR)
+
+# Patrol agents (docs/agents.md): ALGO=dqn|ddqn|ppo|a2c; SHIFTS= the budget in shifts.
+SHIFTS ?= 100
+train: $(STAMP)
+	$(PATROL) agents train --algo $(ALGO) --scenario $(SCENARIO) --seed $(firstword $(SEEDS)) --shifts $(SHIFTS) --runs-dir $(RUNS_DIR)
+
+# Heuristics and checkpoints on one paired set of held-out shifts (POLICY= names or run folders).
+POLICY ?= risk-tour idleness greedy fixed-loop random
+WORKERS ?= 1
+EVAL_EPISODES ?= 20
+evaluate: $(STAMP)
+	$(PATROL) agents evaluate --policy $(POLICY) --scenario $(SCENARIO) --episodes $(EVAL_EPISODES) --seed $(firstword $(SEEDS)) --workers $(WORKERS) --runs-dir $(RUNS_DIR)
 
 # Incidents -> risk tables of a built scenario (docs/risk.md); FIT_* are inclusive local dates.
 INCIDENTS ?= $(RUNS_DIR)/data/$(CITY)/incidents.parquet

@@ -5,6 +5,9 @@
 - ``idleness``: the exit idle the longest (Machado et al. 2002's conscientious agent).
 - ``fixed-loop``: a fixed closed tour through the highest-risk edges, driven
   over and over — today's static patrol route.
+- ``risk-tour``: drive the cheapest path to the edge with the most unwatched
+  risk per unit of travel, under an edge cost that falls with risk, again and
+  again (the strongest heuristic: the bar a learner must clear).
 
 They use the environment's query methods (current edge, exits, risk now,
 idleness), never SUMO directly, and never dwell or scan unless told to.
@@ -32,6 +35,7 @@ class PatrolView(Protocol):
     def edge_risk_now(self) -> np.ndarray: ...
     def edge_risk_shift_mean(self) -> np.ndarray: ...
     def idleness_now(self) -> np.ndarray: ...
+    def travel_times_now(self) -> np.ndarray: ...
 
 
 class Policy(Protocol):
@@ -97,13 +101,8 @@ class FixedLoopPolicy:
 
     def reset(self, env: PatrolView) -> None:
         road = env.road
-        n = road.n_edges
-        rows, cols = [], []
-        for i, outs in enumerate(road.succ):
-            rows += [i] * len(outs)
-            cols += outs
-        weights = road.length[cols]
-        self._graph = sp.csr_matrix((weights, (rows, cols)), shape=(n, n))
+        rows, cols = _successor_pairs(road)
+        self._graph = sp.csr_matrix((road.length[cols], (rows, cols)), shape=(road.n_edges,) * 2)
         risk = env.edge_risk_shift_mean()
         targets = [int(e) for e in np.argsort(-risk, kind="stable")[: self.n_hotspots]]
         self.loop = self._tour(targets)
@@ -157,11 +156,76 @@ class FixedLoopPolicy:
         return 2 * exits.index(nxt) if nxt in exits else 0
 
 
+def _successor_pairs(road: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(from edge, to edge) of every allowed turn: the edge graph's arcs."""
+    rows = [i for i, outs in enumerate(road.succ) for _ in outs]
+    cols = [j for outs in road.succ for j in outs]
+    return np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+
+
+class RiskTourPolicy:
+    """Repeatedly drive the cheapest path to the best target under a risk-discounted cost.
+
+    Edge cost (what entering edge e costs): c_e = τ_e(t) · exp(−β · ρ_e(t) / ρ_ref), τ_e
+    SUMO's current travel time, ρ_e this hour's risk, ρ_ref the 99th percentile of the
+    shift's positive risk (so β is unitless; β = 0 is the plain quickest path). The
+    target is the edge with the most risk accumulated unwatched, ρ_e · min(I_e, I_cap)
+    (the reward's coverage term), per unit of cost to reach it: argmax ρ_e·min(I_e,
+    I_cap) / (d_e + 60 s). The patrol drives there, then picks the next target; on
+    the way, risky blocks are cheaper, so the path bends through them. β was swept
+    once (docs/agents.md): 2 is the default.
+    """
+
+    name = "risk-tour"
+
+    def __init__(self, beta: float = 2.0, idle_cap_s: float = 7200.0) -> None:
+        self.beta = beta
+        self.idle_cap_s = idle_cap_s
+        self._path: list[int] = []
+
+    def reset(self, env: PatrolView) -> None:
+        road = env.road
+        self._rows, self._cols = _successor_pairs(road)
+        self._n = road.n_edges
+        risk = env.edge_risk_shift_mean()
+        pos = risk[risk > 0]
+        self._ref = float(np.quantile(pos, 0.99)) if pos.size else 1.0
+        self._path = []
+
+    def _plan(self, env: PatrolView, cur: int) -> list[int]:
+        risk = env.edge_risk_now()
+        cost = np.maximum(env.travel_times_now(), 0.1) * np.exp(-self.beta * risk / self._ref)
+        graph = sp.csr_matrix((cost[self._cols], (self._rows, self._cols)), shape=(self._n,) * 2)
+        dist, pred = dijkstra(graph, indices=cur, return_predecessors=True)
+        value = risk * np.minimum(env.idleness_now(), self.idle_cap_s)
+        score = np.where(np.isfinite(dist), value / (dist + 60.0), -np.inf)
+        score[cur] = -np.inf
+        target = int(np.argmax(score))
+        if not np.isfinite(score[target]) or score[target] <= 0:
+            return []
+        path = [target]
+        while path[-1] != cur:
+            path.append(int(pred[path[-1]]))
+        return path[::-1]
+
+    def act(self, obs: dict[str, np.ndarray], env: PatrolView) -> int:
+        cur = env.current_edge()
+        exits = env.exits()
+        if len(self._path) < 2 or self._path[0] != cur:
+            self._path = self._plan(env, cur)
+        if len(self._path) < 2 or self._path[1] not in exits:
+            self._path = []
+            return 0  # nothing worth driving to (no risk anywhere): first exit
+        self._path = self._path[1:]
+        return 2 * exits.index(self._path[0])
+
+
 POLICIES: dict[str, Callable[..., Policy]] = {
     "random": RandomPolicy,
     "greedy": GreedyRiskPolicy,
     "idleness": IdlenessPolicy,
     "fixed-loop": FixedLoopPolicy,
+    "risk-tour": RiskTourPolicy,
 }
 
 

@@ -26,6 +26,10 @@ STAGES: dict[str, tuple[str, list[str]]] = {
         ["experiments.commands.data", "experiments.commands.data_risk"],
     ),
     "forecast": ("crime-risk forecasting and risk export", ["experiments.commands.forecast"]),
+    "agents": (
+        "train and evaluate patrol agents (DQN, DDQN, PPO, A2C, heuristics)",
+        ["experiments.commands.agents"],
+    ),
     "demo": ("the embedded end-to-end demo (make run)", ["experiments.commands.demo"]),
     "bench": ("benchmarks: runs/bench/<name>.json", ["experiments.commands.bench"]),
 }

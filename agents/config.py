@@ -1,0 +1,257 @@
+"""Training configuration: typed dataclasses, one YAML per algorithm, command-line overrides.
+
+The YAML files in ``agents/configs/`` hold every hyperparameter, grouped by
+concern (env, collector, semi_mdp, loss, buffer, exploration, optim, model,
+logger) as in TorchRL's sota-implementations. ``load_config("ddqn",
+overrides=["optim.lr=1e-3"])`` reads the algorithm's YAML, applies dotted
+overrides (values parsed as YAML scalars, never evaluated) and checks every
+key and type against the dataclasses, so a typo is an error naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+
+
+class ConfigError(ValueError):
+    """A training configuration that cannot be used (unknown key, wrong type, bad value)."""
+
+
+@dataclass
+class EnvSection:
+    """Which city, which shifts, which observation; training dates exclude the held-out ones."""
+
+    scenario: str = "synthetic"
+    """built scenario name (build/scenarios/<name>) or folder"""
+    obs_mode: str = "local"
+    """local (city-agnostic) or paper (the study's one-hot + zone risk)"""
+    shift: str = "EVENING"
+    k_slots: int = 6
+    holdout_days: int = 7
+    """the last days of the scenario's date window, kept for evaluation only"""
+    background_traffic: bool = False
+    """train in full SUMO traffic (slow) or on empty roads (the fast mode; evaluate in traffic)"""
+    incidents: str = "auto"
+
+
+@dataclass
+class CollectorSection:
+    """How much experience and from how many worker processes."""
+
+    workers: int = 1
+    """ProcessVectorEnv workers, each stepping its own SUMO freely (no lockstep)"""
+    total_shifts: int = 100
+    """training budget in shifts (episodes), the study's unit"""
+    total_frames: int | None = None
+    """stop after this many decisions instead (tests, benches); None: total_shifts decides"""
+
+
+@dataclass
+class SemiMDPSection:
+    """Discount by simulated time: γ^(Δt/τ) per macro step instead of γ per decision."""
+
+    enabled: bool = True
+    tau_s: float = 60.0
+    """seconds of simulated time that one factor γ stands for"""
+
+
+@dataclass
+class LoggerSection:
+    log_every_updates: int = 10
+    checkpoint_every_frames: int = 20_000
+    """a checkpoint at the first shift end after every this many decisions"""
+    keep_checkpoints: int = 2
+    tensorboard: bool = True
+    """also write TensorBoard scalars when the tensorboard package is installed"""
+    progress: bool = True
+
+
+@dataclass
+class DQNLossSection:
+    gamma: float = 0.99
+    double_dqn: bool = False
+    loss_function: str = "smooth_l1"
+    target_update: str = "hard"
+    """hard (copy every hard_update_every updates) or soft (Polyak, soft_tau)"""
+    hard_update_every: int = 500
+    soft_tau: float = 0.005
+
+
+@dataclass
+class BufferSection:
+    size: int = 50_000
+    batch_size: int = 32
+    learning_starts: int = 1_000
+
+
+@dataclass
+class ExplorationSection:
+    eps_start: float = 1.0
+    eps_end: float = 0.1
+    anneal_frames: int = 5_000
+
+
+@dataclass
+class DQNOptimSection:
+    lr: float = 2.5e-4
+    max_grad_norm: float = 10.0
+    train_every: int = 4
+    """one gradient update every this many decisions"""
+
+
+@dataclass
+class MLPSection:
+    hidden: list[int] = field(default_factory=lambda: [128, 64])
+    layer_norm: bool = False
+    dropout: float = 0.0
+
+
+@dataclass
+class PGLossSection:
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coef: float = 0.01
+    critic_coef: float = 0.5
+    normalize_advantage: bool = True
+
+
+@dataclass
+class PGOptimSection:
+    lr: float = 3e-4
+    max_grad_norm: float = 0.5
+    frames_per_batch: int = 2048
+    """decisions collected (over all workers) before each update"""
+    epochs: int = 4
+    minibatch_size: int = 256
+
+
+@dataclass
+class TrainConfig:
+    algo: str = ""
+    seed: int = 0
+    env: EnvSection = field(default_factory=EnvSection)
+    collector: CollectorSection = field(default_factory=CollectorSection)
+    semi_mdp: SemiMDPSection = field(default_factory=SemiMDPSection)
+    logger: LoggerSection = field(default_factory=LoggerSection)
+
+
+@dataclass
+class DQNConfig(TrainConfig):
+    """DQN and Double DQN (the study's Table 3 defaults)."""
+
+    loss: DQNLossSection = field(default_factory=DQNLossSection)
+    buffer: BufferSection = field(default_factory=BufferSection)
+    exploration: ExplorationSection = field(default_factory=ExplorationSection)
+    optim: DQNOptimSection = field(default_factory=DQNOptimSection)
+    model: MLPSection = field(default_factory=MLPSection)
+
+
+@dataclass
+class ActorCriticConfig(TrainConfig):
+    """PPO and A2C: one actor-critic (shared trunk, two heads, LayerNorm, dropout)."""
+
+    loss: PGLossSection = field(default_factory=PGLossSection)
+    optim: PGOptimSection = field(default_factory=PGOptimSection)
+    model: MLPSection = field(
+        default_factory=lambda: MLPSection(hidden=[128, 64], layer_norm=True, dropout=0.1)
+    )
+
+
+CONFIG_CLASSES: dict[str, type[TrainConfig]] = {
+    "dqn": DQNConfig,
+    "ddqn": DQNConfig,
+    "ppo": ActorCriticConfig,
+    "a2c": ActorCriticConfig,
+}
+
+
+def check_algo(algo: str) -> str:
+    if algo not in CONFIG_CLASSES:
+        msg = f"unknown algorithm {algo!r}; choose from {sorted(CONFIG_CLASSES)}"
+        raise ConfigError(msg)
+    return algo
+
+
+def load_config(
+    algo: str, *, path: str | Path | None = None, overrides: list[str] | None = None
+) -> TrainConfig:
+    """The algorithm's YAML (or ``path``) with ``key.sub=value`` overrides applied."""
+    check_algo(algo)
+    path = Path(path) if path else CONFIG_DIR / f"{algo}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    raw = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections, got {type(raw).__name__}")
+    for item in overrides or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"override {item!r} is not KEY=VALUE (e.g. optim.lr=1e-3)")
+        node = raw
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {item!r}: {p!r} is not a section")
+        node[leaf] = yaml.safe_load(value)
+    raw.setdefault("algo", algo)
+    if raw["algo"] != algo:
+        raise ConfigError(f"{path} is a config for {raw['algo']!r}, not {algo!r}")
+    return from_dict(CONFIG_CLASSES[algo], raw, where=str(path))
+
+
+def config_from_dict(raw: dict[str, Any]) -> TrainConfig:
+    """Rebuild a config saved by ``dataclasses.asdict`` (checkpoints, run folders)."""
+    algo = check_algo(str(raw.get("algo", "")))
+    return from_dict(CONFIG_CLASSES[algo], raw, where="saved config")
+
+
+def from_dict(cls: type, raw: dict[str, Any], *, where: str, prefix: str = "") -> Any:
+    """Build dataclass ``cls`` from a mapping, refusing unknown keys and wrong types."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(raw) - names)
+    if unknown:
+        msg = f"{where}: unknown key(s) {[prefix + k for k in unknown]}; known: {sorted(names)}"
+        raise ConfigError(msg)
+    kwargs = {}
+    for name, value in raw.items():
+        kwargs[name] = _coerce(hints[name], value, where=where, key=prefix + name)
+    return cls(**kwargs)
+
+
+def _coerce(hint: Any, value: Any, *, where: str, key: str) -> Any:
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: {key} must be a section (mapping), got {value!r}")
+        return from_dict(hint, value, where=where, prefix=key + ".")
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(inner, value, where=where, key=key)
+    if origin is list:
+        (inner,) = typing.get_args(hint)
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: {key} must be a list, got {value!r}")
+        return [_coerce(inner, v, where=where, key=key) for v in value]
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if hint in (int, float, str, bool) and not (
+        isinstance(value, hint) and not (hint is int and isinstance(value, bool))
+    ):
+        msg = f"{where}: {key} must be {hint.__name__}, got {value!r}"
+        raise ConfigError(msg)
+    return value

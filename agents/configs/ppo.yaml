@@ -1,0 +1,43 @@
+# PPO (Schulman et al. 2017) with the study's Table 3 defaults: a shared actor-critic
+# trunk (LayerNorm, dropout) with a masked policy head and a value head. Every key is
+# a field of agents.config.ActorCriticConfig; override with `--set optim.lr=1e-4`.
+algo: ppo
+seed: 0
+env:
+  scenario: synthetic
+  obs_mode: local
+  shift: EVENING
+  k_slots: 6
+  holdout_days: 7
+  background_traffic: false
+  incidents: auto
+collector:
+  workers: 1
+  total_shifts: 100
+  total_frames: null
+semi_mdp:
+  enabled: true              # GAE with γ^(Δt/τ) per macro step
+  tau_s: 60.0
+loss:
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_epsilon: 0.2
+  entropy_coef: 0.01
+  critic_coef: 0.5
+  normalize_advantage: true
+optim:
+  lr: 3.0e-4
+  max_grad_norm: 0.5
+  frames_per_batch: 2048     # decisions over all workers per update round
+  epochs: 4
+  minibatch_size: 256
+model:
+  hidden: [128, 64]
+  layer_norm: true
+  dropout: 0.1
+logger:
+  log_every_updates: 1
+  checkpoint_every_frames: 20000
+  keep_checkpoints: 2
+  tensorboard: true
+  progress: true

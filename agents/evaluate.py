@@ -1,0 +1,156 @@
+"""One evaluation path for heuristics and trained agents, on one saved episode set.
+
+``evaluate(["risk-tour", "runs/agents/ddqn-s0"], episodes, scenario)`` drives
+every policy through exactly the episodes of the :class:`EpisodeSet` (same
+date, start edge and seed — so the same traffic and incidents), in worker
+processes (libsumo is one simulation per process), and returns one row of
+``info["episode"]`` metrics per (policy, episode): every comparison is paired.
+
+A policy is a heuristic's name (``agents.baselines.POLICIES``) or a checkpoint
+(a run folder, a checkpoint folder, or a ``.pt`` file), optionally labelled
+``LABEL=PATH``. A trained agent acts greedily (its best valid action).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from agents import checkpoint
+from agents.baselines import POLICIES, Policy, PatrolView, make_policy
+from agents.collect import obs_td
+from agents.episodes import EpisodeSet
+
+
+class LearnedPolicy:
+    """A trained agent behind the heuristics' ``Policy`` interface (greedy over valid actions)."""
+
+    def __init__(self, path: str | Path, *, name: str | None = None) -> None:
+        from agents import actor_critic, dqn
+
+        self.path = checkpoint.resolve(path)
+        state = checkpoint.load(self.path)
+        self.algo = str(state["algo"])
+        self.layout = dict(state["layout"])
+        self.name = name or f"{self.algo}-seed{state['config']['seed']}"
+        build = dqn.greedy_actor if self.algo in ("dqn", "ddqn") else actor_critic.greedy_actor
+        self.actor: TensorDictModuleBase = build(state)
+
+    def reset(self, env: PatrolView) -> None:
+        checkpoint.check_layout(self.layout, checkpoint.env_layout(env), path=self.path)
+
+    def act(self, obs: dict[str, np.ndarray], env: PatrolView) -> int:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            return int(self.actor(obs_td(obs))["action"])
+
+
+def load_policy(spec: str, *, seed: int = 0) -> Policy:
+    """A heuristic by name, or ``[LABEL=]CHECKPOINT``."""
+    if spec in POLICIES:
+        return make_policy(spec, seed=seed)
+    label, sep, path = spec.partition("=")
+    if not sep:
+        label, path = "", spec
+    if not Path(path).exists():
+        msg = f"policy {spec!r} is neither a heuristic ({sorted(POLICIES)}) nor an existing checkpoint"
+        raise ValueError(msg)
+    return LearnedPolicy(path, name=label or None)
+
+
+def play(env: Any, policy: Policy, episodes: EpisodeSet, k: int) -> dict[str, Any]:
+    """Episode ``k`` of the set with ``policy``: the row of metrics."""
+    t0 = time.perf_counter()
+    ep = episodes.episodes[k]
+    obs, info = env.reset(seed=ep.seed, options=episodes.options(k))
+    policy.reset(env)
+    while "episode" not in info:
+        obs, _, _, _, info = env.step(policy.act(obs, env))
+    return {
+        "policy": policy.name, "episode": k, "seed": ep.seed, **info["episode"],
+        "wall_s": time.perf_counter() - t0,
+    }  # fmt: skip
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(scenario: str, settings: dict[str, Any], episodes: EpisodeSet) -> None:
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    torch.set_num_threads(1)
+    from patrol_sim.env import PatrolEnv
+
+    _WORKER.update(env=PatrolEnv(scenario, **settings), episodes=episodes, policies={})
+
+
+def _run_job(job: tuple[str, int, int]) -> dict[str, Any]:
+    spec, seed, k = job
+    policies = _WORKER["policies"]
+    if spec not in policies:
+        policies[spec] = load_policy(spec, seed=seed)
+    return play(_WORKER["env"], policies[spec], _WORKER["episodes"], k)
+
+
+def evaluate(
+    policies: list[str],
+    episodes: EpisodeSet,
+    scenario: str | Path,
+    *,
+    n: int | None = None,
+    workers: int = 1,
+    seed: int = 0,
+    env_overrides: dict[str, Any] | None = None,
+) -> Iterator[dict[str, Any]]:
+    """Rows of every policy on the first ``n`` episodes of the set (all by default), as they finish.
+
+    Every policy is loaded and every checkpoint checked against the scenario here
+    first, so a bad name or a checkpoint that does not fit fails before any worker
+    starts. The env takes the checkpoints' ``obs_mode`` and ``k_slots`` unless
+    ``env_overrides`` sets them.
+    """
+    loaded = [load_policy(spec, seed=seed) for spec in policies]
+    learned = [p for p in loaded if isinstance(p, LearnedPolicy)]
+    settings = env_settings(learned, episodes, env_overrides)
+    if learned:
+        from patrol_sim.env import PatrolEnv
+
+        env = PatrolEnv(scenario, **settings)
+        try:
+            for p in learned:
+                checkpoint.check_layout(p.layout, checkpoint.env_layout(env), path=p.path)
+        finally:
+            env.close()
+    n = len(episodes.episodes) if n is None else min(n, len(episodes.episodes))
+    jobs = [(spec, seed, k) for spec in policies for k in range(n)]
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(
+        max(1, min(workers, len(jobs))),
+        initializer=_init_worker,
+        initargs=(str(scenario), settings, episodes),
+    ) as pool:
+        yield from pool.imap(_run_job, jobs)
+
+
+def env_settings(
+    learned: list[LearnedPolicy], episodes: EpisodeSet, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The evaluation env's settings: the episode set's, the checkpoints' layout, overrides."""
+    settings = {"shift": episodes.shift, **episodes.env, **(overrides or {})}
+    for key in ("obs_mode", "k_slots"):
+        values = {p.layout[key] for p in learned}
+        if key in settings or not values:
+            continue
+        if len(values) > 1:
+            msg = f"the checkpoints were trained with different {key} ({sorted(values)}): evaluate them apart"
+            raise checkpoint.CheckpointError(msg)
+        settings[key] = values.pop()
+    return settings

@@ -1,0 +1,147 @@
+"""The result table (mean ± 95 % CI per policy) and the learning curves.
+
+A trained algorithm's uncertainty is over independently trained seeds: each
+seed's mean over the (paired) evaluation episodes is one sample, and the CI is
+Student's t over those seeds, as the study reports. A heuristic has no
+training seed: its CI is over the evaluation episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+TABLE_METRICS = [
+    ("reward", "reward"),
+    ("risk_covered", "risk covered / shift"),
+    ("risk_covered_per_km", "risk covered / km"),
+    ("intercepted", "intercepted"),
+    ("idleness_top_worst_min", "worst idleness (min)"),
+    ("km", "km"),
+    ("fuel_l", "fuel (l)"),
+]
+_SEEDED = re.compile(r"^(?P<algo>.+)-seed(?P<seed>\d+)$")
+
+
+def mean_ci(values: list[float], level: float = 0.95) -> tuple[float, float]:
+    """Mean and the half-width of its Student-t confidence interval (0 for one value)."""
+    a = np.asarray(values, dtype=float)
+    if a.size < 2:
+        return float(a.mean()), 0.0
+    half = stats.t.ppf(0.5 + level / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size)
+    return float(a.mean()), float(half)
+
+
+def read_rows(eval_dirs: list[Path]) -> list[dict[str, str]]:
+    rows: list[dict[str, str]] = []
+    for d in eval_dirs:
+        path = d / "episodes.csv"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} does not exist: run `patrol agents evaluate` first")
+        with path.open(newline="") as fh:
+            rows += list(csv.DictReader(fh))
+    return rows
+
+
+def summarise(rows: list[dict[str, str]]) -> list[dict[str, object]]:
+    """One line per algorithm or heuristic: n seeds, n episodes, mean ± CI of each metric."""
+    groups: dict[str, dict[str, list[dict[str, str]]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        m = _SEEDED.match(r["policy"])
+        algo, seed = (m["algo"], m["seed"]) if m else (r["policy"], None)
+        groups[algo][seed or f"episode-{r['episode']}"].append(r)
+    lines = []
+    for algo, by_seed in groups.items():
+        trained = any(_SEEDED.match(rs[0]["policy"]) for rs in by_seed.values())
+        line: dict[str, object] = {
+            "policy": algo,
+            "seeds": len(by_seed) if trained else 0,
+            "episodes": sum(map(len, by_seed.values())) // (len(by_seed) if trained else 1),
+        }
+        for key, _ in TABLE_METRICS:
+            samples = [np.mean([float(r[key]) for r in rs]) for rs in by_seed.values()]
+            line[key] = mean_ci(samples)
+        lines.append(line)
+    lines.sort(key=lambda ln: -ln["reward"][0])  # type: ignore[index]
+    return lines
+
+
+def result_table(eval_dirs: list[Path], out: Path) -> list[Path]:
+    """Write ``table.md`` and ``table.csv`` (mean and CI half-width per metric)."""
+    lines = summarise(read_rows(eval_dirs))
+    out.mkdir(parents=True, exist_ok=True)
+    head = ["policy", "seeds", "episodes", *[label for _, label in TABLE_METRICS]]
+    md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for ln in lines:
+        cells = [str(ln["policy"]), str(ln["seeds"] or "—"), str(ln["episodes"])]
+        cells += [_pm(*ln[k]) for k, _ in TABLE_METRICS]  # type: ignore[misc]
+        md.append("| " + " | ".join(cells) + " |")
+    note = (
+        "\nMean ± 95 % CI. Trained agents: over independently trained seeds (each seed's "
+        "mean over the paired evaluation episodes); heuristics: over the episodes.\n"
+    )
+    md_path = out / "table.md"
+    md_path.write_text("\n".join(md) + "\n" + note)
+    csv_path = out / "table.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "seeds", "episodes"] + [f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")])
+        for ln in lines:
+            w.writerow([ln["policy"], ln["seeds"], ln["episodes"]]
+                       + [x for k, _ in TABLE_METRICS for x in ln[k]])  # type: ignore[misc]  # fmt: skip
+    return [md_path, csv_path]
+
+
+def _pm(mean: float, half: float) -> str:
+    digits = 1 if abs(mean) >= 10 else 3
+    return f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def learning_curves(
+    train_dirs: list[Path], out: Path, *, eval_dirs: list[Path] | None = None, window: int = 5
+) -> Path:
+    """Training-shift reward per algorithm (mean over seeds, band: min–max), heuristics as lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves: dict[str, list[np.ndarray]] = defaultdict(list)
+    for d in train_dirs:
+        with (d / "episodes.csv").open(newline="") as fh:
+            reward = np.array([float(r["reward"]) for r in csv.DictReader(fh)])
+        if reward.size == 0:
+            continue
+        m = _SEEDED.match(d.name)
+        algo = m["algo"] if m else d.name
+        kernel = np.ones(min(window, reward.size)) / min(window, reward.size)
+        curves[algo].append(np.convolve(reward, kernel, mode="valid"))
+    fig, ax = plt.subplots(figsize=(8, 5), dpi=110)
+    for algo, runs in sorted(curves.items()):
+        n = min(map(len, runs))
+        a = np.stack([r[:n] for r in runs])
+        x = np.arange(n) + min(window, n)
+        line = ax.plot(x, a.mean(0), label=f"{algo} ({len(runs)} seeds)")[0]
+        ax.fill_between(x, a.min(0), a.max(0), color=line.get_color(), alpha=0.15)
+    if eval_dirs:
+        for ln in summarise(read_rows(eval_dirs)):
+            if not ln["seeds"]:
+                mean = ln["reward"][0]  # type: ignore[index]
+                ax.axhline(mean, ls="--", lw=1, color="grey")
+                ax.annotate(str(ln["policy"]), (0, mean), fontsize=7, color="grey",
+                            va="bottom")  # fmt: skip
+    ax.set_xlabel("training shift")
+    ax.set_ylabel(f"shift reward (moving mean of {window}, exploring)")
+    ax.set_title("Learning curves; dashed: heuristics on the held-out evaluation shifts")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out

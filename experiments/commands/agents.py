@@ -1,0 +1,145 @@
+"""`patrol agents train|evaluate|table`: learners, one paired evaluation, the result table.
+
+- ``train --algo dqn|ddqn|ppo|a2c``: the algorithm's YAML (agents/configs) with
+  ``--set key=value`` overrides, into ``runs/agents/<scenario>/<algo>-seed<s>/``
+  (resolved config, seed, versions, command, input hashes; CSV logs;
+  checkpoints; ``policy.pt``); ``--resume`` continues from the last checkpoint.
+- ``evaluate --policy NAME_OR_CHECKPOINT…``: heuristics and checkpoints on one
+  saved set of held-out episodes (``episode_set.json``), in worker processes;
+  per-episode CSV with the columns of ``experiments.patrol_runs.EPISODE_COLUMNS``.
+- ``table``: mean ± 95 % CI per policy from evaluation CSVs, and the learning
+  curves of training runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from agents.config import CONFIG_CLASSES, config_from_dict, load_config
+from agents.episodes import EpisodeSet
+from experiments.paths import resolve_scenario
+from experiments.patrol_runs import write_rows
+from experiments.runinfo import write_run_info
+
+
+def register(verbs: argparse._SubParsersAction) -> None:
+    t = verbs.add_parser("train", help="train DQN, Double DQN, PPO or A2C")
+    t.add_argument("--algo", required=True, help=f"one of {sorted(CONFIG_CLASSES)}")
+    t.add_argument("--config", default=None, help="YAML config (default: agents/configs/ALGO.yaml)")
+    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="config overrides, e.g. optim.lr=1e-3 collector.workers=2")  # fmt: skip
+    t.add_argument("--scenario", default=None, help="built scenario name or folder")
+    t.add_argument("--seed", type=int, default=None)
+    t.add_argument("--shifts", type=int, default=None, help="training budget in shifts")
+    t.add_argument("--workers", type=int, default=None)
+    t.add_argument("--runs-dir", default="runs")
+    t.add_argument("--run-dir", default=None, help="default: RUNS_DIR/agents/SCENARIO/ALGO-seedS")
+    t.add_argument("--build-dir", default=None)
+    t.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
+    t.set_defaults(func=_train)
+
+    e = verbs.add_parser("evaluate", help="heuristics and checkpoints on one paired episode set")
+    e.add_argument("--policy", nargs="+", required=True,
+                   help="heuristic names and/or checkpoints ([LABEL=]run folder or .pt)")  # fmt: skip
+    e.add_argument("--scenario", default="synthetic")
+    e.add_argument("--episodes", type=int, default=20, help="episodes to draw (or to use of a set)")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--episode-set", default=None, help="reuse a saved episode_set.json")
+    e.add_argument("--shift", default="EVENING", choices=["DAY", "EVENING", "MIDNIGHT"])
+    e.add_argument("--holdout-days", type=int, default=7)
+    e.add_argument("--no-background", action="store_true", help="evaluate without traffic")
+    e.add_argument("--workers", type=int, default=1)
+    e.add_argument("--runs-dir", default="runs")
+    e.add_argument("--out", default=None, help="default: RUNS_DIR/agents/SCENARIO/eval")
+    e.add_argument("--build-dir", default=None)
+    e.set_defaults(func=_evaluate)
+
+    r = verbs.add_parser("table", help="mean ± 95 %% CI per policy, and learning curves")
+    r.add_argument("--eval", nargs="+", required=True, help="evaluation folders (episodes.csv)")
+    r.add_argument("--train", nargs="*", default=[], help="training run folders (learning curves)")
+    r.add_argument("--out", required=True, help="folder for table.md, table.csv, curves PNG")
+    r.set_defaults(func=_table)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from agents.training import resume_state
+    from agents.train import train
+
+    overrides = list(args.set)
+    for flag, key in (("seed", "seed"), ("shifts", "collector.total_shifts"),
+                      ("workers", "collector.workers")):  # fmt: skip
+        if getattr(args, flag) is not None:
+            overrides.append(f"{key}={getattr(args, flag)}")
+    cfg = load_config(args.algo, path=args.config, overrides=overrides)
+    scenario = args.scenario or cfg.env.scenario
+    sdir = resolve_scenario(scenario, args.build_dir)
+    run_dir = Path(args.run_dir or Path(args.runs_dir) / "agents" / sdir.name / f"{args.algo}-seed{cfg.seed}")
+    if args.resume:
+        state, _ = resume_state(run_dir, args.algo)
+        saved = config_from_dict(state["config"])
+        # the budget may be extended on resume; anything else must be the run's own
+        saved.collector = dataclasses.replace(
+            saved.collector,
+            total_shifts=cfg.collector.total_shifts,
+            total_frames=cfg.collector.total_frames,
+        )
+        cfg = saved
+    else:
+        cfg.env.scenario = str(sdir)
+        if (run_dir / "checkpoints").exists():
+            msg = f"{run_dir} already holds a run: pass --resume to continue it or another --run-dir"
+            raise ValueError(msg)
+    write_run_info(
+        run_dir / "resumed" if args.resume else run_dir, config=cfg, seed=cfg.seed,
+        inputs=[sdir / "scenario.yaml", sdir / "risk"],
+    )  # fmt: skip
+    policy = train(cfg, run_dir, resume=args.resume)
+    print(f"wrote {policy}")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from agents.evaluate import evaluate
+
+    sdir = resolve_scenario(args.scenario, args.build_dir)
+    out = Path(args.out or Path(args.runs_dir) / "agents" / sdir.name / "eval")
+    if args.episode_set:
+        episodes = EpisodeSet.load(args.episode_set)
+        if episodes.scenario != sdir.name:
+            msg = f"{args.episode_set} is an episode set of {episodes.scenario!r}, not {sdir.name!r}"
+            raise ValueError(msg)
+    else:
+        env = {"background_traffic": not args.no_background}
+        episodes = EpisodeSet.draw(sdir, n=args.episodes, seed=args.seed, shift=args.shift,
+                                   holdout_days=args.holdout_days, env=env)  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    episodes.save(out / "episode_set.json")
+    rows = []
+    for row in evaluate(args.policy, episodes, sdir, n=args.episodes, workers=args.workers,
+                        seed=args.seed):  # fmt: skip
+        rows.append(row)
+        print(f"{row['policy']:>16} episode {row['episode']:>3}: reward {row['reward']:9.1f}  "
+              f"risk {row['risk_covered']:.2f}  intercepted {row['intercepted']}", flush=True)  # fmt: skip
+    write_rows(rows, out)
+    write_run_info(
+        out, config={k: v for k, v in vars(args).items() if k != "func"}, seed=args.seed,
+        inputs=[sdir / "scenario.yaml", sdir / "risk", out / "episode_set.json",
+                *[p for p in args.policy if Path(p.partition("=")[2] or p).exists()]],
+    )  # fmt: skip
+    print(f"wrote {out / 'episodes.csv'}")
+    return 0
+
+
+def _table(args: argparse.Namespace) -> int:
+    from agents.results import learning_curves, result_table
+
+    out = Path(args.out)
+    paths = result_table([Path(d) for d in args.eval], out)
+    if args.train:
+        paths.append(learning_curves([Path(d) for d in args.train], out / "learning_curves.png",
+                                     eval_dirs=[Path(d) for d in args.eval]))  # fmt: skip
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
