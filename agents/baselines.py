@@ -170,16 +170,17 @@ class RiskTourPolicy:
     SUMO's current travel time, ρ_e this hour's risk, ρ_ref the 99th percentile of the
     shift's positive risk (so β is unitless; β = 0 is the plain quickest path). The
     target is the edge with the most risk accumulated unwatched, ρ_e · min(I_e, I_cap)
-    (the reward's coverage term), per unit of cost to reach it: argmax ρ_e·min(I_e,
-    I_cap) / (d_e + 60 s). The patrol drives there, then picks the next target; on
-    the way, risky blocks are cheaper, so the path bends through them. β was swept
-    once (docs/agents.md): 2 is the default.
+    (the reward's coverage term), per second of driving along its cheapest path:
+    argmax ρ_e·min(I_e, I_cap) / (T_e + t0). The patrol drives there, then picks the
+    next target; on the way risky blocks are cheaper, so the path bends through them.
+    β and t0 were swept once (docs/agents.md).
     """
 
     name = "risk-tour"
 
-    def __init__(self, beta: float = 2.0, idle_cap_s: float = 7200.0) -> None:
+    def __init__(self, beta: float = 0.5, t0_s: float = 10.0, idle_cap_s: float = 7200.0) -> None:
         self.beta = beta
+        self.t0_s = t0_s
         self.idle_cap_s = idle_cap_s
         self._path: list[int] = []
 
@@ -194,14 +195,21 @@ class RiskTourPolicy:
 
     def _plan(self, env: PatrolView, cur: int) -> list[int]:
         risk = env.edge_risk_now()
-        cost = np.maximum(env.travel_times_now(), 0.1) * np.exp(-self.beta * risk / self._ref)
+        tt = np.maximum(env.travel_times_now(), 0.1)
+        cost = tt * np.exp(-self.beta * risk / self._ref)
         graph = sp.csr_matrix((cost[self._cols], (self._rows, self._cols)), shape=(self._n,) * 2)
         dist, pred = dijkstra(graph, indices=cur, return_predecessors=True)
+        drive = np.full(self._n, np.inf)  # travel time along each cheapest path
+        drive[cur] = 0.0
+        for v in np.argsort(dist)[1:]:
+            if not np.isfinite(dist[v]):
+                break
+            drive[v] = drive[pred[v]] + tt[v]
         value = risk * np.minimum(env.idleness_now(), self.idle_cap_s)
-        score = np.where(np.isfinite(dist), value / (dist + 60.0), -np.inf)
+        score = np.where(np.isfinite(drive), value / (drive + self.t0_s), -np.inf)
         score[cur] = -np.inf
         target = int(np.argmax(score))
-        if not np.isfinite(score[target]) or score[target] <= 0:
+        if not score[target] > 0:
             return []
         path = [target]
         while path[-1] != cur:
