@@ -150,12 +150,19 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
             log.update(prog.updates, prog.frames, loss=out["loss"].item(),
                        grad_norm=float(grad_norm), eps=float(explorer.eps))  # fmt: skip
 
+    def updates_due(frames: int) -> int:
+        """One update every ``train_every`` decisions from ``learning_starts`` on."""
+        start = cfg.buffer.learning_starts
+        return 0 if frames < start else (frames - start) // cfg.optim.train_every + 1
+
     log = open_log(cfg, run_dir, prog, resumed=resume)
     last_ckpt = prog.frames
     try:
         with Workers(cfg, first_episodes=prog.next_episode) as workers:
             for i, obs in enumerate(workers.reset()):
                 workers.send(i, act(obs))
+            while prog.updates < updates_due(prog.frames):  # a resumed run owes its checkpoint's
+                update()
             while not prog.done(cfg):
                 for i, tr, metrics in workers.poll():
                     buffer.add(tr)
@@ -172,8 +179,7 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
                         save(i, workers.episode_index)
                         last_ckpt = prog.frames
                     workers.send(i, act(workers.obs[i]))  # the worker drives on while we learn
-                    learning = prog.frames >= cfg.buffer.learning_starts
-                    if learning and prog.frames % cfg.optim.train_every == 0:
+                    while prog.updates < updates_due(prog.frames):
                         update()
     finally:
         log.close()

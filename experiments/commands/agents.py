@@ -87,7 +87,7 @@ def _train(args: argparse.Namespace) -> int:
         )
         cfg = saved
     else:
-        cfg.env.scenario = str(sdir)
+        cfg.env.scenario = str(sdir.resolve())
         if (run_dir / "checkpoints").exists():
             msg = f"{run_dir} already holds a run: pass --resume to continue it or another --run-dir"
             raise ValueError(msg)
