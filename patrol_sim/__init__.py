@@ -2,10 +2,13 @@
 
 Importing it registers the Gymnasium ids:
 
-- ``PatrolTestbed/Patrol-v0``: ``gym.make("PatrolTestbed/Patrol-v0", scenario=PATH)``
-  (local observations, libsumo);
+- ``PatrolTestbed/Patrol-v0``: local observations, libsumo;
 - ``PatrolTestbed/PatrolPaper-v0``: the study's observation (one-hot junction,
   zone risk vector, telemetry).
+
+``gym.make(ID)`` with no arguments drives the embedded synthetic city (found in
+``build/scenarios/synthetic`` or built there on first use);
+``gym.make(ID, scenario=PATH)`` any built scenario.
 
 Episodes end by themselves (the shift's end truncates), so no TimeLimit wraps them.
 """
@@ -17,4 +20,4 @@ for _id, _kwargs in (
     ("PatrolTestbed/PatrolPaper-v0", {"obs_mode": "paper"}),
 ):
     if _id not in registry:
-        register(id=_id, entry_point="patrol_sim.env:PatrolEnv", kwargs=_kwargs)
+        register(id=_id, entry_point="patrol_sim.default_scenario:make_env", kwargs=_kwargs)

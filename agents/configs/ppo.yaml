@@ -28,7 +28,7 @@ loss:
 optim:
   lr: 3.0e-4
   max_grad_norm: 0.5
-  frames_per_batch: 2048     # decisions over all workers per update round
+  frames_per_batch: 1024     # decisions over all workers per update round
   epochs: 4
   minibatch_size: 256
 model:

@@ -1,0 +1,170 @@
+"""Paired evaluation, the risk tour, the reward against exploits, gym.make with no arguments."""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents.baselines import make_policy
+from agents.episodes import EpisodeSet
+from agents.evaluate import play
+from patrol_sim.env import PatrolEnv
+
+PATROL = [sys.executable, "-m", "experiments.cli"]
+
+
+@pytest.fixture(scope="module")
+def quiet(synthetic_build: Path):
+    env = PatrolEnv(synthetic_build, background_traffic=False)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def episodes(synthetic_build: Path) -> EpisodeSet:
+    return EpisodeSet.draw(synthetic_build, n=2, seed=3, env={"background_traffic": False})
+
+
+def test_episode_set_is_drawn_from_held_out_dates_and_saved(
+    episodes: EpisodeSet, synthetic_build: Path, tmp_path: Path
+) -> None:
+    assert {e.date for e in episodes.episodes} <= {f"2024-10-{d}" for d in range(22, 29)}
+    again = EpisodeSet.load(episodes.save(tmp_path / "set.json"))
+    assert again == episodes
+    (tmp_path / "bad.json").write_text('{"scenario": "x"}')
+    with pytest.raises(ValueError, match="not an episode set"):
+        EpisodeSet.load(tmp_path / "bad.json")
+
+
+def test_evaluation_is_paired(synthetic_build: Path, tmp_path: Path, quiet: PatrolEnv) -> None:
+    """Every policy drives the same shifts: same date, start, SUMO seed and incidents."""
+    out = tmp_path / "eval"
+    cmd = [*PATROL, "agents", "evaluate", "--policy", "random", "idleness", "--scenario",
+           str(synthetic_build), "--episodes", "2", "--seed", "5", "--no-background",
+           "--workers", "2", "--out", str(out)]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    with (out / "episodes.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    key = ("date", "seed", "incidents", "shift")
+    by_policy = {p: [tuple(r[k] for k in key) for r in rows if r["policy"] == p]
+                 for p in ("random", "idleness")}  # fmt: skip
+    assert by_policy["random"] == by_policy["idleness"]
+    assert len(set(by_policy["random"])) == 2  # two different episodes
+    assert (out / "episode_set.json").is_file() and (out / "run.json").is_file()
+    # the saved set replays the very same episodes, in this process too
+    saved = EpisodeSet.load(out / "episode_set.json")
+    env = PatrolEnv(synthetic_build, **saved.env)
+    try:
+        m = play(env, make_policy("idleness"), saved, 1)
+    finally:
+        env.close()
+    assert m["reward"] == pytest.approx(float(rows[3]["reward"]), rel=1e-12)
+
+
+class DwellForever:
+    """Exploit: park on the block and watch it all shift."""
+
+    name = "dwell-forever"
+
+    def reset(self, env: PatrolEnv) -> None:
+        pass
+
+    def act(self, obs: dict, env: PatrolEnv) -> int:
+        return 2 * env.K
+
+
+class Circle:
+    """Exploit: the same turn at every junction, round and round one block."""
+
+    name = "circle"
+
+    def reset(self, env: PatrolEnv) -> None:
+        pass
+
+    def act(self, obs: dict, env: PatrolEnv) -> int:
+        exits = env.exits()
+        return 2 * (len(exits) - 2 if len(exits) > 2 else 0)
+
+
+class DwellOnHotspot:
+    """Exploit: drive to the riskiest block and dwell there for the rest of the shift."""
+
+    name = "dwell-on-hotspot"
+
+    def reset(self, env: PatrolEnv) -> None:
+        self.tour = make_policy("risk-tour")
+        self.tour.reset(env)
+        self.top = int(np.argmax(env.edge_risk_shift_mean()))
+
+    def act(self, obs: dict, env: PatrolEnv) -> int:
+        return 2 * env.K if env.current_edge() == self.top else self.tour.act(obs, env)
+
+
+class ScanAlways:
+    """Exploit: an idleness patrol with the scan flag always on."""
+
+    name = "scan-always"
+
+    def reset(self, env: PatrolEnv) -> None:
+        self.inner = make_policy("idleness")
+
+    def act(self, obs: dict, env: PatrolEnv) -> int:
+        return self.inner.act(obs, env) | 1
+
+
+def test_reward_cannot_be_gamed_by_circling_dwelling_or_scanning(
+    quiet: PatrolEnv, episodes: EpisodeSet
+) -> None:
+    """Each exploit earns less reward than an honest patrol, as it patrols worse."""
+    honest = play(quiet, make_policy("idleness"), episodes, 0)
+    for exploit in (DwellForever(), Circle(), DwellOnHotspot()):
+        m = play(quiet, exploit, episodes, 0)
+        assert m["reward"] < 0.2 * honest["reward"], exploit.name
+        assert m["risk_covered"] < 0.2 * honest["risk_covered"], exploit.name
+    scan = play(quiet, ScanAlways(), episodes, 0)  # slower driving covers less: less reward
+    assert scan["reward"] < honest["reward"] and scan["risk_covered"] < honest["risk_covered"]
+
+
+def test_risk_tour_beats_the_other_heuristics(quiet: PatrolEnv, episodes: EpisodeSet) -> None:
+    rows = {n: play(quiet, make_policy(n, seed=0), episodes, 1)
+            for n in ("risk-tour", "idleness", "greedy", "fixed-loop", "random")}  # fmt: skip
+    best = rows.pop("risk-tour")
+    assert best["invalid_actions"] == 0
+    for name, m in rows.items():
+        assert best["reward"] > m["reward"], name
+        assert best["risk_covered"] > m["risk_covered"], name
+
+
+def test_gym_make_with_no_arguments(synthetic_build: Path, tmp_path: Path) -> None:
+    (tmp_path / "build" / "scenarios").mkdir(parents=True)
+    (tmp_path / "build" / "scenarios" / "synthetic").symlink_to(synthetic_build)
+    code = (
+        "import gymnasium as gym, patrol_sim\n"
+        "for name in ('PatrolTestbed/Patrol-v0', 'PatrolTestbed/PatrolPaper-v0'):\n"
+        "    env = gym.make(name, background_traffic=False)\n"
+        "    obs, info = env.reset(seed=0)\n"
+        "    assert env.observation_space.contains(obs), name\n"
+        "    env.close()\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=120, env={**os.environ, "PYTHONWARNINGS": "ignore"})  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_gym_make_builds_the_default_city_on_first_use(tmp_path: Path) -> None:
+    code = "import gymnasium as gym, patrol_sim\nenv = gym.make('PatrolTestbed/Patrol-v0')\nenv.close()\n"
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert (tmp_path / "build" / "scenarios" / "synthetic" / "scenario.yaml").is_file()
+    assert gym.spec("PatrolTestbed/Patrol-v0").entry_point == "patrol_sim.default_scenario:make_env"
