@@ -36,6 +36,7 @@ from agents.collect import Workers
 from agents.config import ActorCriticConfig, MLPSection
 from agents.training import (
     Progress,
+    Throughput,
     base_state,
     episode_row,
     next_episodes,
@@ -132,6 +133,12 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
             return policy(obs.clone())
 
     def update() -> None:
+        with clock.learning():
+            learn()
+        for w in batch:
+            w.clear()
+
+    def learn() -> None:
         """Advantages per worker's trajectory, then epochs of minibatch steps."""
         net.eval()
         with torch.no_grad():
@@ -150,18 +157,18 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
                 if prog.updates % cfg.logger.log_every_updates == 0:
                     scalars = {k: v.item() for k, v in out.items() if k.startswith(("loss_", "entropy"))}
                     log.update(prog.updates, prog.frames, grad_norm=float(grad_norm), **scalars)
-        for w in batch:
-            w.clear()
 
     log = open_log(cfg, run_dir, prog, resumed=resume)
-    last_ckpt = prog.frames
+    last_ckpt = start_frames = prog.frames
     try:
         with Workers(cfg, first_episodes=prog.next_episode) as workers:
             for i, obs in enumerate(workers.reset()):
                 workers.send(i, act(obs))
+            clock = Throughput()
             while not prog.done(cfg):
                 for i, tr, metrics in workers.poll():
                     batch[i].append(tr)
+                    clock.sim_s += float(tr["next", "elapsed_s"])
                     prog.frames += 1
                     if metrics is not None:
                         log.episode(episode_row(metrics, worker=i, prog=prog))
@@ -176,6 +183,7 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
                         save(i, workers.episode_index)
                         last_ckpt = prog.frames
                     workers.send(i, act(workers.obs[i]))
+        clock.write(run_dir, prog, frames_at_start=start_frames)
     finally:
         log.close()
     return checkpoint.save_policy(

@@ -36,6 +36,7 @@ from agents.collect import Workers
 from agents.config import DQNConfig
 from agents.training import (
     Progress,
+    Throughput,
     base_state,
     episode_row,
     next_episodes,
@@ -138,13 +139,14 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
             return policy(obs.clone())
 
     def update() -> None:
-        batch = buffer.sample()
-        out = loss(batch)
-        optim.zero_grad()
-        out["loss"].backward()
-        grad_norm = nn.utils.clip_grad_norm_(loss.parameters(), cfg.optim.max_grad_norm)
-        optim.step()
-        target_updater.step()
+        with clock.learning():
+            batch = buffer.sample()
+            out = loss(batch)
+            optim.zero_grad()
+            out["loss"].backward()
+            grad_norm = nn.utils.clip_grad_norm_(loss.parameters(), cfg.optim.max_grad_norm)
+            optim.step()
+            target_updater.step()
         prog.updates += 1
         if prog.updates % cfg.logger.log_every_updates == 0:
             log.update(prog.updates, prog.frames, loss=out["loss"].item(),
@@ -156,16 +158,18 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
         return 0 if frames < start else (frames - start) // cfg.optim.train_every + 1
 
     log = open_log(cfg, run_dir, prog, resumed=resume)
-    last_ckpt = prog.frames
+    last_ckpt = start_frames = prog.frames
     try:
         with Workers(cfg, first_episodes=prog.next_episode) as workers:
             for i, obs in enumerate(workers.reset()):
                 workers.send(i, act(obs))
+            clock = Throughput()
             while prog.updates < updates_due(prog.frames):  # a resumed run owes its checkpoint's
                 update()
             while not prog.done(cfg):
                 for i, tr, metrics in workers.poll():
                     buffer.add(tr)
+                    clock.sim_s += float(tr["next", "elapsed_s"])
                     explorer.step(1)
                     prog.frames += 1
                     if metrics is not None:
@@ -181,6 +185,7 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
                     workers.send(i, act(workers.obs[i]))  # the worker drives on while we learn
                     while prog.updates < updates_due(prog.frames):
                         update()
+        clock.write(run_dir, prog, frames_at_start=start_frames)
     finally:
         log.close()
     return checkpoint.save_policy(

@@ -6,7 +6,11 @@ CleanRL's scripts; this module holds the plumbing they would otherwise repeat.
 
 from __future__ import annotations
 
+import json
 import random
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -108,3 +112,32 @@ def next_episodes(episode_index: list[int], finished_worker: int) -> list[int]:
 
 def base_state(cfg: TrainConfig, layout: dict[str, Any], prog: Progress) -> dict[str, Any]:
     return {"algo": cfg.algo, "config": asdict(cfg), "layout": layout, "progress": asdict(prog)}
+
+
+@dataclass
+class Throughput:
+    """This leg of a run: wall time from the first decision on, the learner's part, sim time."""
+
+    t0: float = field(default_factory=time.perf_counter)
+    learn_s: float = 0.0
+    sim_s: float = 0.0
+
+    @contextmanager
+    def learning(self) -> Iterator[None]:
+        t = time.perf_counter()
+        yield
+        self.learn_s += time.perf_counter() - t
+
+    def write(self, run_dir: Path, prog: Progress, *, frames_at_start: int) -> Path:
+        """``summary.json``: the budget spent and how fast (what the train bench reads)."""
+        wall = time.perf_counter() - self.t0
+        frames = prog.frames - frames_at_start
+        out = {
+            "frames": prog.frames, "updates": prog.updates, "shifts": prog.episodes,
+            "leg_frames": frames, "leg_wall_s": wall, "leg_sim_hours": self.sim_s / 3600,
+            "frames_per_s": frames / wall, "sim_hours_per_wall_hour": self.sim_s / wall,
+            "learner_share": self.learn_s / wall,
+        }  # fmt: skip
+        path = run_dir / "summary.json"
+        path.write_text(json.dumps(out, indent=1))
+        return path
