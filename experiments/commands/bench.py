@@ -11,6 +11,7 @@ BENCHES: dict[str, str] = {
     "ingest": "experiments.bench.ingest_bench",
     "nets": "experiments.bench.nets_bench",
     "forecast": "experiments.bench.forecast_bench",
+    "train": "experiments.bench.train_bench",
 }
 
 

@@ -1,0 +1,109 @@
+"""`runs/bench/train.json`: what learning costs on top of driving the env.
+
+On the synthetic city with background traffic, for DDQN and PPO with 1 and 2
+free-running workers (``agents.collect``), a short training run (ε from 1.0,
+updates from the 100th decision on) gives:
+
+- ``<algo>_w<n>_frames_per_s``: decisions per wall second;
+- ``<algo>_w<n>_sim_h_per_wall_h``: simulated patrol hours per wall hour;
+- ``<algo>_w<n>_train_vs_env``: that ÷ the same workers' simulated hours per wall
+  hour under a random policy with no learning (simulated time, not decisions: a
+  dwell is one decision of 300 s) — target ≥ 0.8;
+- ``<algo>_workers_2_vs_1``: simulated hours per wall hour, 2 workers ÷ 1 —
+  target ≥ 1.5;
+- ``<algo>_w<n>_learner_share``: the learner's share of the wall time.
+
+Wall time counts from the first decision (worker start-up excluded); each
+figure is the median of 3 repeats within this run; ``load_1min`` says how busy
+the machine was.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from agents.collect import Workers
+from agents.config import load_config
+from agents.train import train
+from experiments.bench._common import BenchResult
+from patrol_sim.default_scenario import default_scenario
+
+REPEATS = 3
+FRAMES = 600
+
+
+def _config(algo: str, scenario: str, workers: int, seed: int) -> object:
+    sets = [f"collector.total_frames={FRAMES}", f"collector.workers={workers}", f"seed={seed}",
+            "env.background_traffic=true", "logger.progress=false", "logger.tensorboard=false"]  # fmt: skip
+    sets += ["buffer.learning_starts=100"] if algo == "ddqn" else ["optim.frames_per_batch=256"]
+    cfg = load_config(algo, overrides=sets)
+    cfg.env.scenario = scenario
+    return cfg
+
+
+def _train_once(algo: str, scenario: str, workers: int, seed: int) -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        train(_config(algo, scenario, workers, seed), tmp)  # type: ignore[arg-type]
+        return json.loads((Path(tmp) / "summary.json").read_text())
+
+
+def _random_once(scenario: str, workers: int, seed: int) -> float:
+    """Simulated hours per wall hour of the same workers under a random policy."""
+    rng = np.random.default_rng(seed)
+    with Workers(_config("ddqn", scenario, workers, seed)) as w:  # type: ignore[arg-type]
+        for i, obs in enumerate(w.reset()):
+            w.send(i, _random_action(obs, rng))
+        t0, frames, sim = time.perf_counter(), 0, 0.0
+        while frames < FRAMES:
+            for i, tr, _ in w.poll():
+                frames += 1
+                sim += float(tr["next", "elapsed_s"])
+                w.send(i, _random_action(w.obs[i], rng))
+        wall = time.perf_counter() - t0
+        w.poll()  # the last actions in flight
+    return sim / wall
+
+
+def _random_action(obs: object, rng: np.random.Generator) -> object:
+    td = obs.clone()  # type: ignore[attr-defined]
+    td["action"] = torch.tensor(int(rng.choice(np.flatnonzero(td["action_mask"].numpy()))))
+    return td
+
+
+def run(
+    *, runs_dir: str | Path, data_dir: str | Path | None = None, build: str | Path = "build"
+) -> Path:
+    res = BenchResult("train")
+    scenario = str(default_scenario(build))
+    res.add("load_1min_start", os.getloadavg()[0], "load average")
+    env_rate = {}
+    for workers in (1, 2):
+        rates = [_random_once(scenario, workers, seed) for seed in range(REPEATS)]
+        env_rate[workers] = statistics.median(rates)
+        res.add(f"random_w{workers}_sim_h_per_wall_h", env_rate[workers], "h/h", repeats=rates)
+    for algo in ("ddqn", "ppo"):
+        rate = {}
+        for workers in (1, 2):
+            runs = [_train_once(algo, scenario, workers, seed) for seed in range(REPEATS)]
+            key = f"{algo}_w{workers}"
+            fps = [r["frames_per_s"] for r in runs]
+            sim = [r["sim_hours_per_wall_hour"] for r in runs]
+            share = [r["learner_share"] for r in runs]
+            rate[workers] = statistics.median(sim)
+            res.add(f"{key}_frames_per_s", statistics.median(fps), "decisions/s", repeats=fps)
+            res.add(f"{key}_sim_h_per_wall_h", rate[workers], "h/h", repeats=sim)
+            ratios = [s / env_rate[workers] for s in sim]
+            res.add(f"{key}_train_vs_env", statistics.median(ratios), "ratio", target=">= 0.8",
+                    repeats=ratios)  # fmt: skip
+            res.add(f"{key}_learner_share", statistics.median(share), "share", repeats=share)
+        res.add(f"{algo}_workers_2_vs_1", rate[2] / rate[1], "ratio", target=">= 1.5")
+    res.add("load_1min_end", os.getloadavg()[0], "load average")
+    return res.write(runs_dir)
