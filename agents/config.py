@@ -129,10 +129,10 @@ class PGLossSection:
 class PGOptimSection:
     lr: float = 3e-4
     max_grad_norm: float = 0.5
-    frames_per_batch: int = 1024
+    frames_per_batch: int = 512
     """decisions collected (over all workers) before each update"""
-    epochs: int = 4
-    minibatch_size: int = 256
+    epochs: int = 10
+    minibatch_size: int = 64
 
 
 @dataclass

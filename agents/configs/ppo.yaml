@@ -28,9 +28,9 @@ loss:
 optim:
   lr: 3.0e-4
   max_grad_norm: 0.5
-  frames_per_batch: 1024     # decisions over all workers per update round
-  epochs: 4
-  minibatch_size: 256
+  frames_per_batch: 512      # decisions over all workers per update round
+  epochs: 10
+  minibatch_size: 64
 model:
   hidden: [128, 64]
   layer_norm: true
