@@ -155,7 +155,9 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
                 optim.step()
                 prog.updates += 1
                 if prog.updates % cfg.logger.log_every_updates == 0:
-                    scalars = {k: v.item() for k, v in out.items() if k.startswith(("loss_", "entropy"))}
+                    scalars = {
+                        k: v.item() for k, v in out.items() if k.startswith(("loss_", "entropy"))
+                    }
                     log.update(prog.updates, prog.frames, grad_norm=float(grad_norm), **scalars)
 
     log = open_log(cfg, run_dir, prog, resumed=resume)

@@ -82,7 +82,9 @@ def make_loss(qnet: QValueActor, cfg: DQNConfig) -> tuple[DQNLoss, HardUpdate | 
     elif cfg.loss.target_update == "soft":
         updater = SoftUpdate(loss, tau=cfg.loss.soft_tau)
     else:
-        raise ValueError(f"loss.target_update must be 'hard' or 'soft', not {cfg.loss.target_update!r}")
+        raise ValueError(
+            f"loss.target_update must be 'hard' or 'soft', not {cfg.loss.target_update!r}"
+        )
     return loss, updater
 
 

@@ -26,7 +26,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from agents import checkpoint
-from agents.baselines import POLICIES, Policy, PatrolView, make_policy
+from agents.baselines import POLICIES, PatrolView, Policy, make_policy
 from agents.collect import obs_td
 from agents.episodes import EpisodeSet
 

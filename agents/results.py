@@ -91,7 +91,10 @@ def result_table(eval_dirs: list[Path], out: Path) -> list[Path]:
     csv_path = out / "table.csv"
     with csv_path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["policy", "seeds", "episodes"] + [f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")])
+        w.writerow(
+            ["policy", "seeds", "episodes"]
+            + [f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]
+        )
         for ln in lines:
             w.writerow([ln["policy"], ln["seeds"], ln["episodes"]]
                        + [x for k, _ in TABLE_METRICS for x in ln[k]])  # type: ignore[misc]  # fmt: skip

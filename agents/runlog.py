@@ -23,7 +23,9 @@ EPISODE_LOG_COLUMNS = [
 
 
 class _Csv:
-    def __init__(self, path: Path, columns: list[str] | None, *, keep_until: tuple[str, int] | None):
+    def __init__(
+        self, path: Path, columns: list[str] | None, *, keep_until: tuple[str, int] | None
+    ):
         self.path = path
         self.columns = columns
         if keep_until is not None and path.exists():

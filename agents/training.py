@@ -7,7 +7,6 @@ CleanRL's scripts; this module holds the plumbing they would otherwise repeat.
 from __future__ import annotations
 
 import json
-import random
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -15,7 +14,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from agents import checkpoint
@@ -36,8 +34,7 @@ def probe_layout(cfg: TrainConfig) -> dict[str, Any]:
 
 
 def seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed)
+    """The learner draws from torch's RNG only (exploration, minibatches, init)."""
     torch.manual_seed(seed)
     torch.set_num_threads(1)  # the workers need the other cores; updates are small
 
@@ -82,9 +79,7 @@ def open_log(cfg: TrainConfig, run_dir: Path, prog: Progress, *, resumed: bool) 
 
 def tick(log: RunLog, cfg: TrainConfig, prog: Progress, *, episode_ended: bool) -> None:
     """Advance the progress bar by a decision (frame budget) or a shift (shift budget)."""
-    if cfg.collector.total_frames is not None:
-        log.progress(1, prog.frames)
-    elif episode_ended:
+    if cfg.collector.total_frames is not None or episode_ended:
         log.progress(1, prog.frames)
 
 

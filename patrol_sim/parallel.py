@@ -60,9 +60,7 @@ class ProcessVectorEnv:
     each with its own seed schedule).
     """
 
-    def __init__(
-        self, factory: Callable[[], Any] | Sequence[Callable[[], Any]], n: int
-    ) -> None:
+    def __init__(self, factory: Callable[[], Any] | Sequence[Callable[[], Any]], n: int) -> None:
         ctx = mp.get_context("spawn")
         factories = list(factory) if isinstance(factory, Sequence) else [factory] * n
         if len(factories) != n:

@@ -60,7 +60,9 @@ def _target(loss, batch: TensorDict) -> torch.Tensor:
 
 
 def test_semi_mdp_target_is_r_plus_gamma_to_the_elapsed_time() -> None:
-    _, qnet, loss = _dqn("dqn", **{"loss.gamma": 0.9, "loss.loss_function": "l2", "model.hidden": "[]"})
+    _, qnet, loss = _dqn(
+        "dqn", **{"loss.gamma": 0.9, "loss.loss_function": "l2", "model.hidden": "[]"}
+    )
     _set_linear(loss.value_network_params, [0.0] * N_ACTIONS)
     # the target net's best action (7.0) is masked out at the next junction: the max is 3.0
     _set_linear(loss.target_value_network_params, [1, 5, 3, 2, 0, 0, 0, 7.0])
@@ -71,7 +73,7 @@ def test_semi_mdp_target_is_r_plus_gamma_to_the_elapsed_time() -> None:
     torch.testing.assert_close(_target(loss, batch), expected)
     # the switch off: γ per decision, whatever the elapsed time (the study's setting)
     plain = _batch(mask, elapsed=[30.0, 300.0], tau_s=None)
-    assert STEPS_KEY not in plain.keys()
+    assert STEPS_KEY not in plain
     torch.testing.assert_close(_target(loss, plain), torch.full((2,), 1.0 + 0.9 * 3.0))
 
 
@@ -113,7 +115,9 @@ masks = st.lists(st.booleans(), min_size=N_ACTIONS, max_size=N_ACTIONS).filter(a
 @pytest.fixture(scope="module")
 def nets():
     cfg, qnet, _ = _dqn("dqn")
-    _, _, loss = _dqn("dqn", **{"loss.gamma": 0.9, "loss.loss_function": "l2", "model.hidden": "[]"})
+    _, _, loss = _dqn(
+        "dqn", **{"loss.gamma": 0.9, "loss.loss_function": "l2", "model.hidden": "[]"}
+    )
     actor = make_actor_critic(LAYOUT, load_config("ppo").model).eval().get_policy_operator()
     return qnet, make_explorer(qnet, cfg), actor, loss
 

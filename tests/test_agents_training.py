@@ -139,7 +139,9 @@ def test_checkpoint_with_another_layout_is_refused(tiny_ddqn: Path, synthetic_bu
     try:
         with pytest.raises(CheckpointError, match=r"k_slots: checkpoint 6, scenario 7"):
             agent.reset(wider)
-        with pytest.raises(CheckpointError, match=r"obs_mode: checkpoint 'local', scenario 'paper'"):
+        with pytest.raises(
+            CheckpointError, match=r"obs_mode: checkpoint 'local', scenario 'paper'"
+        ):
             agent.reset(paper)
         # a paper-mode agent from another city: its junction one-hot does not fit
         other = {**checkpoint.env_layout(paper), "scenario": "elsewhere", "junctions": 3080}

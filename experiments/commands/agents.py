@@ -64,8 +64,8 @@ def register(verbs: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from agents.training import resume_state
     from agents.train import train
+    from agents.training import resume_state
 
     overrides = list(args.set)
     for flag, key in (("seed", "seed"), ("shifts", "collector.total_shifts"),
@@ -75,7 +75,9 @@ def _train(args: argparse.Namespace) -> int:
     cfg = load_config(args.algo, path=args.config, overrides=overrides)
     scenario = args.scenario or cfg.env.scenario
     sdir = resolve_scenario(scenario, args.build_dir)
-    run_dir = Path(args.run_dir or Path(args.runs_dir) / "agents" / sdir.name / f"{args.algo}-seed{cfg.seed}")
+    run_dir = Path(
+        args.run_dir or Path(args.runs_dir) / "agents" / sdir.name / f"{args.algo}-seed{cfg.seed}"
+    )
     if args.resume:
         state, _ = resume_state(run_dir, args.algo)
         saved = config_from_dict(state["config"])
@@ -89,7 +91,9 @@ def _train(args: argparse.Namespace) -> int:
     else:
         cfg.env.scenario = str(sdir.resolve())
         if (run_dir / "checkpoints").exists():
-            msg = f"{run_dir} already holds a run: pass --resume to continue it or another --run-dir"
+            msg = (
+                f"{run_dir} already holds a run: pass --resume to continue it or another --run-dir"
+            )
             raise ValueError(msg)
     write_run_info(
         run_dir / "resumed" if args.resume else run_dir, config=cfg, seed=cfg.seed,
@@ -108,7 +112,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.episode_set:
         episodes = EpisodeSet.load(args.episode_set)
         if episodes.scenario != sdir.name:
-            msg = f"{args.episode_set} is an episode set of {episodes.scenario!r}, not {sdir.name!r}"
+            msg = (
+                f"{args.episode_set} is an episode set of {episodes.scenario!r}, not {sdir.name!r}"
+            )
             raise ValueError(msg)
     else:
         env = {"background_traffic": not args.no_background}
@@ -120,9 +126,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     for row in evaluate(args.policy, episodes, sdir, n=args.episodes, workers=args.workers,
                         seed=args.seed):  # fmt: skip
         rows.append(row)
+        write_rows(rows, out)  # after every episode: a stopped evaluation keeps what it did
         print(f"{row['policy']:>16} episode {row['episode']:>3}: reward {row['reward']:9.1f}  "
               f"risk {row['risk_covered']:.2f}  intercepted {row['intercepted']}", flush=True)  # fmt: skip
-    write_rows(rows, out)
     write_run_info(
         out, config={k: v for k, v in vars(args).items() if k != "func"}, seed=args.seed,
         inputs=[sdir / "scenario.yaml", sdir / "risk", out / "episode_set.json",
