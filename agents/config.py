@@ -231,7 +231,7 @@ def from_dict(cls: type, raw: dict[str, Any], *, where: str, prefix: str = "") -
 
 
 def _coerce(hint: Any, value: Any, *, where: str, key: str) -> Any:
-    if dataclasses.is_dataclass(hint):
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: {key} must be a section (mapping), got {value!r}")
         return from_dict(hint, value, where=where, prefix=key + ".")

@@ -12,6 +12,7 @@ import csv
 import math
 import re
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,38 +50,51 @@ def read_rows(eval_dirs: list[Path]) -> list[dict[str, str]]:
     return rows
 
 
-def summarise(rows: list[dict[str, str]]) -> list[dict[str, object]]:
-    """One line per algorithm or heuristic: n seeds, n episodes, mean ± CI of each metric."""
+@dataclass
+class Summary:
+    """One algorithm or heuristic: how many seeds and episodes, mean ± CI half-width per metric."""
+
+    policy: str
+    seeds: int  # 0 for a heuristic
+    episodes: int
+    stats: dict[str, tuple[float, float]]
+
+
+def summarise(rows: list[dict[str, str]], *, episodes: int | None = None) -> list[Summary]:
+    """One line per algorithm (``<algo>-seed<s>`` policies pooled) or heuristic, best reward first.
+
+    ``episodes``: use only the first ``episodes`` of the set (to compare on the same ones).
+    """
     groups: dict[str, dict[str, list[dict[str, str]]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
+        if episodes is not None and int(r["episode"]) >= episodes:
+            continue
         m = _SEEDED.match(r["policy"])
-        algo, seed = (m["algo"], m["seed"]) if m else (r["policy"], None)
-        groups[algo][seed or f"episode-{r['episode']}"].append(r)
+        algo, unit = (m["algo"], m["seed"]) if m else (r["policy"], f"episode-{r['episode']}")
+        groups[algo][unit].append(r)
     lines = []
-    for algo, by_seed in groups.items():
-        trained = any(_SEEDED.match(rs[0]["policy"]) for rs in by_seed.values())
-        line: dict[str, object] = {
-            "policy": algo,
-            "seeds": len(by_seed) if trained else 0,
-            "episodes": sum(map(len, by_seed.values())) // (len(by_seed) if trained else 1),
+    for algo, by_unit in groups.items():
+        trained = bool(_SEEDED.match(next(iter(by_unit.values()))[0]["policy"]))
+        n_rows = sum(map(len, by_unit.values()))
+        stats = {
+            key: mean_ci([float(np.mean([float(r[key]) for r in rs])) for rs in by_unit.values()])
+            for key, _ in TABLE_METRICS
         }
-        for key, _ in TABLE_METRICS:
-            samples = [np.mean([float(r[key]) for r in rs]) for rs in by_seed.values()]
-            line[key] = mean_ci(samples)
-        lines.append(line)
-    lines.sort(key=lambda ln: -ln["reward"][0])  # type: ignore[index]
+        seeds = len(by_unit) if trained else 0
+        lines.append(Summary(algo, seeds, n_rows // (seeds or 1), stats))
+    lines.sort(key=lambda ln: -ln.stats["reward"][0])
     return lines
 
 
-def result_table(eval_dirs: list[Path], out: Path) -> list[Path]:
+def result_table(eval_dirs: list[Path], out: Path, *, episodes: int | None = None) -> list[Path]:
     """Write ``table.md`` and ``table.csv`` (mean and CI half-width per metric)."""
-    lines = summarise(read_rows(eval_dirs))
+    lines = summarise(read_rows(eval_dirs), episodes=episodes)
     out.mkdir(parents=True, exist_ok=True)
     head = ["policy", "seeds", "episodes", *[label for _, label in TABLE_METRICS]]
     md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for ln in lines:
-        cells = [str(ln["policy"]), str(ln["seeds"] or "—"), str(ln["episodes"])]
-        cells += [_pm(*ln[k]) for k, _ in TABLE_METRICS]  # type: ignore[misc]
+        cells = [ln.policy, str(ln.seeds or "—"), str(ln.episodes)]
+        cells += [_pm(*ln.stats[k]) for k, _ in TABLE_METRICS]
         md.append("| " + " | ".join(cells) + " |")
     note = (
         "\nMean ± 95 % CI. Trained agents: over independently trained seeds (each seed's "
@@ -91,13 +105,11 @@ def result_table(eval_dirs: list[Path], out: Path) -> list[Path]:
     csv_path = out / "table.csv"
     with csv_path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(
-            ["policy", "seeds", "episodes"]
-            + [f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]
-        )
+        cols = [f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]
+        w.writerow(["policy", "seeds", "episodes", *cols])
         for ln in lines:
-            w.writerow([ln["policy"], ln["seeds"], ln["episodes"]]
-                       + [x for k, _ in TABLE_METRICS for x in ln[k]])  # type: ignore[misc]  # fmt: skip
+            values = [x for k, _ in TABLE_METRICS for x in ln.stats[k]]
+            w.writerow([ln.policy, ln.seeds, ln.episodes, *values])
     return [md_path, csv_path]
 
 
@@ -134,11 +146,10 @@ def learning_curves(
         ax.fill_between(x, a.min(0), a.max(0), color=line.get_color(), alpha=0.15)
     if eval_dirs:
         for ln in summarise(read_rows(eval_dirs)):
-            if not ln["seeds"]:
-                mean = ln["reward"][0]  # type: ignore[index]
+            if not ln.seeds:
+                mean = ln.stats["reward"][0]
                 ax.axhline(mean, ls="--", lw=1, color="grey")
-                ax.annotate(str(ln["policy"]), (0, mean), fontsize=7, color="grey",
-                            va="bottom")  # fmt: skip
+                ax.annotate(ln.policy, (0, mean), fontsize=7, color="grey", va="bottom")
     ax.set_xlabel("training shift")
     ax.set_ylabel(f"shift reward (moving mean of {window}, exploring)")
     ax.set_title("Learning curves; dashed: heuristics on the held-out evaluation shifts")

@@ -60,6 +60,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
     r.add_argument("--eval", nargs="+", required=True, help="evaluation folders (episodes.csv)")
     r.add_argument("--train", nargs="*", default=[], help="training run folders (learning curves)")
     r.add_argument("--out", required=True, help="folder for table.md, table.csv, curves PNG")
+    r.add_argument("--episodes", type=int, default=None, help="only the set's first N episodes")
     r.set_defaults(func=_table)
 
 
@@ -96,7 +97,7 @@ def _train(args: argparse.Namespace) -> int:
             )
             raise ValueError(msg)
     write_run_info(
-        run_dir / "resumed" if args.resume else run_dir, config=cfg, seed=cfg.seed,
+        run_dir / "resumed" if args.resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
         inputs=[sdir / "scenario.yaml", sdir / "risk"],
     )  # fmt: skip
     policy = train(cfg, run_dir, resume=args.resume)
@@ -142,7 +143,7 @@ def _table(args: argparse.Namespace) -> int:
     from agents.results import learning_curves, result_table
 
     out = Path(args.out)
-    paths = result_table([Path(d) for d in args.eval], out)
+    paths = result_table([Path(d) for d in args.eval], out, episodes=args.episodes)
     if args.train:
         paths.append(learning_curves([Path(d) for d in args.train], out / "learning_curves.png",
                                      eval_dirs=[Path(d) for d in args.eval]))  # fmt: skip

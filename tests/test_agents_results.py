@@ -1,0 +1,60 @@
+"""The result table: CIs over trained seeds for learners, over episodes for heuristics."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from scipy import stats
+
+from agents.results import TABLE_METRICS, summarise
+from experiments.patrol_runs import EPISODE_COLUMNS
+
+
+def _write(folder: Path, rows: list[dict[str, object]]) -> Path:
+    folder.mkdir(parents=True)
+    with (folder / "episodes.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=EPISODE_COLUMNS, restval=0)
+        w.writeheader()
+        w.writerows(rows)
+    return folder
+
+
+def _rows() -> list[dict[str, object]]:
+    rows: list[dict[str, object]] = []
+    for seed, base in enumerate([10.0, 12.0, 14.0]):  # three trained seeds, two episodes each
+        rows += [{"policy": f"ddqn-seed{seed}", "episode": k, "reward": base + k} for k in (0, 1)]
+    rows += [{"policy": "idleness", "episode": k, "reward": r} for k, r in enumerate([5.0, 7.0])]
+    return [{**r, **{m: r["reward"] for m, _ in TABLE_METRICS}} for r in rows]
+
+
+def test_trained_seeds_and_heuristics_have_their_own_ci(tmp_path: Path) -> None:
+    lines = {ln.policy: ln for ln in summarise(_rows())}
+    ddqn, idle = lines["ddqn"], lines["idleness"]
+    assert (ddqn.seeds, ddqn.episodes) == (3, 2) and (idle.seeds, idle.episodes) == (0, 2)
+    # per-seed means 10.5, 12.5, 14.5: sd 2, t(0.975, 2) · 2 / √3
+    mean, half = ddqn.stats["reward"]
+    assert mean == pytest.approx(12.5)
+    assert half == pytest.approx(stats.t.ppf(0.975, 2) * 2.0 / 3**0.5)
+    mean, half = idle.stats["reward"]
+    assert mean == pytest.approx(6.0)
+    assert half == pytest.approx(stats.t.ppf(0.975, 1) * 2**0.5 / 2**0.5)
+    first = {ln.policy: ln for ln in summarise(_rows(), episodes=1)}
+    assert first["ddqn"].stats["reward"][0] == pytest.approx(12.0)
+
+
+def test_table_command_writes_markdown_and_csv(tmp_path: Path) -> None:
+    folder = _write(tmp_path / "eval", _rows())
+    out = tmp_path / "table"
+    res = subprocess.run([sys.executable, "-m", "experiments.cli", "agents", "table", "--eval",
+                          str(folder), "--out", str(out)], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    md = (out / "table.md").read_text().splitlines()
+    assert md[2].startswith("| ddqn | 3 | 2 | 12.5 ± ")  # best reward first
+    assert md[3].startswith("| idleness | — | 2 | 6.000 ± ")
+    with (out / "table.csv").open() as fh:
+        assert [r["policy"] for r in csv.DictReader(fh)] == ["ddqn", "idleness"]
