@@ -149,7 +149,8 @@ def learning_curves(
             if not ln.seeds:
                 mean = ln.stats["reward"][0]
                 ax.axhline(mean, ls="--", lw=1, color="grey")
-                ax.annotate(ln.policy, (0, mean), fontsize=7, color="grey", va="bottom")
+                ax.text(0.99, mean, ln.policy, transform=ax.get_yaxis_transform(), ha="right",
+                        va="bottom", fontsize=7, color="grey")  # fmt: skip
     ax.set_xlabel("training shift")
     ax.set_ylabel(f"shift reward (moving mean of {window}, exploring)")
     ax.set_title("Learning curves; dashed: heuristics on the held-out evaluation shifts")

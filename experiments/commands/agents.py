@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import signal
+import sys
 from pathlib import Path
 
 from agents.config import CONFIG_CLASSES, config_from_dict, load_config
@@ -107,6 +109,9 @@ def _train(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from agents.evaluate import evaluate
+
+    # a terminated evaluation unwinds (and stops its worker pool) instead of orphaning it
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
 
     sdir = resolve_scenario(args.scenario, args.build_dir)
     out = Path(args.out or Path(args.runs_dir) / "agents" / sdir.name / "eval")
