@@ -41,7 +41,14 @@ def tiny_ddqn(synthetic_build: Path, tmp_path_factory: pytest.TempPathFactory) -
     return run
 
 
-@pytest.mark.parametrize("algo", ["dqn", "ppo", "a2c"])
+@pytest.mark.parametrize(
+    "algo",
+    [
+        pytest.param("dqn", marks=pytest.mark.slow),
+        "ppo",
+        pytest.param("a2c", marks=pytest.mark.slow),
+    ],
+)
 def test_train_smoke(synthetic_build: Path, tmp_path: Path, algo: str) -> None:
     run = tmp_path / f"{algo}-seed0"
     res = subprocess.run(_train(synthetic_build, run, algo, *TINY[algo]), capture_output=True,
@@ -69,6 +76,7 @@ def _rows(path: Path, drop: tuple[str, ...] = ()) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(fh)]
 
 
+@pytest.mark.slow
 def test_kill_and_resume_gives_the_same_next_updates(synthetic_build: Path, tmp_path: Path) -> None:
     sets = ["collector.total_frames=1400", "buffer.learning_starts=100", "optim.train_every=2",
             "loss.hard_update_every=50", "logger.checkpoint_every_frames=100",
