@@ -1,12 +1,15 @@
 """The embedded default scenario: what ``gym.make("PatrolTestbed/Patrol-v0")`` drives.
 
-The synthetic city (a georeferenced ``netgenerate`` grid with planted risk,
-no data needed): ``build/scenarios/synthetic`` under the working directory if
-it is built there, else built there on first use (a few seconds).
+The synthetic city (a georeferenced grid with planted risk, no data needed):
+``build/scenarios/synthetic`` under the working directory if it is built
+there, else built there on first use (a few seconds) by ``patrol nets build``,
+run as a command so the simulator does not depend on the network builders.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -14,18 +17,18 @@ DEFAULT_NAME = "synthetic"
 
 
 def default_scenario(build: str | Path = "build") -> Path:
-    """The built synthetic city, built on first use."""
+    """The built synthetic city under ``build``, built on first use."""
     folder = Path(build) / "scenarios" / DEFAULT_NAME
     if not (folder / "scenario.yaml").is_file():
-        import yaml
-
-        import sumo_nets
-        from sumo_nets import synthetic
-
-        recipe_dir = Path(sumo_nets.__file__).parent / DEFAULT_NAME
-        recipe = yaml.safe_load((recipe_dir / "recipe.yaml").read_text())
-        recipe.update(name=DEFAULT_NAME, _recipe_dir=str(recipe_dir))
-        synthetic.build(recipe, out_dir=folder, data_dir=None, seed=0)
+        cmd = [sys.executable, "-m", "experiments.cli", "nets", "build", "--scenario",
+               DEFAULT_NAME, "--build-dir", str(build)]  # fmt: skip
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            msg = (
+                f"building the default scenario into {folder} failed ({' '.join(cmd[1:])}): "
+                f"{res.stderr.strip()[-500:]}"
+            )
+            raise RuntimeError(msg)
     return folder
 
 
