@@ -11,7 +11,11 @@ updates from the 100th decision on) gives:
   dwell is one decision of 300 s) — target ≥ 0.8;
 - ``<algo>_workers_2_vs_1``: simulated hours per wall hour, 2 workers ÷ 1 —
   target ≥ 1.5;
-- ``<algo>_w<n>_learner_share``: the learner's share of the wall time.
+- ``<algo>_w<n>_learner_share``: the learner's share of the wall time;
+- ``free_running_vs_lockstep_w2``: random-policy simulated hours per wall hour of 2
+  free-running workers ÷ the same 2 stepped in lockstep (each step waits for the
+  slower worker, as TorchRL's synchronous collectors do) — why training uses the
+  free-running workers.
 
 Wall time counts from the first decision (worker start-up excluded); each
 figure is the median of 3 repeats within this run; ``load_1min`` says how busy
@@ -72,6 +76,23 @@ def _random_once(scenario: str, workers: int, seed: int) -> float:
     return sim / wall
 
 
+def _random_lockstep(scenario: str, workers: int, seed: int) -> float:
+    """The same, stepping all workers together (a lockstep collector's model of waiting)."""
+    rng = np.random.default_rng(seed)
+    with Workers(_config("ddqn", scenario, workers, seed)) as w:  # type: ignore[arg-type]
+        obs = [o for o, _ in w.venv.reset()]
+        t0, frames, sim = time.perf_counter(), 0, 0.0
+        while frames < FRAMES:
+            actions = [int(rng.choice(np.flatnonzero(o["action_mask"]))) for o in obs]
+            results = w.venv.step(actions)
+            obs = [r[0] for r in results]
+            for _, _, term, trunc, info in results:
+                final = info.get("final_info", info) if term or trunc else info
+                sim += float(final["elapsed_s"])
+            frames += workers
+        return sim / (time.perf_counter() - t0)
+
+
 def _random_action(obs: object, rng: np.random.Generator) -> object:
     td = obs.clone()  # type: ignore[attr-defined]
     td["action"] = torch.tensor(int(rng.choice(np.flatnonzero(td["action_mask"].numpy()))))
@@ -89,6 +110,9 @@ def run(
         rates = [_random_once(scenario, workers, seed) for seed in range(REPEATS)]
         env_rate[workers] = statistics.median(rates)
         res.add(f"random_w{workers}_sim_h_per_wall_h", env_rate[workers], "h/h", repeats=rates)
+    lock = [_random_lockstep(scenario, 2, seed) for seed in range(REPEATS)]
+    res.add("random_w2_lockstep_sim_h_per_wall_h", statistics.median(lock), "h/h", repeats=lock)
+    res.add("free_running_vs_lockstep_w2", env_rate[2] / statistics.median(lock), "ratio")
     for algo in ("ddqn", "ppo"):
         rate = {}
         for workers in (1, 2):
