@@ -10,7 +10,7 @@ SEEDS    ?= 0
 RUNS_DIR ?= runs
 STAMP    := $(VENV)/.installed
 
-.PHONY: setup run test test-slow smoke lint type format bench nets sim ingest risk explore \
+.PHONY: setup run test test-slow smoke lint deadcode type format bench nets sim ingest risk explore \
 	forecast forecast-train nets-report nets-download clean train evaluate
 
 $(STAMP): pyproject.toml
@@ -33,9 +33,14 @@ test-slow: $(STAMP)
 smoke: $(STAMP)
 	$(BIN)/python -m pytest -m "realdata and not slow" -q
 
-lint: $(STAMP)
+lint: $(STAMP) deadcode
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# Dead code (vulture); tools/vulture_whitelist.py names what it cannot see being used, and why.
+PACKAGES := patrol_io patrol_sim agents forecasting experiments sumo_nets
+deadcode: $(STAMP)
+	$(BIN)/vulture $(PACKAGES) tools/vulture_whitelist.py --min-confidence 60
 
 format: $(STAMP)
 	$(BIN)/ruff format .
@@ -83,12 +88,23 @@ risk: $(STAMP)
 explore: $(STAMP)
 	$(PATROL) data explore --city $(CITY) --out $(RUNS_DIR)/explore/$(CITY)
 
-# Forecasting (docs/forecasting.md): ST-GCN training and the leaderboard of every model.
+# Forecasting (docs/forecasting.md): ST-GCN training and the leaderboard of every model, on
+# INCIDENTS (the parquet of `make ingest`, or raw files) with the split TRAIN_START / TEST_START / TEST_END.
+ifeq ($(CITY),seattle)
+TRAIN_START ?= 2012-01-01
+TEST_START  ?= 2021-01-01
+TEST_END    ?= 2022-01-01
+else
+TRAIN_START ?= 2024-01-01
+TEST_START  ?= 2024-10-01
+TEST_END    ?= 2025-01-01
+endif
+SPLIT := --fit-start $(TRAIN_START) --test-start $(TEST_START) --test-end $(TEST_END)
 forecast: $(STAMP)
-	$(PATROL) forecast evaluate --city $(CITY) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
+	$(PATROL) forecast evaluate --city $(CITY) --incidents $(INCIDENTS) $(SPLIT) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
 
 forecast-train: $(STAMP)
-	$(PATROL) forecast train --city $(CITY) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
+	$(PATROL) forecast train --city $(CITY) --incidents $(INCIDENTS) $(SPLIT) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
 
 clean:
 	rm -rf build $(RUNS_DIR)

@@ -1,4 +1,4 @@
-"""Risk export: zone_risk / edge_risk of DESIGN.md from a fitted forecaster."""
+"""Risk export: the zone_risk / edge_risk tables (docs/risk.md) from a fitted forecaster."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from forecasting.baselines import HourOfWeekAverage, history_view
 from forecasting.export import ExportError, export_risk
-from forecasting.mohler import MohlerGrid, grid_tensor
-from forecasting.risk_tables import window_hours
+from forecasting.models.baselines import HourOfWeekAverage, history_view
+from forecasting.models.mohler import MohlerGrid, grid_tensor
+from patrol_io.risk_tables import window_hours
 
 
 def _tensor():

@@ -11,10 +11,11 @@ import pandas as pd
 import pytest
 import shapely
 
-from forecasting.risk_tables import check_edge_zone
-from forecasting.snap import NetReadError, edge_zone_shares, read_net, snap_incidents
-from forecasting.zones import h3_zones_for_net
-from patrol_sim.sumo_home import binary, sumo_env
+from forecasting.space.net_geometry import NetReadError, read_net
+from forecasting.space.snap import edge_zone_shares, snap_incidents
+from forecasting.space.zones import h3_zones_for_net
+from patrol_io.risk_tables import check_edge_zone
+from patrol_io.sumo_home import binary, sumo_env
 
 TZ = "America/New_York"
 LON0, LAT0, STEP = -76.005, 39.995, 0.0015  # ~128 m x 167 m blocks
@@ -171,7 +172,7 @@ def test_no_share_uses_incidents_outside_the_fit_range(grid: Path) -> None:
 @pytest.mark.realdata
 def test_seattle_incidents_onto_the_downtown_osm_net_in_seconds(data: Path, tmp_path: Path) -> None:
     """Real block-level locations: most snap within metres; far ones are counted."""
-    from forecasting.ingest import ingest
+    from forecasting.incidents.ingest import ingest
 
     net_path = tmp_path / "sea.net.xml"
     subprocess.run(
