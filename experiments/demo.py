@@ -3,8 +3,9 @@
 synthetic city → synthetic incident log (DC MPD schema, Hawkes) → ingest →
 zones, snapping, edge shares → ST-GCN forecast fitted on Jan–Sep → zone and
 edge risk for the scenario's October window →
-baseline policies for one shift each, replaying the held-out October
-incidents → metrics, maps and a bar chart under runs/demo/.
+a short Double DQN training → baseline policies and the DDQN for one shift
+each, replaying the held-out October incidents → metrics, maps, a bar chart
+and the learning curve under runs/demo/.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.baselines import make_policy
+from agents.demo_agent import DEMO_SHIFTS, train_demo_agent
 from experiments.figures import plot_patrol_map, plot_policy_bars
 from experiments.paths import data_dir, scenario_dir
 from experiments.patrol_runs import run_policies, write_rows
@@ -113,8 +115,13 @@ def run_demo(
     )
     env = PatrolEnv(sdir, cfg)
     policies = [make_policy(n, seed=seed) for n in DEMO_POLICIES]
+    t = _stage(f"Double DQN: {DEMO_SHIFTS} training shifts on empty roads")
+    agent, curve = train_demo_agent(sdir, out / "ddqn", seed=seed)
+    print(f"[demo]   trained in {time.perf_counter() - t:.1f} s")
+    policies.append(agent)
+    names = [p.name for p in policies]
     date = env.dates[0].isoformat()
-    _stage(f"{len(policies)} baseline policies, one {shift} shift each on {date}")
+    _stage(f"{len(policies)} policies, one {shift} shift each on {date}")
 
     def save_map(policy: str, k: int, e: PatrolEnv) -> None:
         plot_patrol_map(
@@ -134,7 +141,7 @@ def run_demo(
     )  # fmt: skip
     write_run_info(
         out,
-        config={"scenario": str(sdir), "policies": DEMO_POLICIES, "env": cfg, "date": date},
+        config={"scenario": str(sdir), "policies": names, "env": cfg, "date": date},
         seed=seed,
         inputs=[scenario_file(sdir), risk_table_paths(sdir)["edge_risk"].parent],
         extra={"wall_s": time.perf_counter() - t_all},
@@ -143,7 +150,9 @@ def run_demo(
         out,
         title=f"Patrol demo — {scenario}, {date} {shift}",
         intro=(
-            "Baseline patrol policies for one shift in SUMO traffic; risk forecast by the "
+            "Baseline patrol policies and a Double DQN trained for "
+            f"{DEMO_SHIFTS} shifts (a pipeline check, not a trained patrol: docs/agents.md) "
+            "for one shift in SUMO traffic; risk forecast by the "
             "ST-GCN fitted on Jan–Sep 2024 of the synthetic incident log; the day's "
             "incidents replayed."
         ),
@@ -152,7 +161,8 @@ def run_demo(
                  "incidents", "idleness_top_avg_min", "idleness_top_worst_min", "km",
                  "fuel_l", "decisions", "wall_s"],
         figures=[("policies.png", "metrics by policy")]
-        + [(f"path_{p}.png", f"{p}: patrol path over the risk map") for p in DEMO_POLICIES],
+        + [(f"path_{p}.png", f"{p}: patrol path over the risk map") for p in names]
+        + [(str(curve.relative_to(out)), "Double DQN: reward per training shift")],
         notes=["episodes.csv and metrics.json hold these numbers; run.json the provenance."],
     )  # fmt: skip
     print(f"[demo] report: {page}")

@@ -13,13 +13,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from patrol_io.scenario_file import is_built
+
 DEFAULT_NAME = "synthetic"
 
 
 def default_scenario(build: str | Path = "build") -> Path:
     """The built synthetic city under ``build``, built on first use."""
     folder = Path(build) / "scenarios" / DEFAULT_NAME
-    if not (folder / "scenario.yaml").is_file():
+    if not is_built(folder):
         cmd = [sys.executable, "-m", "experiments.cli", "nets", "build", "--scenario",
                DEFAULT_NAME, "--build-dir", str(build)]  # fmt: skip
         res = subprocess.run(cmd, capture_output=True, text=True)

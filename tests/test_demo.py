@@ -20,11 +20,14 @@ def test_demo_writes_metrics_maps_and_report(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr[-2000:]
     out = tmp_path / "runs" / "demo"
     rows = json.loads((out / "metrics.json").read_text())
-    assert {r["policy"] for r in rows} == {"greedy", "idleness", "fixed-loop", "random"}
+    assert {r["policy"] for r in rows} == {"greedy", "idleness", "fixed-loop", "random", "ddqn"}
     assert all(r["sim_hours"] == pytest.approx(8.0, abs=0.01) for r in rows)
-    for policy in ("greedy", "idleness", "fixed-loop", "random"):
+    for policy in ("greedy", "idleness", "fixed-loop", "random", "ddqn"):
         assert (out / f"path_{policy}.png").stat().st_size > 10_000
     page = (out / "index.html").read_text()
     assert "path_greedy.png" in page and "<table>" in page and "http" not in page
     risk = tmp_path / "build" / "scenarios" / "synthetic" / "risk" / "risk_summary.json"
     assert risk.exists()  # the risk tables came from the incident pipeline
+    assert (out / "ddqn" / "learning_curve.png").is_file() and (
+        out / "ddqn" / "policy.pt"
+    ).is_file()

@@ -24,6 +24,7 @@ from agents.episodes import EpisodeSet
 from experiments.paths import resolve_scenario
 from experiments.patrol_runs import write_rows
 from experiments.runinfo import write_run_info
+from patrol_io.scenario_file import risk_table_paths, scenario_file
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -100,7 +101,7 @@ def _train(args: argparse.Namespace) -> int:
             raise ValueError(msg)
     write_run_info(
         run_dir / "resumed" if args.resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
-        inputs=[sdir / "scenario.yaml", sdir / "risk"],
+        inputs=_scenario_inputs(sdir),
     )  # fmt: skip
     policy = train(cfg, run_dir, resume=args.resume)
     print(f"wrote {policy}")
@@ -137,11 +138,16 @@ def _evaluate(args: argparse.Namespace) -> int:
               f"risk {row['risk_covered']:.2f}  intercepted {row['intercepted']}", flush=True)  # fmt: skip
     write_run_info(
         out, config={k: v for k, v in vars(args).items() if k != "func"}, seed=args.seed,
-        inputs=[sdir / "scenario.yaml", sdir / "risk", out / "episode_set.json",
+        inputs=[*_scenario_inputs(sdir), out / "episode_set.json",
                 *[p for p in args.policy if Path(p.partition("=")[2] or p).exists()]],
     )  # fmt: skip
     print(f"wrote {out / 'episodes.csv'}")
     return 0
+
+
+def _scenario_inputs(sdir: Path) -> list[Path]:
+    """What a run reads of the scenario: its scenario.yaml and risk tables (hashed)."""
+    return [scenario_file(sdir), *risk_table_paths(sdir).values()]
 
 
 def _table(args: argparse.Namespace) -> int:
