@@ -28,6 +28,7 @@ class PatrolView(Protocol):
 
     K: int
     road: Any
+    sumo_seed: int  # the running episode's
 
     def action_masks(self) -> np.ndarray: ...
     def current_edge(self) -> int: ...

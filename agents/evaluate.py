@@ -30,11 +30,20 @@ from agents.baselines import POLICIES, PatrolView, Policy, make_policy
 from agents.collect import obs_td
 from agents.episodes import EpisodeSet
 
+ACT_MODES = ("auto", "greedy", "sample")
+
 
 class LearnedPolicy:
-    """A trained agent behind the heuristics' ``Policy`` interface (greedy over valid actions)."""
+    """A trained agent behind the heuristics' ``Policy`` interface.
 
-    def __init__(self, path: str | Path, *, name: str | None = None) -> None:
+    ``act``: ``greedy`` takes the best valid action; ``sample`` draws from the
+    policy, seeded by the episode (reproducible, and the same draws for every
+    evaluation of that episode); ``auto`` is greedy for DQN and DDQN, whose policy
+    *is* the argmax, and sampling for PPO and A2C, whose trained policy is the
+    distribution — its most probable action alone can circle a block for ever.
+    """
+
+    def __init__(self, path: str | Path, *, name: str | None = None, act: str = "auto") -> None:
         from agents import actor_critic, dqn
 
         self.path = checkpoint.resolve(path)
@@ -44,17 +53,23 @@ class LearnedPolicy:
         self.name = name or f"{self.algo}-seed{state['config']['seed']}"
         build = dqn.greedy_actor if self.algo in ("dqn", "ddqn") else actor_critic.greedy_actor
         self.actor: TensorDictModuleBase = build(state)
+        if act not in ACT_MODES:
+            raise ValueError(f"act must be one of {ACT_MODES}, not {act!r}")
+        self.sample = act == "sample" or (act == "auto" and self.algo in ("ppo", "a2c"))
 
     def reset(self, env: PatrolView) -> None:
         checkpoint.check_layout(self.layout, checkpoint.env_layout(env), path=self.path)
+        if self.sample:
+            torch.manual_seed(env.sumo_seed)  # the episode's own seed: the same draws each time
 
     def act(self, obs: dict[str, np.ndarray], env: PatrolView) -> int:
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mode = ExplorationType.RANDOM if self.sample else ExplorationType.DETERMINISTIC
+        with torch.no_grad(), set_exploration_type(mode):
             return int(self.actor(obs_td(obs))["action"])
 
 
-def load_policy(spec: str, *, seed: int = 0) -> Policy:
-    """A heuristic by name, or ``[LABEL=]CHECKPOINT``."""
+def load_policy(spec: str, *, seed: int = 0, act: str = "auto") -> Policy:
+    """A heuristic by name, or ``[LABEL=]CHECKPOINT`` (acting as ``act`` says)."""
     if spec in POLICIES:
         return make_policy(spec, seed=seed)
     label, sep, path = spec.partition("=")
@@ -63,7 +78,7 @@ def load_policy(spec: str, *, seed: int = 0) -> Policy:
     if not Path(path).exists():
         msg = f"policy {spec!r} is neither a heuristic ({sorted(POLICIES)}) nor an existing checkpoint"
         raise ValueError(msg)
-    return LearnedPolicy(path, name=label or None)
+    return LearnedPolicy(path, name=label or None, act=act)
 
 
 def play(env: Any, policy: Policy, episodes: EpisodeSet, k: int) -> dict[str, Any]:
@@ -92,11 +107,11 @@ def _init_worker(scenario: str, settings: dict[str, Any], episodes: EpisodeSet) 
     _WORKER.update(env=PatrolEnv(scenario, **settings), episodes=episodes, policies={})
 
 
-def _run_job(job: tuple[str, int, int]) -> dict[str, Any]:
-    spec, seed, k = job
+def _run_job(job: tuple[str, int, str, int]) -> dict[str, Any]:
+    spec, seed, act, k = job
     policies = _WORKER["policies"]
     if spec not in policies:
-        policies[spec] = load_policy(spec, seed=seed)
+        policies[spec] = load_policy(spec, seed=seed, act=act)
     return play(_WORKER["env"], policies[spec], _WORKER["episodes"], k)
 
 
@@ -108,6 +123,7 @@ def evaluate(
     n: int | None = None,
     workers: int = 1,
     seed: int = 0,
+    act: str = "auto",
     env_overrides: dict[str, Any] | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Rows of every policy on the first ``n`` episodes of the set (all by default), as they finish.
@@ -117,7 +133,7 @@ def evaluate(
     starts. The env takes the checkpoints' ``obs_mode`` and ``k_slots`` unless
     ``env_overrides`` sets them.
     """
-    loaded = [load_policy(spec, seed=seed) for spec in policies]
+    loaded = [load_policy(spec, seed=seed, act=act) for spec in policies]
     learned = [p for p in loaded if isinstance(p, LearnedPolicy)]
     settings = env_settings(learned, episodes, env_overrides)
     if learned:
@@ -130,7 +146,7 @@ def evaluate(
         finally:
             env.close()
     n = len(episodes.episodes) if n is None else min(n, len(episodes.episodes))
-    jobs = [(spec, seed, k) for spec in policies for k in range(n)]
+    jobs = [(spec, seed, act, k) for spec in policies for k in range(n)]
     ctx = mp.get_context("spawn")
     with ctx.Pool(
         max(1, min(workers, len(jobs))),

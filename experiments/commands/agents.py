@@ -54,6 +54,9 @@ def register(verbs: argparse._SubParsersAction) -> None:
     e.add_argument("--holdout-days", type=int, default=7)
     e.add_argument("--no-background", action="store_true", help="evaluate without traffic")
     e.add_argument("--workers", type=int, default=1)
+    e.add_argument("--act", default="auto", choices=["auto", "greedy", "sample"],
+                   help="trained agents: auto = greedy for DQN/DDQN, sampled (seeded by the "
+                   "episode) for PPO/A2C")  # fmt: skip
     e.add_argument("--runs-dir", default="runs")
     e.add_argument("--out", default=None, help="default: RUNS_DIR/agents/SCENARIO/eval")
     e.add_argument("--build-dir", default=None)
@@ -131,7 +134,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     episodes.save(out / "episode_set.json")
     rows = []
     for row in evaluate(args.policy, episodes, sdir, n=args.episodes, workers=args.workers,
-                        seed=args.seed):  # fmt: skip
+                        seed=args.seed, act=args.act):  # fmt: skip
         rows.append(row)
         write_rows(rows, out)  # after every episode: a stopped evaluation keeps what it did
         print(f"{row['policy']:>16} episode {row['episode']:>3}: reward {row['reward']:9.1f}  "
