@@ -9,7 +9,7 @@ from agents.evaluate import LearnedPolicy
 from agents.results import learning_curves
 from agents.train import train
 
-DEMO_SHIFTS = 8
+DEMO_SHIFTS = 20
 
 
 def train_demo_agent(
