@@ -2,7 +2,7 @@
 
 On the synthetic city with background traffic, for DDQN and PPO with 1 and 2
 free-running workers (``agents.collect``), a short training run (ε from 1.0,
-updates from the 100th decision on) gives:
+DDQN updates from the 30th decision on, PPO every 64) gives:
 
 - ``<algo>_w<n>_frames_per_s``: decisions per wall second;
 - ``<algo>_w<n>_sim_h_per_wall_h``: simulated patrol hours per wall hour;
@@ -41,13 +41,13 @@ from experiments.bench._common import BenchResult
 from patrol_sim.default_scenario import default_scenario
 
 REPEATS = 3
-FRAMES = 600
+FRAMES = 150  # decisions per measurement (a random shift has ~250: dwells are 300 s each)
 
 
 def _config(algo: str, scenario: str, workers: int, seed: int) -> object:
     sets = [f"collector.total_frames={FRAMES}", f"collector.workers={workers}", f"seed={seed}",
             "env.background_traffic=true", "logger.progress=false", "logger.tensorboard=false"]  # fmt: skip
-    sets += ["buffer.learning_starts=100"] if algo == "ddqn" else ["optim.frames_per_batch=256"]
+    sets += ["buffer.learning_starts=30"] if algo == "ddqn" else ["optim.frames_per_batch=64"]
     cfg = load_config(algo, overrides=sets)
     cfg.env.scenario = scenario
     return cfg
