@@ -62,6 +62,7 @@ def test_evaluation_is_paired(synthetic_build: Path, tmp_path: Path, quiet: Patr
     assert (out / "episode_set.json").is_file() and (out / "run.json").is_file()
     # the saved set replays the very same episodes, in this process too
     saved = EpisodeSet.load(out / "episode_set.json")
+    assert [r["date"] for r in rows[:2]] == [e.date for e in saved.episodes]  # held-out dates
     env = PatrolEnv(synthetic_build, **saved.env)
     try:
         m = play(env, make_policy("idleness"), saved, 1)
