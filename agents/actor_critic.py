@@ -193,8 +193,8 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
     )
 
 
-def greedy_actor(state: dict[str, Any]) -> TensorDictModule:
-    """The trained policy from a checkpoint, taking its most probable valid action."""
+def load_actor(state: dict[str, Any]) -> TensorDictModule:
+    """The trained policy of a checkpoint, in eval mode (no dropout); it draws valid actions."""
     from agents.config import config_from_dict
 
     cfg = config_from_dict(state["config"])

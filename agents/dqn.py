@@ -195,8 +195,8 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
     )
 
 
-def greedy_actor(state: dict[str, Any]) -> QValueActor:
-    """The trained Q-network from a checkpoint, acting greedily over valid actions."""
+def load_actor(state: dict[str, Any]) -> QValueActor:
+    """The trained Q-network of a checkpoint (its action: the best valid one)."""
     from agents.config import config_from_dict
 
     cfg = config_from_dict(state["config"])

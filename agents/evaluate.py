@@ -51,7 +51,7 @@ class LearnedPolicy:
         self.algo = str(state["algo"])
         self.layout = dict(state["layout"])
         self.name = name or f"{self.algo}-seed{state['config']['seed']}"
-        build = dqn.greedy_actor if self.algo in ("dqn", "ddqn") else actor_critic.greedy_actor
+        build = dqn.load_actor if self.algo in ("dqn", "ddqn") else actor_critic.load_actor
         self.actor: TensorDictModuleBase = build(state)
         if act not in ACT_MODES:
             raise ValueError(f"act must be one of {ACT_MODES}, not {act!r}")
