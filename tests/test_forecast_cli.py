@@ -9,8 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
-from experiments.paths import data_dir
+from testkit import need
 
 DC_2024 = Path("dc/crime/dc_crime_incidents_2024.csv.gz")
 # 91 training days (the evaluation needs 60, the ST-GCN 28 of warm-up and 30 of validation)
@@ -23,11 +22,10 @@ def _patrol(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.realdata
-def test_forecast_cli_takes_incidents_and_dates(tmp_path: Path) -> None:
+def test_forecast_cli_takes_incidents_and_dates(tmp_path: Path, data: Path) -> None:
     """Raw files or the ingested parquet give the same leaderboard over the months asked for."""
-    root = data_dir()
-    if root is None or not (root / DC_2024).is_file():
-        pytest.skip("DC data not available")
+    root = data
+    need(data, str(DC_2024))
     parquet = tmp_path / "dc" / "incidents.parquet"
     res = _patrol("data", "ingest", "--city", "dc", "--input", str(root / DC_2024),
                   "--out", str(parquet), "--data-dir", str(root))  # fmt: skip
@@ -60,10 +58,9 @@ def test_forecast_cli_takes_incidents_and_dates(tmp_path: Path) -> None:
 
 
 @pytest.mark.realdata
-def test_forecast_cli_refuses_a_split_without_enough_history(tmp_path: Path) -> None:
-    root = data_dir()
-    if root is None or not (root / DC_2024).is_file():
-        pytest.skip("DC data not available")
+def test_forecast_cli_refuses_a_split_without_enough_history(tmp_path: Path, data: Path) -> None:
+    root = data
+    need(data, str(DC_2024))
     res = _patrol("forecast", "evaluate", "--city", "dc", "--data-dir", str(root),
                   "--runs-dir", str(tmp_path), "--incidents", str(root / DC_2024),
                   "--fit-start", "2024-01-01", "--test-start", "2024-02-01",

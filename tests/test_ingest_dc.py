@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from testkit import write_rows
 
 from forecasting.incidents.ingest import REASONS, ingest, write_outputs
 from forecasting.incidents.schema import CORE_COLUMNS
@@ -35,15 +36,6 @@ def read_rows(path: Path) -> tuple[list[str], list[list[str]], str]:
     delim = "\t" if text.split("\n", 1)[0].count("\t") > 1 else ","
     rows = list(csv.reader(io.StringIO(text), delimiter=delim))
     return rows[0], rows[1:], delim
-
-
-def write_rows(path: Path, header: list[str], rows: list[list[str]], delim: str = ",") -> Path:
-    opener = gzip.open if path.name.endswith(".gz") else open
-    with opener(path, "wt", encoding="utf-8", newline="") as fh:
-        w = csv.writer(fh, delimiter=delim)
-        w.writerow(header)
-        w.writerows(rows)
-    return path
 
 
 @pytest.mark.parametrize("name", sorted(DC_FILES))
@@ -172,7 +164,9 @@ def test_overlapping_files_quarantine_duplicates(data: Path, tmp_path: Path) -> 
     res = ingest("dc", [a, b], data_dir=data)
     q = res.quarantine.to_pandas()
     dups = q[q["reason"] == "duplicate"]
-    assert len(dups) >= 0.9 * len(adw24)
+    overlap = {r[h24.index("CCN")] for r in y24}  # (one ADW CCN is not in the yearly file)
+    repeats = sum(r[hadw.index("CCN")] in overlap for r in adw24)
+    assert repeats >= 140 and len(dups) == repeats  # every repeat is caught, nothing else
     assert (dups["source_file"] == str(b)).all()
     assert res.summary["rows_read"] == len(y24) + len(adw24)
 
