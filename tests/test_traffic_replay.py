@@ -140,3 +140,28 @@ def test_traffic_setting_is_checked(synthetic_build: Path) -> None:
     with pytest.raises(ValueError, match="contradicts"):
         PatrolEnv(synthetic_build, traffic="replay", background_traffic=False)
     assert PatrolEnv(synthetic_build, background_traffic=False).traffic == "none"
+
+
+def test_travel_times_now_read_the_replayed_speeds(recorded: Path) -> None:
+    """The risk tour's routing view (every edge) sees the recording, not the free limits."""
+    table = read_edgedata(recorded / TRAFFIC_DIR / f"{SHIFT}.edgedata.xml.gz")
+    factor = congestion_factor(table)
+    env = PatrolEnv(recorded, traffic="replay", shift=SHIFT, incidents="none")
+    try:
+        env.reset(seed=1)
+        for _ in range(20):
+            env.step(0)
+        k = int((env.t - env.t0) // 600)
+        rows = (table["begin"] == env.t0 + k * 600).to_numpy()
+        free, index = env.road.speed, env.road.index
+        expected = free.copy()
+        for e, f in zip(table["edge_id"][rows], factor[rows], strict=True):
+            if e in index:
+                expected[index[e]] = max(f * free[index[e]], MIN_REPLAY_SPEED)
+        tt = env.travel_times_now()
+        empty = np.ones(env.road.n_edges, dtype=bool)
+        empty[env.current_edge()] = False  # SUMO times the patrol's own edge by its speed
+        np.testing.assert_allclose(tt[empty], (env.road.length / expected)[empty], rtol=1e-6)
+        assert (expected < free - 1e-6).any()
+    finally:
+        env.close()

@@ -12,6 +12,7 @@ BENCHES: dict[str, str] = {
     "nets": "experiments.bench.nets_bench",
     "forecast": "experiments.bench.forecast_bench",
     "cities": "experiments.bench.cities_bench",
+    "train": "experiments.bench.train_bench",
 }
 
 
