@@ -122,7 +122,9 @@ def test_unknown_algorithm_and_config_keys_are_clear_errors(synthetic_build: Pat
         load_config("dqn", overrides=["optim.lr"])
 
 
-def test_truncated_and_foreign_checkpoints_are_refused(tiny_ddqn: Path, tmp_path: Path) -> None:
+def test_truncated_and_foreign_checkpoints_are_refused(
+    tiny_ddqn: Path, synthetic_build: Path, tmp_path: Path
+) -> None:
     data = (tiny_ddqn / "policy.pt").read_bytes()
     cut = tmp_path / "cut.pt"
     cut.write_bytes(data[: len(data) // 2])
@@ -134,8 +136,9 @@ def test_truncated_and_foreign_checkpoints_are_refused(tiny_ddqn: Path, tmp_path
         checkpoint.load(foreign)
     with pytest.raises(CheckpointError, match="no policy.pt"):
         checkpoint.load(tmp_path)
-    res = subprocess.run([*PATROL, "agents", "evaluate", "--policy", str(cut), "--episodes", "1"],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    res = subprocess.run([*PATROL, "agents", "evaluate", "--policy", str(cut), "--episodes", "1",
+                          "--scenario", str(synthetic_build)],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)  # fmt: skip
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert f"{cut} cannot be read as a checkpoint" in res.stderr
 
