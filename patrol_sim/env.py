@@ -1,6 +1,6 @@
 """PatrolEnv: one patrol AV in SUMO traffic, choosing the next block to drive.
 
-Semantics (DESIGN.md "The environment"; formulas in docs/environment.md):
+Semantics (formulas and details in docs/environment.md):
 
 - A *decision* is due when the patrol enters an edge whose end junction has
   more than one exit (or when a dwell or a refuelling stop is about to end).
@@ -927,7 +927,7 @@ class PatrolEnv(gym.Env):
 
     # ---------------------------------------------------------------- results
     def episode_metrics(self) -> dict[str, Any]:
-        """Operational metrics of the episode so far (DESIGN.md "Evaluation")."""
+        """Operational metrics of the episode so far (docs/environment.md "Metrics")."""
         avg_idle, worst_idle = self.idle.summary(self.top_edges, self.t)
         s: dict[str, Any] = dict(self.stats)
         km = s["km"]

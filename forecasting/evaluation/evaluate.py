@@ -253,6 +253,7 @@ def edge_evaluation(
     from forecasting.pipeline import read_scenario
     from forecasting.space.net_geometry import read_net
     from forecasting.space.snap import snap_incidents
+    from patrol_io.scenario_file import risk_table_paths
 
     scenario_dir = Path(scenario_dir)
     spec = read_scenario(scenario_dir)
@@ -260,9 +261,7 @@ def edge_evaluation(
     edges = net.edges.reset_index(drop=True)
     e_index = pd.Index(edges["edge_id"].astype(str))
     z_index = pd.Index(tensor.zone_ids)
-    ez_path = scenario_dir / str(
-        (spec.get("risk") or {}).get("edge_zone", "risk/edge_zone.parquet")
-    )
+    ez_path = risk_table_paths(scenario_dir, spec)["edge_zone"]
     ez = pd.read_parquet(ez_path) if ez_path.is_file() else None
     if ez is not None and (z_index.get_indexer(ez["zone_id"].astype(str)) >= 0).mean() > 0.9:
         ok = z_index.get_indexer(ez["zone_id"].astype(str)) >= 0
