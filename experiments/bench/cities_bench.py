@@ -47,6 +47,9 @@ WINDOW_S = {"synthetic": 3600.0, "seattle-downtown": 1800.0, "dc-downtown": 1200
 RANK_POLICIES = ("greedy", "idleness", "fixed-loop", "random")
 RANK_SEEDS = 3
 RANK_WINDOW_S = {"synthetic": None, "seattle-downtown": 3600.0, "dc-downtown": 1800.0}
+# Hours of the DAY shift a missing recording covers: the real cities' windows fit in
+# the first hour (a whole DC shift in micro takes over 90 minutes of wall time).
+RECORD_HOURS = {"synthetic": None, "seattle-downtown": 1.0, "dc-downtown": 1.0}
 
 
 def _env(folder: Path, name: str, mode: str) -> PatrolEnv:
@@ -227,7 +230,7 @@ def _ensure(name: str, build: Path, data: Path | None) -> Path:
     try:
         PatrolEnv(folder, traffic="replay").close()
     except TrafficRecordingError:
-        record_traffic(folder, shifts=["DAY"])
+        record_traffic(folder, shifts=["DAY"], hours=RECORD_HOURS[name])
     return folder
 
 
