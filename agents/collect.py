@@ -39,7 +39,7 @@ def env_settings(cfg: TrainConfig, *, dates: list[str] | None = None) -> dict[st
         "obs_mode": e.obs_mode,
         "shift": e.shift,
         "k_slots": e.k_slots,
-        "background_traffic": e.background_traffic,
+        "traffic": e.traffic,
         "incidents": e.incidents,
         "dates": dates,
     }

@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+TRAFFIC_MODES = ("micro", "replay", "none")
 
 
 class ConfigError(ValueError):
@@ -38,9 +39,15 @@ class EnvSection:
     k_slots: int = 6
     holdout_days: int = 7
     """the last days of the scenario's date window, kept for evaluation only"""
-    background_traffic: bool = False
-    """train in full SUMO traffic (slow) or on empty roads (the fast mode; evaluate in traffic)"""
+    traffic: str = "replay"
+    """micro (full SUMO traffic, slow), replay (its recorded edge speeds, fast; record them
+    with `patrol nets traffic`) or none (empty roads); evaluation runs in micro"""
     incidents: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.traffic not in TRAFFIC_MODES:
+            msg = f"env.traffic must be one of {list(TRAFFIC_MODES)}, not {self.traffic!r}"
+            raise ConfigError(msg)
 
 
 @dataclass
@@ -213,6 +220,11 @@ def load_config(
 def config_from_dict(raw: dict[str, Any]) -> TrainConfig:
     """Rebuild a config saved by ``dataclasses.asdict`` (checkpoints, run folders)."""
     algo = check_algo(str(raw.get("algo", "")))
+    env = raw.get("env")
+    if isinstance(env, dict) and "background_traffic" in env:  # saved before env.traffic
+        env = {k: v for k, v in env.items() if k != "background_traffic"}
+        env.setdefault("traffic", "micro" if raw["env"]["background_traffic"] else "none")
+        raw = {**raw, "env": env}
     return from_dict(CONFIG_CLASSES[algo], raw, where="saved config")
 
 

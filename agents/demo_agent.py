@@ -21,7 +21,8 @@ def train_demo_agent(
     the budgets and results that compare learners with heuristics.
     """
     run_dir = Path(run_dir)
-    cfg = load_config("ddqn", overrides=[f"collector.total_shifts={shifts}", f"seed={seed}"])
+    cfg = load_config("ddqn", overrides=[f"collector.total_shifts={shifts}", f"seed={seed}",
+                                         "env.traffic=none"])  # fmt: skip
     cfg.env.scenario = str(Path(scenario).resolve())
     train(cfg, run_dir)
     curve = learning_curves([run_dir], run_dir / "learning_curve.png", window=2)

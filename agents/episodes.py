@@ -146,7 +146,10 @@ class EpisodeSet:
         try:
             raw = json.loads(Path(path).read_text())
             episodes = [Episode(**e) for e in raw.pop("episodes")]
-            out = cls(episodes=episodes, **raw)
+            env = dict(raw.pop("env", {}))
+            if "background_traffic" in env:  # a set saved before EnvConfig.traffic
+                env.setdefault("traffic", "micro" if env.pop("background_traffic") else "none")
+            out = cls(episodes=episodes, env=env, **raw)
             for e in episodes:
                 dt.date.fromisoformat(e.date)
         except (OSError, ValueError, TypeError, KeyError) as exc:

@@ -29,7 +29,7 @@ def quiet(synthetic_build: Path):
 
 @pytest.fixture(scope="module")
 def episodes(synthetic_build: Path) -> EpisodeSet:
-    return EpisodeSet.draw(synthetic_build, n=2, seed=3, env={"background_traffic": False})
+    return EpisodeSet.draw(synthetic_build, n=2, seed=3, env={"traffic": "none"})
 
 
 def test_episode_set_is_drawn_from_held_out_dates_and_saved(
@@ -47,7 +47,7 @@ def test_evaluation_is_paired(synthetic_build: Path, tmp_path: Path, quiet: Patr
     """Every policy drives the same shifts: same date, start, SUMO seed and incidents."""
     out = tmp_path / "eval"
     cmd = [*PATROL, "agents", "evaluate", "--policy", "random", "idleness", "--scenario",
-           str(synthetic_build), "--episodes", "2", "--seed", "5", "--no-background",
+           str(synthetic_build), "--episodes", "2", "--seed", "5", "--traffic", "none",
            "--workers", "2", "--out", str(out)]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]

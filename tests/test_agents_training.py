@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from agents.checkpoint import CheckpointError
 from agents.config import ConfigError, load_config
 from agents.evaluate import LearnedPolicy
 from patrol_sim.env import PatrolEnv
+from patrol_sim.traffic import record_traffic
 
 PATROL = [sys.executable, "-m", "experiments.cli"]
 TINY = {
@@ -30,7 +32,8 @@ TINY = {
 
 def _train(scenario: Path, run_dir: Path, algo: str, *sets: str, resume: bool = False):
     cmd = [*PATROL, "agents", "train", "--algo", algo, "--scenario", str(scenario),
-           "--run-dir", str(run_dir), "--set", "logger.progress=false", *sets]  # fmt: skip
+           "--run-dir", str(run_dir), "--set", "logger.progress=false", "env.traffic=none",
+           *sets]  # fmt: skip
     return cmd + (["--resume"] if resume else [])
 
 
@@ -59,6 +62,41 @@ def test_train_smoke(synthetic_build: Path, tmp_path: Path, algo: str) -> None:
 
 def test_train_smoke_ddqn(tiny_ddqn: Path) -> None:
     _check_run(tiny_ddqn, "ddqn")
+
+
+@pytest.fixture(scope="module")
+def midnight_recorded(synthetic_build: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the synthetic city with a traffic recording of its MIDNIGHT shift only."""
+    dst = tmp_path_factory.mktemp("replay") / "synthetic"
+    shutil.copytree(synthetic_build, dst)
+    record_traffic(dst, shifts=["MIDNIGHT"], period_s=600, seed=0)
+    return dst
+
+
+def test_train_in_replay_and_refuse_a_missing_recording(
+    midnight_recorded: Path, synthetic_build: Path, tmp_path: Path
+) -> None:
+    """The default training traffic is the recording; no recording is the env's clear error."""
+    run = tmp_path / "ddqn-replay"
+    sets = [*TINY["ddqn"], "env.traffic=replay", "env.shift=MIDNIGHT"]
+    res = subprocess.run(_train(midnight_recorded, run, "ddqn", *sets), capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    _check_run(run, "ddqn")
+    assert checkpoint.load(run)["config"]["env"]["traffic"] == "replay"
+    for scenario, expected in [
+        (midnight_recorded, "has shifts ['MIDNIGHT'], not EVENING"),
+        (synthetic_build, "no traffic recording for traffic='replay'"),
+    ]:
+        res = subprocess.run(_train(scenario, tmp_path / "refused", "ddqn", *TINY["ddqn"],
+                                    "env.traffic=replay"), capture_output=True, text=True,
+                             timeout=300)  # fmt: skip
+        assert res.returncode == 2, res.stderr[-2000:]
+        assert expected in res.stderr and "patrol nets traffic" in res.stderr
+        assert "Traceback" not in res.stderr
+    assert load_config("ddqn").env.traffic == "replay"
+    with pytest.raises(ConfigError, match="env.traffic must be one of"):
+        load_config("ddqn", overrides=["env.traffic=meso"])
 
 
 def _check_run(run: Path, algo: str) -> None:

@@ -9,7 +9,7 @@ env:
   shift: EVENING
   k_slots: 6
   holdout_days: 7
-  background_traffic: false
+  traffic: replay            # recorded traffic (fast; `patrol nets traffic`); micro | replay | none
   incidents: auto
 collector:
   workers: 1

@@ -8,7 +8,7 @@ env:
   shift: EVENING
   k_slots: 6
   holdout_days: 7            # the window's last 7 dates are for evaluation only
-  background_traffic: false  # train on empty roads (fast); evaluation runs in full traffic
+  traffic: replay            # recorded traffic (fast; `patrol nets traffic`); micro | replay | none
   incidents: auto
 collector:
   workers: 1

@@ -46,7 +46,7 @@ FRAMES = 150  # decisions per measurement (a random shift has ~250: dwells are 3
 
 def _config(algo: str, scenario: str, workers: int, seed: int) -> object:
     sets = [f"collector.total_frames={FRAMES}", f"collector.workers={workers}", f"seed={seed}",
-            "env.background_traffic=true", "logger.progress=false", "logger.tensorboard=false"]  # fmt: skip
+            "env.traffic=micro", "logger.progress=false", "logger.tensorboard=false"]  # fmt: skip
     sets += ["buffer.learning_starts=30"] if algo == "ddqn" else ["optim.frames_per_batch=64"]
     cfg = load_config(algo, overrides=sets)
     cfg.env.scenario = scenario

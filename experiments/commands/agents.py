@@ -52,7 +52,8 @@ def register(verbs: argparse._SubParsersAction) -> None:
     e.add_argument("--episode-set", default=None, help="reuse a saved episode_set.json")
     e.add_argument("--shift", default="EVENING", choices=["DAY", "EVENING", "MIDNIGHT"])
     e.add_argument("--holdout-days", type=int, default=7)
-    e.add_argument("--no-background", action="store_true", help="evaluate without traffic")
+    e.add_argument("--traffic", default=None, choices=["micro", "replay", "none"],
+                   help="background traffic (default: the episode set's, micro for a new set)")  # fmt: skip
     e.add_argument("--workers", type=int, default=1)
     e.add_argument("--act", default="auto", choices=["auto", "greedy", "sample"],
                    help="trained agents: auto = greedy for DQN/DDQN, sampled (seeded by the "
@@ -126,8 +127,10 @@ def _evaluate(args: argparse.Namespace) -> int:
                 f"{args.episode_set} is an episode set of {episodes.scenario!r}, not {sdir.name!r}"
             )
             raise ValueError(msg)
+        if args.traffic:
+            episodes.env["traffic"] = args.traffic
     else:
-        env = {"background_traffic": not args.no_background}
+        env = {"traffic": args.traffic or "micro"}
         episodes = EpisodeSet.draw(sdir, n=args.episodes, seed=args.seed, shift=args.shift,
                                    holdout_days=args.holdout_days, env=env)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
