@@ -113,6 +113,67 @@ def result_table(eval_dirs: list[Path], out: Path, *, episodes: int | None = Non
     return [md_path, csv_path]
 
 
+PAIRED_METRICS = ("reward", "risk_covered", "intercepted")
+
+
+@dataclass
+class Paired:
+    """``a`` − ``b`` on the episodes both drove: mean ± 95 % CI half-width and paired-t p."""
+
+    a: str
+    b: str
+    episodes: int
+    diff: dict[str, tuple[float, float, float]]  # metric -> (mean, half-width, p)
+
+
+def per_episode(rows: list[dict[str, str]], policy: str, key: str) -> dict[int, float]:
+    """Episode -> ``key`` of a heuristic, or of an algorithm averaged over its trained seeds."""
+    values: dict[int, list[float]] = defaultdict(list)
+    for r in rows:
+        m = _SEEDED.match(r["policy"])
+        if (m["algo"] if m else r["policy"]) == policy:
+            values[int(r["episode"])].append(float(r[key]))
+    if not values:
+        raise ValueError(f"no evaluation rows of {policy!r} to compare")
+    return {k: float(np.mean(v)) for k, v in values.items()}
+
+
+def paired(rows: list[dict[str, str]], a: str, b: str, *, episodes: int | None = None) -> Paired:
+    """Paired comparison of two policies over their common episodes (per-episode seed means)."""
+    diff = {}
+    n = 0
+    for key in PAIRED_METRICS:
+        va, vb = per_episode(rows, a, key), per_episode(rows, b, key)
+        common = sorted(k for k in va.keys() & vb.keys() if episodes is None or k < episodes)
+        if len(common) < 2:
+            raise ValueError(f"{a} and {b} share {len(common)} episodes: too few to pair")
+        d = [va[k] - vb[k] for k in common]
+        mean, half = mean_ci(d)
+        p = float(stats.ttest_rel([va[k] for k in common], [vb[k] for k in common]).pvalue)
+        diff[key], n = (mean, half, p), len(common)
+    return Paired(a, b, n, diff)
+
+
+def paired_table(rows: list[dict[str, str]], pairs: list[tuple[str, str]], out: Path,
+                 *, episodes: int | None = None) -> Path:  # fmt: skip
+    """Write ``paired.md``: each pair's difference ± 95 % CI and paired-t p per metric."""
+    head = ["a − b", "episodes", *[f"{k} (p)" for k in PAIRED_METRICS]]
+    md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for a, b in pairs:
+        c = paired(rows, a, b, episodes=episodes)
+        cells = [f"{a} − {b}", str(c.episodes)]
+        cells += [f"{_pm(m, h)} (p = {p:.2g})" for m, h, p in (c.diff[k] for k in PAIRED_METRICS)]
+        md.append("| " + " | ".join(cells) + " |")
+    note = (
+        "\nPaired over the episodes both policies drove: per episode, an algorithm's value is "
+        "the mean over its trained seeds; difference ± 95 % CI (Student t), p of the paired t-test.\n"
+    )
+    path = out / "paired.md"
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(md) + "\n" + note)
+    return path
+
+
 def _pm(mean: float, half: float) -> str:
     digits = 1 if abs(mean) >= 10 else 3
     return f"{mean:.{digits}f} ± {half:.{digits}f}"

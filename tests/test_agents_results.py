@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from scipy import stats
 
-from agents.results import TABLE_METRICS, summarise
+from agents.results import TABLE_METRICS, paired, summarise
 from experiments.patrol_runs import EPISODE_COLUMNS
 
 
@@ -58,3 +58,24 @@ def test_table_command_writes_markdown_and_csv(tmp_path: Path) -> None:
     assert md[3].startswith("| idleness | — | 2 | 6.000 ± ")
     with (out / "table.csv").open() as fh:
         assert [r["policy"] for r in csv.DictReader(fh)] == ["ddqn", "idleness"]
+
+
+def test_paired_comparison_averages_seeds_per_episode(tmp_path: Path) -> None:
+    rows = [{k: str(v) for k, v in r.items()} for r in _rows()]
+    c = paired(rows, "ddqn", "idleness")
+    # per episode, ddqn's seed mean: 12, 13; idleness: 5, 7 -> differences 7, 6
+    mean, half, p = c.diff["reward"]
+    assert c.episodes == 2 and mean == pytest.approx(6.5)
+    assert half == pytest.approx(stats.t.ppf(0.975, 1) * 0.5**0.5 / 2**0.5)
+    assert p == pytest.approx(stats.ttest_rel([12.0, 13.0], [5.0, 7.0]).pvalue)
+    assert paired(rows, "ddqn", "idleness", episodes=2).diff == c.diff
+    with pytest.raises(ValueError, match="too few to pair"):
+        paired(rows, "ddqn", "idleness", episodes=1)
+    with pytest.raises(ValueError, match="no evaluation rows of 'ppo'"):
+        paired(rows, "ppo", "idleness")
+    folder = _write(tmp_path / "eval", _rows())
+    res = subprocess.run([sys.executable, "-m", "experiments.cli", "agents", "table", "--eval",
+                          str(folder), "--out", str(tmp_path / "t"), "--compare",
+                          "ddqn:idleness"], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "| ddqn − idleness | 2 | 6.500 ± " in (tmp_path / "t" / "paired.md").read_text()

@@ -54,6 +54,8 @@ def register(verbs: argparse._SubParsersAction) -> None:
     e.add_argument("--holdout-days", type=int, default=7)
     e.add_argument("--traffic", default=None, choices=["micro", "replay", "none"],
                    help="background traffic (default: the episode set's, micro for a new set)")  # fmt: skip
+    e.add_argument("--incidents-file", default=None,
+                   help="held-out incidents to replay (EnvConfig.incidents_file), for a new set")  # fmt: skip
     e.add_argument("--workers", type=int, default=1)
     e.add_argument("--act", default="auto", choices=["auto", "greedy", "sample"],
                    help="trained agents: auto = greedy for DQN/DDQN, sampled (seeded by the "
@@ -68,6 +70,8 @@ def register(verbs: argparse._SubParsersAction) -> None:
     r.add_argument("--train", nargs="*", default=[], help="training run folders (learning curves)")
     r.add_argument("--out", required=True, help="folder for table.md, table.csv, curves PNG")
     r.add_argument("--episodes", type=int, default=None, help="only the set's first N episodes")
+    r.add_argument("--compare", nargs="*", default=[], metavar="A:B",
+                   help="paired differences A − B (paired.md), e.g. ddqn:risk-tour ddqn:ppo")  # fmt: skip
     r.set_defaults(func=_table)
 
 
@@ -131,6 +135,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             episodes.env["traffic"] = args.traffic
     else:
         env = {"traffic": args.traffic or "micro"}
+        if args.incidents_file:
+            env |= {"incidents": "replay", "incidents_file": str(Path(args.incidents_file))}
         episodes = EpisodeSet.draw(sdir, n=args.episodes, seed=args.seed, shift=args.shift,
                                    holdout_days=args.holdout_days, env=env)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
@@ -157,10 +163,19 @@ def _scenario_inputs(sdir: Path) -> list[Path]:
 
 
 def _table(args: argparse.Namespace) -> int:
-    from agents.results import learning_curves, result_table
+    from agents.results import learning_curves, paired_table, read_rows, result_table
 
     out = Path(args.out)
     paths = result_table([Path(d) for d in args.eval], out, episodes=args.episodes)
+    if args.compare:
+        pairs = []
+        for item in args.compare:
+            a, sep, b = item.partition(":")
+            if not (sep and a and b):
+                raise ValueError(f"--compare {item!r} is not A:B (e.g. ddqn:risk-tour)")
+            pairs.append((a, b))
+        rows = read_rows([Path(d) for d in args.eval])
+        paths.append(paired_table(rows, pairs, out, episodes=args.episodes))
     if args.train:
         paths.append(learning_curves([Path(d) for d in args.train], out / "learning_curves.png",
                                      eval_dirs=[Path(d) for d in args.eval]))  # fmt: skip
