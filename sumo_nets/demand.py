@@ -206,6 +206,9 @@ def calibrated_trips(
     fit["candidate_routes"] = len(routes)
     fit["routes_used"] = int((flows > 0).sum())
     fit["scale"] = scale
+    if scale != 1.0:  # GEH depends on volume: the same routes against the counts as counted
+        unscaled = count_fit(out_routes, hourly_targets(counts))
+        fit["vs_unscaled_counts"] = {k: v for k, v in unscaled.items() if k != "per_edge"}
     return fit
 
 

@@ -13,7 +13,8 @@
   percentile; the whole path's travel time; litres per km in each mode.
 - Ranking: the baseline heuristics' mean reward over the same seeds in both
   modes (shortened episodes on the real cities), and whether the order agrees.
-- dc-downtown's demand: the recipe's scale and its GEH < 5 share (count_fit).
+- dc-downtown's demand: the recipe's scale and its GEH < 5 share (count_fit), against
+  the scaled targets and against the unscaled counts (the issue's yardstick).
 
 Scenarios without a recording get one first (`patrol nets traffic`, DAY shift).
 """
@@ -274,5 +275,9 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None, build: str | Path 
     if "dc-downtown" in folders:
         fit = json.loads((folders["dc-downtown"] / "count_fit.json").read_text())
         res.add("dc_demand_scale", fit["scale"], "share of AADT")
-        res.add("dc_geh_lt5_share", fit["geh_lt5_share"], "share", target=">= 0.85")
+        # against the scaled targets the routes were fitted to, and against the counts
+        res.add("dc_geh_lt5_share_scaled_targets", fit["geh_lt5_share"], "share")
+        unscaled = fit.get("vs_unscaled_counts", fit if fit["scale"] == 1.0 else None)
+        if unscaled is not None:
+            res.add("dc_geh_lt5_share", unscaled["geh_lt5_share"], "share", target=">= 0.85")
     return res.write(runs_dir)
