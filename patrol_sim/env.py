@@ -208,9 +208,14 @@ class PatrolEnv(gym.Env):
         )
         self._replay_next = np.inf
         self._empty_routes: Path | None = None
-        self._station_edges = {st.id: self.road.index[st.edge] for st in sc.stations}
         self._episode_open = False
         self._pair_routes: dict[tuple[int, int], str] = {}  # SUMO route ids, this episode
+        # the farthest the patrol drives in one SUMO step: its vType's maxSpeed caps its speed
+        self._step_reach_m = sc.patrol.max_speed * float(sc.sim.get("step_length", 1.0))
+        self._continuations: dict[int, list[int]] = {}
+        self._plan: list[int] = []  # the edges of the patrol's SUMO route ...
+        self._plan_at = 0  # ... and where self.cur is on it
+        self._teleported = False
         handlers = {
             Mode.DRIVE: self._step_drive,
             Mode.DWELL_TRIP: self._step_dwell_trip,
@@ -331,6 +336,7 @@ class PatrolEnv(gym.Env):
             "invalid_actions": 0,
             "teleports": 0,
             "reinsertions": 0,
+            "short_edges_crossed": 0,
             "stuck_events": 0,
             "decisions": 0,
             "dwells": 0,
@@ -338,7 +344,6 @@ class PatrolEnv(gym.Env):
             "reward": 0.0,
             "first_hotspot_s": None,
         }
-        self._odo_base = 0.0
         self._last_odo = 0.0
         self._x = self._y = 0.0
         self._traj: list[tuple[float, float, float]] = []
@@ -409,6 +414,7 @@ class PatrolEnv(gym.Env):
         )  # fmt: skip
         c.vehicle.subscribe(PATROL_ID, PATROL_VARS)
         c.simulation.subscribe(SIM_VARS)
+        self._set_plan([self.road.index[edge_id]])
         if self._replay is not None:
             self._route_edges = (self.road.index[edge_id],)
             self._sync_speeds(self._route_edges)
@@ -529,20 +535,48 @@ class PatrolEnv(gym.Env):
         self.mode = Mode.DRIVE
 
     def _route_next(self, cur: int, nxt: int) -> None:
-        """Route the patrol over its edge and then ``nxt``.
+        """Route the patrol over its edge and then ``nxt`` (and a provisional continuation).
+
+        SUMO removes a vehicle that reaches the end of its route, so a route must
+        reach farther than the patrol drives in one step: when ``nxt`` is shorter,
+        the route goes on straight ahead (:meth:`_continuation`) and the decision
+        at the next edge the patrol is seen on replaces the rest.
 
         By route id: SUMO adds each (edge, exit) route once per episode, and
         ``setRouteID`` costs a sixth of ``setRoute`` with a new edge list (which
         builds a new route each call; measured in docs/benchmarks.md).
         """
+        plan = [cur, nxt, *self._continuation(nxt)]
+        self._set_plan(plan)
         if self._replay is not None:
-            self._route_edges = (cur, nxt)
+            self._route_edges = tuple(plan)
             self._sync_speeds(self._route_edges)
         rid = self._pair_routes.get((cur, nxt))
         if rid is None:
             rid = self._pair_routes[(cur, nxt)] = f"patrol_next_{cur}_{nxt}"
-            self._conn.route.add(rid, [self.road.ids[cur], self.road.ids[nxt]])
+            self._conn.route.add(rid, [self.road.ids[j] for j in plan])
         self._conn.vehicle.setRouteID(PATROL_ID, rid)
+
+    def _continuation(self, nxt: int) -> list[int]:
+        """Edges straight ahead of ``nxt`` until the route beyond the current edge is
+        longer than one step's drive (none for an edge that long by itself)."""
+        cont = self._continuations.get(nxt)
+        if cont is None:
+            cont = []
+            reach, j = float(self.road.length[nxt]), nxt
+            while reach <= self._step_reach_m and self.road.succ[j]:
+                angles = self.road.succ_angle[j]
+                j = self.road.succ[j][int(np.argmin(np.abs(angles)))]
+                cont.append(j)
+                reach += float(self.road.length[j])
+            self._continuations[nxt] = cont
+        return cont
+
+    def _set_plan(self, edges: list[int]) -> None:
+        """The patrol's new SUMO route; it starts on the current edge."""
+        self._plan = edges
+        self._plan_at = 0
+        self._teleported = False
 
     def _start_dwell(self) -> bool:
         """Stop at the end of the current block for dwell_s (parked off the lane)."""
@@ -598,6 +632,7 @@ class PatrolEnv(gym.Env):
             sim_res = simulation.getSubscriptionResults()
             if PATROL_ID in sim_res.get(TELEPORTED, ()):
                 stats["teleports"] += 1
+                self._teleported = True
             road = res[ROAD] if res else ""
             # gone (arrived, removed) or pushed onto an edge the patrol may not drive
             lost = not res or PATROL_ID in sim_res.get(ARRIVED, ())
@@ -700,12 +735,35 @@ class PatrolEnv(gym.Env):
         """The patrol is on ``road``: a new edge is entered, and maybe a decision is due."""
         if road == self.road.ids[self.cur] or road[0] == ":":
             return None
-        j = self.cur = self.road.index[road]
+        j = self.road.index[road]
+        self._cross_to(j, acct)
+        self.cur = j
         self._enter_edge(j, acct)
         due = self._decision_due_on_entry()
         if due is None:
             return True, False
         return (False, False) if due else None
+
+    def _cross_to(self, j: int, acct: StepAccount) -> None:
+        """The patrol is on edge ``j`` of its route: book the edges it crossed unseen.
+
+        An edge shorter than one step's drive can be entered and left within one
+        SUMO step; the patrol drove it, so it counts as patrolled when the patrol is
+        next seen (coverage, idleness, visits; km come from SUMO's odometer). Edges
+        a teleport jumped over were not driven and are not booked.
+        """
+        plan, at = self._plan, self._plan_at
+        try:
+            k = plan.index(j, at + 1)
+        except ValueError:  # off the known route (cannot happen without a teleport)
+            self._set_plan([j])
+            return
+        if not self._teleported:
+            for e in plan[at + 1 : k]:
+                self._enter_edge(e, acct)
+                self.stats["short_edges_crossed"] += 1
+        self._teleported = False
+        self._plan_at = k
 
     def _decision_due_on_entry(self) -> bool | None:
         """The patrol just entered ``self.cur``: is a decision due? None: it is stranded."""
@@ -764,6 +822,7 @@ class PatrolEnv(gym.Env):
         _, st, edges = best
         self._route_edges = None  # a long route: every edge follows the recording
         c.vehicle.setRoute(PATROL_ID, edges)
+        self._set_plan([self.road.index[e] for e in edges])
         c.vehicle.setParkingAreaStop(PATROL_ID, st.id, duration=1e7)
         self.mode = Mode.REFUEL_TRIP
 
@@ -775,6 +834,7 @@ class PatrolEnv(gym.Env):
             if r.edges:
                 self._route_edges = None
                 c.vehicle.setRoute(PATROL_ID, list(r.edges))
+                self._set_plan([self.road.index[e] for e in r.edges])
                 return True
         return False
 

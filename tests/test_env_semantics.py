@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import sumolib
-from testkit import STATION_EDGE, TZ, WEST_IN, crossroads_net
+from testkit import SPEED_MS, STATION_EDGE, TZ, WEST_IN, crossroads_net
 
 from patrol_io.sumo_home import binary, sumo_env
 from patrol_sim.env import PatrolEnv
@@ -474,6 +474,32 @@ def test_a_removed_patrol_is_reinserted_on_the_next_free_edge(crossroads_env, tm
     assert info["edge"] == free  # re-inserted there, and driven to its end: a decision
     assert env.stats["teleports"] == 1 and env.stats["reinsertions"] == 1
     assert "lost" not in env.stats
+
+
+def test_an_edge_shorter_than_one_step_is_crossed_not_lost_and_counted(crossroads_env) -> None:
+    """Two junctions 3 m apart mid-block (like the stub edges of OSM nets): at full speed the
+    patrol crosses the 3-m edge within one 1-s step. SUMO removes a vehicle at its route's
+    end, so the route must reach beyond it; the edge counts as patrolled (reward, idleness,
+    visits) and the junction at its end, never seen, is taken straight ahead."""
+    short = "s1-s2"
+    env = crossroads_env(
+        {"split_m": 3.0, "risk": {short: 2.0}}, reward=_weights(coverage=1.0)
+    )
+    env.reset(seed=0, options={"date": DATE})
+    j = env.road.index[short]
+    assert env.road.length[j] < SPEED_MS * 1.0  # shorter than one step's drive
+    _, _, _, _, info = env.step(2)  # east, onto the first half of the block
+    assert info["edge"] == "n1_1-s1" and _edge_names(env, env.exits()) == [short, "s1-n1_1"]
+    _, reward, term, trunc, info = env.step(0)  # straight, onto the short edge
+    assert not (term or trunc)
+    assert env.stats["reinsertions"] == 0  # not lost
+    assert info["edge"] == "s2-n2_1" and env.stats["short_edges_crossed"] == 1
+    assert [env.road.ids[e] for _, e in env.visits[-2:]] == [short, "s2-n2_1"]
+    t = info["sim_time"]  # booked when the patrol is seen beyond it, within a second
+    assert reward == pytest.approx(2.0 * (t - T0) / 3600.0)
+    assert env.idleness_now()[j] == 0.0
+    _, _, term, trunc, info = env.step(0)  # and it drives on from there as usual
+    assert not (term or trunc) and info["edge"] == "n2_1-n2_2"
 
 
 # ------------------------------------------------------- DST and calendar

@@ -56,30 +56,42 @@ def write_rows(
     return path
 
 
-def _lonlat(i: int, j: int) -> tuple[float, float]:
+def _lonlat(i: float, j: float) -> tuple[float, float]:
     to_utm = Transformer.from_crs(4326, 32618, always_xy=True)
     to_geo = Transformer.from_crs(32618, 4326, always_xy=True)
     cx, cy = to_utm.transform(LON0, LAT0)
     return to_geo.transform(cx + (i - 1) * BLOCK_M, cy + (j - 1) * BLOCK_M)
 
 
-def crossroads_net(folder: Path, *, n: int = 3) -> Path:
-    """The n × n two-way grid as a georeferenced SUMO net (real netconvert)."""
+def crossroads_net(folder: Path, *, n: int = 3, split_m: float | None = None) -> Path:
+    """The n × n two-way grid as a georeferenced SUMO net (real netconvert).
+
+    ``split_m`` puts two junctions ``split_m`` apart in the middle of the block east
+    of the centre: the block becomes ``n1_1-s1``, ``s1-s2`` (short, like the stub
+    edges OSM nets have between close junctions) and ``s2-n2_1``, both ways.
+    """
     nodes = []
     for i in range(n):
         for j in range(n):
             lon, lat = _lonlat(i, j)
             nodes.append(f'<node id="n{i}_{j}" x="{lon:.8f}" y="{lat:.8f}" type="priority"/>')
-    edges = []
+    pairs = []
     for i in range(n):
         for j in range(n):
             for a, b in ((i + 1, j), (i, j + 1)):
                 if a < n and b < n:
-                    for f, t in ((f"n{i}_{j}", f"n{a}_{b}"), (f"n{a}_{b}", f"n{i}_{j}")):
-                        edges.append(
-                            f'<edge id="{f}-{t}" from="{f}" to="{t}" numLanes="1" '
-                            f'speed="{SPEED_MS}"/>'
-                        )
+                    pairs.append((f"n{i}_{j}", f"n{a}_{b}"))
+    if split_m is not None:
+        for name, x in (("s1", 0.5), ("s2", 0.5 + split_m / BLOCK_M)):
+            lon, lat = _lonlat(1 + x, 1)
+            nodes.append(f'<node id="{name}" x="{lon:.8f}" y="{lat:.8f}" type="priority"/>')
+        pairs.remove((CENTER, "n2_1"))
+        pairs += [(CENTER, "s1"), ("s1", "s2"), ("s2", "n2_1")]
+    edges = [
+        f'<edge id="{f}-{t}" from="{f}" to="{t}" numLanes="1" speed="{SPEED_MS}"/>'
+        for a, b in pairs
+        for f, t in ((a, b), (b, a))
+    ]
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "x.nod.xml").write_text("<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
     (folder / "x.edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
@@ -144,9 +156,10 @@ def crossroads_scenario(
     time_to_teleport: float = 300,
     routes_xml: str = "<routes/>\n",
     incidents: str | None = None,
+    split_m: float | None = None,
 ) -> Path:
     """A complete scenario folder on the crossroads net (patrol type, a station, risk)."""
-    net = crossroads_net(folder)
+    net = crossroads_net(folder, split_m=split_m)
     (folder / "bg.rou.xml").write_text(routes_xml)
     import sumolib
 

@@ -43,8 +43,6 @@ _.dc_nibrs_code  # forecasting.incidents.severity
 _.severity_of  # forecasting.incidents.severity
 _.grid_tensor  # forecasting.models.mohler: a test tensor builder (belongs in tests/)
 _.edge_params  # sumo_nets.dc_gis
-_._station_edges  # patrol_sim.env (set, never read)
-_._odo_base  # patrol_sim.env (set, never read)
 
 # Gymnasium entry point named by string in patrol_sim/__init__.py's registration.
 _.make_env  # patrol_sim.default_scenario.make_env
