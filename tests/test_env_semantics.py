@@ -482,9 +482,7 @@ def test_an_edge_shorter_than_one_step_is_crossed_not_lost_and_counted(crossroad
     end, so the route must reach beyond it; the edge counts as patrolled (reward, idleness,
     visits) and the junction at its end, never seen, is taken straight ahead."""
     short = "s1-s2"
-    env = crossroads_env(
-        {"split_m": 3.0, "risk": {short: 2.0}}, reward=_weights(coverage=1.0)
-    )
+    env = crossroads_env({"split_m": 3.0, "risk": {short: 2.0}}, reward=_weights(coverage=1.0))
     env.reset(seed=0, options={"date": DATE})
     j = env.road.index[short]
     assert env.road.length[j] < SPEED_MS * 1.0  # shorter than one step's drive
