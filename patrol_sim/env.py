@@ -111,6 +111,9 @@ class EnvConfig:
     record_every_s: float = 5.0  # trajectory sampling for maps
     tank_l: float | None = None  # override the vType's patrol.tank_l
     max_reinsert_wait_s: float = 300.0
+    # a folder: each episode writes the patrol's SUMO FCD and tripinfo there, to replay in
+    # sumo-gui (reset option "episode_tag" names the files; default DATE_SHIFT_SEED)
+    sumo_output: str | None = None
     reward: RewardWeights = field(default_factory=RewardWeights)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
 
@@ -208,6 +211,7 @@ class PatrolEnv(gym.Env):
         )
         self._replay_next = np.inf
         self._empty_routes: Path | None = None
+        self.sumo_output: dict[str, str] | None = None  # this episode's SUMO output files
         self._episode_open = False
         self._pair_routes: dict[tuple[int, int], str] = {}  # SUMO route ids, this episode
         # the farthest the patrol drives in one SUMO step: its vType's maxSpeed caps its speed
@@ -296,6 +300,7 @@ class PatrolEnv(gym.Env):
         self._is_top = np.zeros(self.road.n_edges, dtype=bool)
         self._is_top[self.top_edges] = True
 
+        self.sumo_output = self._output_files(opts.get("episode_tag"), date, shift, sumo_seed)
         self.backend.start_or_load(self._sumo_args(sumo_seed))
         self._pair_routes.clear()  # load dropped the routes added by the last episode
         conn = self.backend.conn
@@ -363,7 +368,7 @@ class PatrolEnv(gym.Env):
         obs = self._observe()
         info = self._info(acct, 0.0, invalid=False)
         if terminated or truncated:
-            info["episode"] = self.episode_metrics()
+            info["episode"] = self._end_episode()
         return obs, info
 
     def _sumo_args(self, seed: int) -> list[str]:
@@ -376,7 +381,32 @@ class PatrolEnv(gym.Env):
                     fd.write("<routes/>\n")
                 self._empty_routes = Path(fd.name)
             args += ["--route-files", str(self._empty_routes)]
+        if self.sumo_output is not None:  # the patrol's only: the traffic is the scenario's
+            args += [
+                "--fcd-output", self.sumo_output["fcd_output"], "--device.fcd.explicit", PATROL_ID,
+                "--tripinfo-output", self.sumo_output["tripinfo_output"],
+                "--device.tripinfo.explicit", PATROL_ID,
+                "--tripinfo-output.write-unfinished", "true",  # a patrol drives till the end
+            ]  # fmt: skip
         return args
+
+    def _output_files(
+        self, tag: object, date: dt.date, shift: str, seed: int
+    ) -> dict[str, str] | None:
+        """The episode's FCD and tripinfo paths under ``cfg.sumo_output`` (None: no output)."""
+        if self.cfg.sumo_output is None:
+            return None
+        stem = Path(self.cfg.sumo_output) / str(tag or f"{date.isoformat()}_{shift}_{seed}")
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        return {f"{kind}_output": f"{stem}.{kind}.xml" for kind in ("fcd", "tripinfo")}
+
+    def _end_episode(self) -> dict[str, Any]:
+        """The episode's metrics; with SUMO output, closes SUMO, which completes the files."""
+        metrics = self.episode_metrics()
+        if self.sumo_output is not None:
+            metrics.update(self.sumo_output)
+            self.backend.close()  # the next reset starts SUMO again
+        return metrics
 
     def _episode_incidents(self, rng: np.random.Generator, epoch0: int) -> EpisodeIncidents:
         mode = self.cfg.incidents
@@ -517,7 +547,7 @@ class PatrolEnv(gym.Env):
         info["mapped_action"] = 2 * slot + int(scan)
         if terminated or truncated:
             self._episode_open = False
-            info["episode"] = self.episode_metrics()
+            info["episode"] = self._end_episode()
         return obs, float(reward), terminated, truncated, info
 
     def _set_scan(self, scan: bool) -> None:
