@@ -82,10 +82,15 @@ def load_policy(spec: str, *, seed: int = 0, act: str = "auto") -> Policy:
 
 
 def play(env: Any, policy: Policy, episodes: EpisodeSet, k: int) -> dict[str, Any]:
-    """Episode ``k`` of the set with ``policy``: the row of metrics."""
+    """Episode ``k`` of the set with ``policy``: the row of metrics.
+
+    With ``sumo_output`` set on the env, the episode's SUMO files are
+    ``<sumo_output>/<policy>/<k>.fcd.xml`` and ``.tripinfo.xml``, and the row names them.
+    """
     t0 = time.perf_counter()
     ep = episodes.episodes[k]
-    obs, info = env.reset(seed=ep.seed, options=episodes.options(k))
+    options = {**episodes.options(k), "episode_tag": f"{policy.name}/{k}"}
+    obs, info = env.reset(seed=ep.seed, options=options)
     policy.reset(env)
     while "episode" not in info:
         obs, _, _, _, info = env.step(policy.act(obs, env))

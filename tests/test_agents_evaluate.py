@@ -1,21 +1,24 @@
-"""Paired evaluation, the risk tour, the reward against exploits, gym.make with no arguments."""
+"""Paired evaluation, SUMO output, the risk tour, the reward against exploits, gym.make."""
 
 from __future__ import annotations
 
 import csv
+import json
 import os
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from testkit import crossroads_scenario
 
 from agents.baselines import make_policy
 from agents.episodes import EpisodeSet
 from agents.evaluate import play
-from patrol_sim.env import PatrolEnv
+from patrol_sim.env import PATROL_ID, PatrolEnv
 
 PATROL = [sys.executable, "-m", "experiments.cli"]
 
@@ -69,6 +72,38 @@ def test_evaluation_is_paired(synthetic_build: Path, tmp_path: Path, quiet: Patr
     finally:
         env.close()
     assert m["reward"] == pytest.approx(float(rows[3]["reward"]), rel=1e-12)
+
+
+def test_evaluate_writes_each_episodes_sumo_output(tmp_path: Path) -> None:
+    """--sumo-output: the patrol's whole shift as FCD (the path it drove) and its tripinfo."""
+    traffic = '<routes><flow id="bg" begin="0" end="86400" period="120" from="n0_0-n1_0" to="n1_0-n2_0"/></routes>\n'
+    folder = crossroads_scenario(tmp_path / "crossroads", routes_xml=traffic)
+    out, sumo = tmp_path / "eval", tmp_path / "sumo"
+    cmd = [*PATROL, "agents", "evaluate", "--policy", "idleness", "--scenario", str(folder),
+           "--episodes", "1", "--holdout-days", "1", "--traffic", "micro",
+           "--sumo-output", str(sumo), "--out", str(out)]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    row = json.loads((out / "metrics.json").read_text())[0]
+    fcd, trips = sumo / "idleness" / "0.fcd.xml", sumo / "idleness" / "0.tripinfo.xml"
+    assert Path(row["fcd_output"]) == fcd.resolve()
+    assert Path(row["tripinfo_output"]) == trips.resolve()
+
+    times, xy, ids = [], [], set()
+    for step in ET.parse(fcd).getroot().iter("timestep"):  # a complete file: SUMO closed it
+        for v in step.iter("vehicle"):
+            ids.add(v.get("id"))
+            times.append(float(step.get("time")))
+            xy.append((float(v.get("x")), float(v.get("y"))))
+    assert ids == {PATROL_ID}  # not the background traffic
+    assert np.all(np.diff(times) > 0)
+    assert times[-1] - times[0] >= row["sim_hours"] * 3600 - 2  # the whole shift
+    driven_km = np.hypot(*np.diff(np.asarray(xy), axis=0).T).sum() / 1000
+    assert driven_km == pytest.approx(row["km"], rel=0.02) and row["km"] > 10
+
+    (trip,) = ET.parse(trips).getroot().iter("tripinfo")  # unfinished: written at the end
+    assert trip.get("id") == PATROL_ID and float(trip.get("depart")) == times[0]
+    assert float(trip.get("routeLength")) / 1000 == pytest.approx(row["km"], rel=0.02)
 
 
 class DwellForever:

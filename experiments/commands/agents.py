@@ -7,6 +7,7 @@
 - ``evaluate --policy NAME_OR_CHECKPOINT…``: heuristics and checkpoints on one
   saved set of held-out episodes (``episode_set.json``), in worker processes;
   per-episode CSV with the columns of ``experiments.patrol_runs.EPISODE_COLUMNS``.
+  ``--sumo-output DIR``: each episode's SUMO FCD and tripinfo, to replay in sumo-gui.
 - ``table``: mean ± 95 % CI per policy from evaluation CSVs, and the learning
   curves of training runs.
 """
@@ -60,6 +61,10 @@ def register(verbs: argparse._SubParsersAction) -> None:
     e.add_argument("--act", default="auto", choices=["auto", "greedy", "sample"],
                    help="trained agents: auto = greedy for DQN/DDQN, sampled (seeded by the "
                    "episode) for PPO/A2C")  # fmt: skip
+    e.add_argument("--sumo-output", default=None, metavar="DIR",
+                   help="write each episode's SUMO FCD and tripinfo (the patrol's) as "
+                   "DIR/POLICY/EPISODE.fcd.xml and .tripinfo.xml, to replay it in sumo-gui; "
+                   "metrics.json names them")  # fmt: skip
     e.add_argument("--runs-dir", default="runs")
     e.add_argument("--out", default=None, help="default: RUNS_DIR/agents/SCENARIO/eval")
     e.add_argument("--build-dir", default=None)
@@ -141,9 +146,10 @@ def _evaluate(args: argparse.Namespace) -> int:
                                    holdout_days=args.holdout_days, env=env)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     episodes.save(out / "episode_set.json")
+    overrides = {"sumo_output": str(Path(args.sumo_output).resolve())} if args.sumo_output else None
     rows = []
     for row in evaluate(args.policy, episodes, sdir, n=args.episodes, workers=args.workers,
-                        seed=args.seed, act=args.act):  # fmt: skip
+                        seed=args.seed, act=args.act, env_overrides=overrides):  # fmt: skip
         rows.append(row)
         write_rows(rows, out)  # after every episode: a stopped evaluation keeps what it did
         print(f"{row['policy']:>16} episode {row['episode']:>3}: reward {row['reward']:9.1f}  "
