@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from testkit import grid_tensor
 
 from forecasting.models.baselines import (
     HourOfWeekAverage,
@@ -14,7 +15,7 @@ from forecasting.models.baselines import (
     StaticKDE,
     history_view,
 )
-from forecasting.models.mohler import MohlerGrid, grid_tensor
+from forecasting.models.mohler import MohlerGrid
 from forecasting.models.train import STGCNForecaster, TrainConfig
 
 

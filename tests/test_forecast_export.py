@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from testkit import grid_tensor
 
 from forecasting.export import ExportError, export_risk
 from forecasting.models.baselines import HourOfWeekAverage, history_view
-from forecasting.models.mohler import MohlerGrid, grid_tensor
+from forecasting.models.mohler import MohlerGrid
 from patrol_io.risk_tables import window_hours
 
 

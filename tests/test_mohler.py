@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from testkit import grid_tensor
 
 from forecasting.models.mohler import (
     MohlerGrid,
     events_from_counts,
     fit_events,
-    grid_tensor,
     simulate_events,
 )
 

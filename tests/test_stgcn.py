@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import torch
+from testkit import grid_tensor
 
 from forecasting.models.baselines import HourOfWeekAverage, history_view
-from forecasting.models.mohler import grid_tensor
 from forecasting.models.stgcn import STGCN, STGCNConfig, graph_operator
 from forecasting.models.train import STGCNForecaster, TrainConfig, cumulative, step_features
 

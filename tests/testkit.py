@@ -1,4 +1,4 @@
-"""Helpers shared by the tests: CSV files, and small hand-made SUMO scenarios.
+"""Helpers shared by the tests: CSV files, grid tensors, small hand-made SUMO scenarios.
 
 The crossroads city is a 3 × 3 grid of two-way, one-lane streets (200 m
 blocks) with U-turns allowed at every junction, so every junction has at
@@ -17,6 +17,7 @@ import io
 import subprocess
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -25,6 +26,9 @@ from pyproj import Transformer
 
 from patrol_io.sumo_home import binary, sumo_env
 from sumo_nets.common import PatrolType, ScenarioSpec, Station, write_scenario
+
+if TYPE_CHECKING:
+    from forecasting.space.tensors import HourlyTensor
 
 TZ = "America/New_York"
 LAT0, LON0 = 40.0, -76.0  # farmland in UTM zone 18N, like the synthetic city
@@ -181,3 +185,48 @@ def crossroads_scenario(
     write_scenario(folder, spec)
     write_edge_risk(folder, edges, start=start, end=end, risk=risk, by_hour=by_hour)
     return folder
+
+
+def grid_tensor(
+    counts: np.ndarray,
+    *,
+    n_cols: int,
+    start: str = "2024-01-01",
+    tz: str = "America/New_York",
+    spacing_m: float = 500.0,
+    lat0: float = 38.9,
+    lon0: float = -77.03,
+    severity: np.ndarray | None = None,
+) -> HourlyTensor:
+    """An ``HourlyTensor`` on a square grid of cells (rook adjacency) from ``[T, Z]`` counts.
+
+    Cells are ``spacing_m`` squares laid out row by row from (lat0, lon0); zone
+    ids are ``g<row>_<col>``.
+    """
+    import scipy.sparse as sp
+
+    from forecasting.models.baselines import EARTH_RADIUS_M
+    from forecasting.space.tensors import HourlyTensor
+
+    counts = np.asarray(counts, np.float32)
+    t, z = counts.shape
+    rows = np.arange(z) // n_cols
+    cols = np.arange(z) % n_cols
+    a = sp.lil_matrix((z, z), dtype=np.float32)
+    for i in range(z):
+        for j in (i + 1, i + n_cols):
+            if j < z and (j == i + n_cols or rows[j] == rows[i]):
+                a[i, j] = a[j, i] = 1.0
+    dlat = np.degrees(spacing_m / EARTH_RADIUS_M)
+    dlon = dlat / np.cos(np.radians(lat0))
+    hours = pd.date_range(pd.Timestamp(start, tz=tz), periods=t, freq="h")
+    return HourlyTensor(
+        zone_ids=[f"g{r}_{c}" for r, c in zip(rows, cols, strict=True)],
+        hours=hours,
+        counts=counts,
+        severity=counts.copy() if severity is None else np.asarray(severity, np.float32),
+        adjacency=a.tocsr(),
+        zone_area_km2=np.full(z, (spacing_m / 1000.0) ** 2),
+        zone_lat=lat0 + rows * dlat,
+        zone_lon=lon0 + cols * dlon,
+    )
