@@ -1,4 +1,4 @@
-"""Hit rate and PAI equal hand-computed values; errors and deviance on small cases."""
+"""Hit rate and (pooled over days) PAI equal hand-computed values; errors and deviance."""
 
 from __future__ import annotations
 
@@ -11,21 +11,18 @@ from forecasting.evaluation.metrics import (
     daily_ranking_scores,
     hit_rate,
     mae,
-    pai,
     poisson_deviance,
     rmse,
 )
 
 
-def test_hit_rate_and_pai_equal_areas() -> None:
+def test_hit_rate_equal_areas() -> None:
     pred = np.array([4.0, 3.0, 2.0, 1.0])
     actual = np.array([1.0, 0.0, 2.0, 1.0])  # 4 crimes
     assert hit_rate(pred, actual, coverage=0.25) == pytest.approx(0.25)  # zone 0 only
-    assert pai(pred, actual, coverage=0.25) == pytest.approx(1.0)
     assert hit_rate(pred, actual, coverage=0.5) == pytest.approx(0.25)  # zones 0, 1
     # 62.5 % of the area = zones 0, 1 and half of zone 2: (1 + 0 + 2/2) / 4
     assert hit_rate(pred, actual, coverage=0.625) == pytest.approx(0.5)
-    assert pai(pred, actual, coverage=0.625) == pytest.approx(0.8)
     assert hit_rate(pred, actual, coverage=1.0) == pytest.approx(1.0)
 
 
@@ -35,7 +32,6 @@ def test_hit_rate_ranks_by_density_when_areas_differ() -> None:
     actual = np.array([3.0, 1.0, 4.0])  # 8 crimes
     # half the area (2 of 4): zone 0 (area 1) and half of zone 2: (3 + 4/2) / 8
     assert hit_rate(pred, actual, size, coverage=0.5) == pytest.approx(0.625)
-    assert pai(pred, actual, size, coverage=0.5) == pytest.approx(1.25)
 
 
 def test_no_crime_gives_nan_and_bad_inputs_raise() -> None:

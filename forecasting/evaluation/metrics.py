@@ -70,17 +70,6 @@ def hit_rate(
     return float((frac * a).sum() / total)
 
 
-def pai(
-    pred: np.ndarray,
-    actual: np.ndarray,
-    size: np.ndarray | None = None,
-    *,
-    coverage: float,
-) -> float:
-    """Predictive accuracy index: hit rate ÷ share of area (or length) flagged."""
-    return hit_rate(pred, actual, size, coverage=coverage) / coverage
-
-
 def coverage_curve(
     pred: np.ndarray,
     actual: np.ndarray,
