@@ -17,7 +17,7 @@ from patrol_io.data_dir import REPO_ROOT
 def test_homicide_and_sex_offenses_highest_petty_theft_lowest() -> None:
     crimes = [o for o in sev.NIBRS.values() if o.group != "not_a_crime"]
     top = max(o.severity for o in crimes)
-    assert sev.NIBRS["09A"].severity == top == sev.SEVERITY_MAX
+    assert sev.NIBRS["09A"].severity == top == 10.0  # the top of the 0-10 scale
     assert all(sev.NIBRS[c].severity >= 9 for c in ("11A", "11B", "11C"))
     assert sorted(crimes, key=lambda o: -o.severity)[1].group == "sex_offense"
     low = min(o.severity for o in crimes)
@@ -39,10 +39,9 @@ def test_dc_labels_map_to_the_same_scale() -> None:
     assert min(dc, key=dc.get) in ("THEFT/OTHER", "THEFT F/AUTO")
 
 
-def test_unknown_code_raises_with_advice() -> None:
-    with pytest.raises(sev.UnknownOffenseError, match="docs/severity.md"):
-        sev.severity_of("999")
-    assert sev.severity_of(" 13a ") == sev.NIBRS["13A"].severity
+def test_codes_are_looked_up_normalised_and_unknown_ones_are_none() -> None:
+    assert sev.offense(" 13a ") == sev.NIBRS["13A"]
+    assert sev.offense("999") is None  # the ingest quarantines it (unknown_offense)
 
 
 @pytest.mark.realdata

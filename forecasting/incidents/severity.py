@@ -15,8 +15,6 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-SEVERITY_MAX = 10.0
-
 
 @dataclass(frozen=True)
 class Offense:
@@ -176,19 +174,3 @@ def dc_nibrs_code(label: str) -> str | None:
 def offense(code: str) -> Offense | None:
     """The table entry of a NIBRS code, or None when unknown."""
     return NIBRS.get(normalise_nibrs_code(code))
-
-
-def severity_of(code: str) -> float:
-    """Severity of a NIBRS code; raises ``UnknownOffenseError`` for unknown codes."""
-    entry = offense(code)
-    if entry is None:
-        msg = (
-            f"offense code {code!r} is not in the severity index (forecasting/incidents/severity.py "
-            "NIBRS): add it there with a severity and document it in docs/severity.md"
-        )
-        raise UnknownOffenseError(msg)
-    return entry.severity
-
-
-class UnknownOffenseError(ValueError):
-    """An offense code that the severity index does not define."""

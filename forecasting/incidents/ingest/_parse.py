@@ -103,8 +103,8 @@ def _offenses(city: str, cols: Columns) -> _Offenses:
         nibrs = norm
     else:
         norm = [None if v is None else sev.normalise_dc_label(v) for v in labels]
-        nibrs = [None if v is None else sev.DC_OFFENSE_TO_NIBRS.get(v) for v in norm]
-    entries = [sev.NIBRS.get(c) if c else None for c in nibrs]
+        nibrs = [None if v is None else sev.dc_nibrs_code(v) for v in labels]
+    entries = [sev.offense(c) if c else None for c in nibrs]
     known = np.array([e is not None for e in entries] + [False])[codes]
     return _Offenses(column, codes, norm, entries, known)
 
