@@ -524,17 +524,3 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
             **({"aadt": count_info} if count_info else {}),
         },
     )
-
-
-def edge_params(net_file: str | Path) -> dict[str, dict[str, str]]:
-    """``dc.*`` params of every edge (e.g. ``dc.roadwaysegid``), for checks and reports."""
-    import xml.etree.ElementTree as ET
-
-    out: dict[str, dict[str, str]] = {}
-    for _, el in ET.iterparse(net_file):
-        if el.tag == "edge" and el.get("function") != "internal":
-            params = {p.get("key", ""): p.get("value", "") for p in el.findall("param")}
-            if params:
-                out[el.get("id", "")] = params
-            el.clear()
-    return out

@@ -26,6 +26,20 @@ def _need_data(data: Path) -> Path:
     return data
 
 
+def _edge_params(net_file: Path) -> dict[str, dict[str, str]]:
+    """The ``dc.*`` params of every edge that has some (e.g. ``dc.roadwaysegid``)."""
+    import xml.etree.ElementTree as ET
+
+    out: dict[str, dict[str, str]] = {}
+    for _, el in ET.iterparse(net_file):
+        if el.tag == "edge" and el.get("function") != "internal":
+            params = {p.get("key", ""): p.get("value", "") for p in el.findall("param")}
+            if params:
+                out[el.get("id", "")] = params
+            el.clear()
+    return out
+
+
 def _recipe(name: str) -> dict:
     from sumo_nets import dc_gis
 
@@ -56,7 +70,7 @@ def test_one_way_major_segment_is_one_edge_two_way_is_two(small_dc: Path, data: 
 
     net_file = small_dc / "dc-small.net.xml"
     net = sumolib.net.readNet(str(net_file))
-    params = dc_gis.edge_params(net_file)
+    params = _edge_params(net_file)
     ids = set(params)
     major = gpd.read_file(_need_data(data) / dc_gis.MAJOR_FILE).set_index("ROADWAYSEGID")
     one_way = two_way = 0

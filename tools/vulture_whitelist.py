@@ -35,14 +35,5 @@ _.scaled  # TelemetryConfig.scaled: all noise levels times f
 _.call  # ProcessVectorEnv.call: a method on every worker's env
 CORE_COLUMNS  # forecasting.incidents.schema: the core column names of incidents.parquet
 
-# Used only by tests today; the owners are asked to retire or use them (see the report of
-# issue 9): keep the list short.
-_.pai  # forecasting.evaluation.metrics.pai (the scores inline hit rate / coverage)
-SEVERITY_MAX  # forecasting.incidents.severity
-_.dc_nibrs_code  # forecasting.incidents.severity
-_.severity_of  # forecasting.incidents.severity
-_.grid_tensor  # forecasting.models.mohler: a test tensor builder (belongs in tests/)
-_.edge_params  # sumo_nets.dc_gis
-
 # Gymnasium entry point named by string in patrol_sim/__init__.py's registration.
 _.make_env  # patrol_sim.default_scenario.make_env
