@@ -205,16 +205,16 @@ def learning_curves(
         x = np.arange(n) + min(window, n)
         line = ax.plot(x, a.mean(0), label=f"{algo} ({len(runs)} seeds)")[0]
         ax.fill_between(x, a.min(0), a.max(0), color=line.get_color(), alpha=0.15)
-    if eval_dirs:
-        for ln in summarise(read_rows(eval_dirs)):
-            if not ln.seeds:
-                mean = ln.stats["reward"][0]
-                ax.axhline(mean, ls="--", lw=1, color="grey")
-                ax.text(0.99, mean, ln.policy, transform=ax.get_yaxis_transform(), ha="right",
-                        va="bottom", fontsize=7, color="grey")  # fmt: skip
+    heuristics = [ln for ln in summarise(read_rows(eval_dirs)) if not ln.seeds] if eval_dirs else []
+    for ln in heuristics:
+        mean = ln.stats["reward"][0]
+        ax.axhline(mean, ls="--", lw=1, color="grey")
+        ax.text(0.99, mean, ln.policy, transform=ax.get_yaxis_transform(), ha="right",
+                va="bottom", fontsize=7, color="grey")  # fmt: skip
     ax.set_xlabel("training shift")
     ax.set_ylabel(f"shift reward (moving mean of {window}, exploring)")
-    ax.set_title("Learning curves; dashed: heuristics on the held-out evaluation shifts")
+    dashed = "; dashed: heuristics on the held-out evaluation shifts" if heuristics else ""
+    ax.set_title("Learning curves" + dashed)
     ax.legend(fontsize=8)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""The result table: CIs over trained seeds for learners, over episodes for heuristics."""
+"""The result table: CIs over trained seeds for learners, over episodes for heuristics; curves."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from scipy import stats
 
-from agents.results import TABLE_METRICS, paired, summarise
+from agents.results import TABLE_METRICS, learning_curves, paired, summarise
 from experiments.patrol_runs import EPISODE_COLUMNS
 
 
@@ -79,3 +79,27 @@ def test_paired_comparison_averages_seeds_per_episode(tmp_path: Path) -> None:
                           "ddqn:idleness"], capture_output=True, text=True, timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr[-2000:]
     assert "| ddqn − idleness | 2 | 6.500 ± " in (tmp_path / "t" / "paired.md").read_text()
+
+
+def test_learning_curves_title_names_dashed_heuristics_only_when_drawn(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from matplotlib.figure import Figure
+
+    titles: list[str] = []
+    save = Figure.savefig
+
+    def spy(fig: Figure, *args: object, **kwargs: object) -> None:
+        titles.append(fig.axes[0].get_title())
+        save(fig, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
+    train = _write(tmp_path / "ddqn-seed0", [{"reward": r} for r in (1.0, 2.0, 3.0)])
+    with_idleness = _write(tmp_path / "eval", _rows())
+    trained_only = _write(
+        tmp_path / "eval-trained", [r for r in _rows() if r["policy"] != "idleness"]
+    )
+    for evals in ([with_idleness], [trained_only], None):
+        learning_curves([train], tmp_path / "curves.png", eval_dirs=evals)
+    assert "dashed: heuristics" in titles[0]
+    assert titles[1:] == ["Learning curves", "Learning curves"]
