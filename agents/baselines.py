@@ -22,6 +22,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
+from patrol_sim.reach import successor_arcs
+
 
 class PatrolView(Protocol):
     """What a non-learning policy may ask the environment."""
@@ -102,7 +104,7 @@ class FixedLoopPolicy:
 
     def reset(self, env: PatrolView) -> None:
         road = env.road
-        rows, cols = _successor_pairs(road)
+        rows, cols = successor_arcs(road)
         self._graph = sp.csr_matrix((road.length[cols], (rows, cols)), shape=(road.n_edges,) * 2)
         risk = env.edge_risk_shift_mean()
         targets = [int(e) for e in np.argsort(-risk, kind="stable")[: self.n_hotspots]]
@@ -157,13 +159,6 @@ class FixedLoopPolicy:
         return 2 * exits.index(nxt) if nxt in exits else 0
 
 
-def _successor_pairs(road: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(from edge, to edge) of every allowed turn: the edge graph's arcs."""
-    rows = [i for i, outs in enumerate(road.succ) for _ in outs]
-    cols = [j for outs in road.succ for j in outs]
-    return np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
-
-
 class RiskTourPolicy:
     """Repeatedly drive the cheapest path to the best target under a risk-discounted cost.
 
@@ -187,7 +182,7 @@ class RiskTourPolicy:
 
     def reset(self, env: PatrolView) -> None:
         road = env.road
-        self._rows, self._cols = _successor_pairs(road)
+        self._rows, self._cols = successor_arcs(road)
         self._n = road.n_edges
         risk = env.edge_risk_shift_mean()
         pos = risk[risk > 0]

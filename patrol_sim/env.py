@@ -44,6 +44,7 @@ from patrol_sim.incidents import (
     sample_from_risk,
 )
 from patrol_sim.network import RoadNetwork
+from patrol_sim.reach import ReachFeatures
 from patrol_sim.reward import RewardWeights, StepAccount
 from patrol_sim.risk import HourlyRisk, RiskTableError
 from patrol_sim.scenario import Scenario, load_scenario
@@ -55,6 +56,7 @@ PATROL_ID = "patrol_0"
 SHIFTS = {"DAY": (7, 15), "EVENING": (15, 23), "MIDNIGHT": (23, 31)}
 
 OBS_HIGH = 100.0
+OBS_MODES = ("local", "reach", "paper")
 
 # Bits of vehicle.getStopState (SUMO's TraCI docs; traci.constants has the setStop
 # flags, which differ: STOP_PARKING_AREA is 0x40 there, the state bit 0x80 here)
@@ -90,7 +92,7 @@ class EnvConfig:
 
     shift: str = "EVENING"
     dates: list[str] | None = None  # YYYY-MM-DD; default: the scenario's date window
-    obs_mode: str = "local"  # local | paper
+    obs_mode: str = "local"  # local | reach (local + what each exit leads to) | paper
     k_slots: int = 6  # direction slots; must cover the widest junction
     dwell_s: float = 300.0  # Koper stop length
     scan_speed: float = 8.33  # m/s cap while scanning
@@ -157,8 +159,8 @@ class PatrolEnv(gym.Env):
             cfg = replace(cfg, **overrides)
         if cfg.shift not in SHIFTS:
             raise ValueError(f"shift must be one of {list(SHIFTS)}, not {cfg.shift!r}")
-        if cfg.obs_mode not in ("local", "paper"):
-            raise ValueError(f"obs_mode must be 'local' or 'paper', not {cfg.obs_mode!r}")
+        if cfg.obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {list(OBS_MODES)}, not {cfg.obs_mode!r}")
         self.cfg = cfg
         self.traffic = _traffic_mode(cfg)
         self.render_mode = render_mode
@@ -178,6 +180,11 @@ class PatrolEnv(gym.Env):
         )
         nz = self.edge_risk.risk[self.edge_risk.risk > 0]
         self.risk_scale = float(np.quantile(nz, 0.99)) if nz.size else 1.0
+        self._reach = (
+            ReachFeatures(self.road, risk_scale=self.risk_scale, idle_cap_s=cfg.reward.idle_cap_s)
+            if cfg.obs_mode == "reach"
+            else None
+        )
         self.zone_risk: HourlyRisk | None = None
         if cfg.obs_mode == "paper":
             if "zone_risk" not in sc.risk:
@@ -227,8 +234,8 @@ class PatrolEnv(gym.Env):
 
     # ------------------------------------------------------------------ spaces
     def _obs_dim(self) -> int:
-        if self.cfg.obs_mode == "local":
-            return (self.K + 1) * 4 + N_TELEMETRY + 3
+        if self.cfg.obs_mode in ("local", "reach"):
+            return (self.K + 1) * 4 + N_TELEMETRY + 3 + (self.K if self._reach else 0)
         assert self.zone_risk is not None
         return len(self.road.node_ids) + len(self.zone_risk.keys) + N_TELEMETRY
 
@@ -894,11 +901,13 @@ class PatrolEnv(gym.Env):
         )  # fmt: skip
         gamma = float(tel[0])
         mask = self._mask = self.action_masks()
-        if self.cfg.obs_mode == "local":
+        if self.cfg.obs_mode in ("local", "reach"):
             vec = self._local_features(gamma, rng)
             tod = 2 * np.pi * hod / 24.0
             progress = (self.t - self.t0) / max(self.t_end - self.t0, 1.0)
             obs = np.concatenate([vec, tel, [np.sin(tod), np.cos(tod), progress]])
+            if self._reach is not None:
+                obs = np.concatenate([obs, self._reach_features()])
         else:
             obs = self._paper_features(gamma, rng, tel)
         obs = np.clip(obs, -1.0, OBS_HIGH).astype(np.float32)
@@ -931,6 +940,16 @@ class PatrolEnv(gym.Env):
                 feats[:, 1] + rng.normal(0, noise_sd, self.K + 1) * feats[:, 0], 0
             )
         return feats.reshape(-1)
+
+    def _reach_features(self) -> np.ndarray:
+        """Per exit slot (zero-padded to K): the best unwatched risk per second beyond it."""
+        assert self._reach is not None
+        exits = self.road.succ[self.cur]
+        out = np.zeros(self.K, dtype=np.float32)
+        out[: len(exits)] = self._reach(
+            exits, self.travel_times_now(), self.edge_risk_now(), self.idleness_now()
+        )
+        return out
 
     def _paper_features(
         self, gamma: float, rng: np.random.Generator, tel: np.ndarray

@@ -500,6 +500,40 @@ def test_an_edge_shorter_than_one_step_is_crossed_not_lost_and_counted(crossroad
     assert not (term or trunc) and info["edge"] == "n2_1-n2_2"
 
 
+# ------------------------------------------------------------ observation
+
+
+def test_reach_gives_each_exit_the_best_unwatched_risk_per_second_beyond_it(
+    crossroads_env,
+) -> None:
+    """One risky edge, n1_2-n2_2, north-east of the centre: coming north into the centre,
+    straight on leads onto it at once, the other exits only around a block. The ``reach`` slots
+    hold ρ·min(I, I_cap) / (τ_exit + T(exit → target) + t0) in units of the risk scale ×
+    I_cap per 10 min, the local features come first unchanged."""
+    target = "n1_2-n2_2"
+    local = crossroads_env({"risk": {target: 2.0}})
+    obs_local, _ = local.reset(seed=0, options={"date": DATE})
+    env = crossroads_env({"risk": {target: 2.0}}, obs_mode="reach")
+    obs, _ = env.reset(seed=0, options={"date": DATE})
+    n_local = obs_local["observation"].size
+    assert obs["observation"].size == n_local + env.K
+    np.testing.assert_array_equal(obs["observation"][:n_local], obs_local["observation"])
+    _, _, _, _, info = env.step(4)  # right: south (idleness is 0 everywhere at the start)
+    obs, _, _, _, info = env.step(6)  # U-turn at n1_0: northbound into the centre again
+    assert info["edge"] == "n1_0-n1_1"
+    assert _edge_names(env, env.exits()) == ["n1_1-n0_1", "n1_1-n1_2", "n1_1-n2_1", "n1_1-n1_0"]
+    reach = obs["observation"][n_local:]
+    tt = env.travel_times_now()
+    j = env.road.index
+    idle = env.idleness_now()[j[target]]
+    assert idle > 0
+    ref = 2.0 * 7200.0 / 600.0
+    north = 2.0 * idle / (tt[j["n1_1-n1_2"]] + tt[j[target]] + 10.0) / ref
+    assert reach[1] == pytest.approx(north, rel=1e-5)  # straight on, then right onto it
+    assert reach[1] > max(reach[0], reach[2], reach[3]) > 0  # the others go round a block
+    assert reach[4:].tolist() == [0.0] * (env.K - 4)  # slots without an exit
+
+
 # ------------------------------------------------------- DST and calendar
 
 DST_WINDOW = {"start": dt.date(2024, 3, 9), "end": dt.date(2024, 11, 2)}
