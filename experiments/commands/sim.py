@@ -10,7 +10,7 @@ from experiments.figures import plot_patrol_map
 from experiments.paths import resolve_scenario
 from experiments.patrol_runs import run_policies, write_rows
 from experiments.runinfo import write_run_info
-from patrol_sim.env import SHIFTS, EnvConfig, PatrolEnv
+from patrol_sim.env import OBS_MODES, SHIFTS, EnvConfig, PatrolEnv
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -21,7 +21,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--shift", default=EnvConfig.shift, choices=list(SHIFTS))
     p.add_argument("--date", default=None, help="YYYY-MM-DD (default: drawn from the window)")
-    p.add_argument("--obs-mode", default=EnvConfig.obs_mode, choices=["local", "paper"])
+    p.add_argument("--obs-mode", default=EnvConfig.obs_mode, choices=list(OBS_MODES))
     p.add_argument("--no-background", action="store_true", help="run without background traffic")
     p.add_argument("--traci", action="store_true", help="use TraCI instead of libsumo")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (implies --traci)")
