@@ -17,9 +17,11 @@ import argparse
 import dataclasses
 import signal
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from agents.config import CONFIG_CLASSES, config_from_dict, load_config
+from agents.config import CONFIG_CLASSES, TrainConfig, config_from_dict, load_config
 from agents.episodes import EpisodeSet
 from experiments.paths import resolve_scenario
 from experiments.patrol_runs import write_rows
@@ -75,16 +77,31 @@ def register(verbs: argparse._SubParsersAction) -> None:
     r.set_defaults(func=_table)
 
 
+def train_config(
+    algo: str,
+    *,
+    path: str | None = None,
+    sets: Sequence[str] = (),
+    seed: int | None = None,
+    shifts: int | None = None,
+    workers: int | None = None,
+) -> TrainConfig:
+    """The config `train` runs with: the YAML, ``--set`` overrides, then the flags (the sweep
+    reads it too, for its Ray CPUs and its run.json)."""
+    overrides = list(sets)
+    for key, value in (("seed", seed), ("collector.total_shifts", shifts),
+                       ("collector.workers", workers)):  # fmt: skip
+        if value is not None:
+            overrides.append(f"{key}={value}")
+    return load_config(algo, path=path, overrides=overrides)
+
+
 def _train(args: argparse.Namespace) -> int:
     from agents.train import train
     from agents.training import resume_state
 
-    overrides = list(args.set)
-    for flag, key in (("seed", "seed"), ("shifts", "collector.total_shifts"),
-                      ("workers", "collector.workers")):  # fmt: skip
-        if getattr(args, flag) is not None:
-            overrides.append(f"{key}={getattr(args, flag)}")
-    cfg = load_config(args.algo, path=args.config, overrides=overrides)
+    cfg = train_config(args.algo, path=args.config, sets=args.set, seed=args.seed,
+                       shifts=args.shifts, workers=args.workers)  # fmt: skip
     scenario = args.scenario or cfg.env.scenario
     sdir = resolve_scenario(scenario, args.build_dir)
     run_dir = Path(
@@ -134,11 +151,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         if args.traffic:
             episodes.env["traffic"] = args.traffic
     else:
-        env = {"traffic": args.traffic or "micro"}
-        if args.incidents_file:
-            env |= {"incidents": "replay", "incidents_file": str(Path(args.incidents_file))}
-        episodes = EpisodeSet.draw(sdir, n=args.episodes, seed=args.seed, shift=args.shift,
-                                   holdout_days=args.holdout_days, env=env)  # fmt: skip
+        episodes = new_episode_set(sdir, n=args.episodes, seed=args.seed, shift=args.shift,
+                                   holdout_days=args.holdout_days, traffic=args.traffic,
+                                   incidents_file=args.incidents_file)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     episodes.save(out / "episode_set.json")
     rows = []
@@ -157,6 +172,23 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def new_episode_set(
+    sdir: Path,
+    *,
+    n: int,
+    seed: int,
+    shift: str,
+    holdout_days: int,
+    traffic: str | None = None,
+    incidents_file: str | None = None,
+) -> EpisodeSet:
+    """A new set of held-out episodes, in full traffic unless told (`evaluate` and the sweep)."""
+    env: dict[str, Any] = {"traffic": traffic or "micro"}
+    if incidents_file:
+        env |= {"incidents": "replay", "incidents_file": str(Path(incidents_file))}
+    return EpisodeSet.draw(sdir, n=n, seed=seed, shift=shift, holdout_days=holdout_days, env=env)
+
+
 def _scenario_inputs(sdir: Path) -> list[Path]:
     """What a run reads of the scenario: its scenario.yaml and risk tables (hashed)."""
     return [scenario_file(sdir), *risk_table_paths(sdir).values()]
@@ -168,17 +200,22 @@ def _table(args: argparse.Namespace) -> int:
     out = Path(args.out)
     paths = result_table([Path(d) for d in args.eval], out, episodes=args.episodes)
     if args.compare:
-        pairs = []
-        for item in args.compare:
-            a, sep, b = item.partition(":")
-            if not (sep and a and b):
-                raise ValueError(f"--compare {item!r} is not A:B (e.g. ddqn:risk-tour)")
-            pairs.append((a, b))
         rows = read_rows([Path(d) for d in args.eval])
-        paths.append(paired_table(rows, pairs, out, episodes=args.episodes))
+        paths.append(paired_table(rows, _pairs(args.compare), out, episodes=args.episodes))
     if args.train:
         paths.append(learning_curves([Path(d) for d in args.train], out / "learning_curves.png",
                                      eval_dirs=[Path(d) for d in args.eval]))  # fmt: skip
     for p in paths:
         print(f"wrote {p}")
     return 0
+
+
+def _pairs(items: list[str]) -> list[tuple[str, str]]:
+    """``--compare A:B …`` as (A, B) pairs."""
+    pairs = []
+    for item in items:
+        a, sep, b = item.partition(":")
+        if not (sep and a and b):
+            raise ValueError(f"--compare {item!r} is not A:B (e.g. ddqn:risk-tour)")
+        pairs.append((a, b))
+    return pairs
