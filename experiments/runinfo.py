@@ -29,6 +29,7 @@ TRACKED_PACKAGES = (
     "gymnasium",
     "geopandas",
     "h3",
+    "ray",  # sweeps on Ray (optional)
 )
 
 

@@ -9,6 +9,9 @@
   per-episode CSV with the columns of ``experiments.patrol_runs.EPISODE_COLUMNS``.
 - ``table``: mean ± 95 % CI per policy from evaluation CSVs, and the learning
   curves of training runs.
+- ``sweep --algo A… --seeds N``: all of the above for a whole table, one
+  ``train``/``evaluate`` subprocess per unit (``experiments.sweep``), locally
+  (``--jobs``) or as Ray tasks (``--ray``); a rerun skips the finished units.
 """
 
 from __future__ import annotations
@@ -17,9 +20,12 @@ import argparse
 import dataclasses
 import signal
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import yaml
 
 from agents.config import CONFIG_CLASSES, TrainConfig, config_from_dict, load_config
 from agents.episodes import EpisodeSet
@@ -27,6 +33,10 @@ from experiments.paths import resolve_scenario
 from experiments.patrol_runs import write_rows
 from experiments.runinfo import write_run_info
 from patrol_io.scenario_file import risk_table_paths, scenario_file
+
+SWEEP_HEURISTICS = ("risk-tour", "idleness", "greedy", "fixed-loop", "random")
+# what a sweep's output depends on: a rerun with other values would mix two studies
+SWEEP_FIXED = ("scenario", "set", "shifts", "episodes", "seed", "traffic", "incidents_file")
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -75,6 +85,35 @@ def register(verbs: argparse._SubParsersAction) -> None:
     r.add_argument("--compare", nargs="*", default=[], metavar="A:B",
                    help="paired differences A − B (paired.md), e.g. ddqn:risk-tour ddqn:ppo")  # fmt: skip
     r.set_defaults(func=_table)
+
+    w = verbs.add_parser("sweep", help="train every (algo, seed), evaluate them and the "
+                         "heuristics on one episode set, the table; locally or on Ray")  # fmt: skip
+    w.add_argument("--scenario", required=True, help="built scenario name or folder")
+    w.add_argument("--algo", nargs="+", required=True, help=f"of {sorted(CONFIG_CLASSES)}")
+    w.add_argument("--seeds", type=int, default=5, help="training seeds per algorithm")
+    w.add_argument("--first-seed", type=int, default=0)
+    w.add_argument("--shifts", type=int, default=None, help="training budget in shifts")
+    w.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="config overrides for every algorithm's runs")  # fmt: skip
+    w.add_argument("--heuristics", nargs="*", default=list(SWEEP_HEURISTICS))
+    w.add_argument("--episode-set", default=None, help="evaluate on this saved episode_set.json")
+    w.add_argument("--episodes", type=int, default=None,
+                   help="episodes to draw (default 20), or to use of --episode-set (default all)")  # fmt: skip
+    w.add_argument("--seed", type=int, default=0,
+                   help="draws a new episode set; seeds the random heuristic")  # fmt: skip
+    w.add_argument("--incidents-file", default=None, help="held-out incidents, for a new set")
+    w.add_argument("--traffic", default=None, choices=["micro", "replay", "none"],
+                   help="evaluation traffic (default: the set's, micro for a new set)")  # fmt: skip
+    w.add_argument("--compare", nargs="*", default=None, metavar="A:B",
+                   help="paired.md pairs (default: each algorithm vs the best heuristic)")  # fmt: skip
+    w.add_argument("--runs-dir", default="runs")
+    w.add_argument("--out", default=None,
+                   help="default: RUNS_DIR/agents/SCENARIO/sweep-ALGOS-SHIFTSshifts")  # fmt: skip
+    w.add_argument("--build-dir", default=None)
+    w.add_argument("--jobs", type=int, default=1, help="units at a time on this machine")
+    w.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run the units as Ray tasks (a local instance without ADDRESS)")  # fmt: skip
+    w.set_defaults(func=_sweep)
 
 
 def train_config(
@@ -219,3 +258,122 @@ def _pairs(items: list[str]) -> list[tuple[str, str]]:
             raise ValueError(f"--compare {item!r} is not A:B (e.g. ddqn:risk-tour)")
         pairs.append((a, b))
     return pairs
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from agents.baselines import POLICIES
+    from agents.results import learning_curves, paired_table, read_rows, result_table, summarise
+    from experiments import sweep
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    sdir = resolve_scenario(args.scenario, args.build_dir).resolve()
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    # every config is built here, so a bad --set fails before any unit starts
+    cfgs = {a: train_config(a, sets=args.set, seed=seeds[0], shifts=args.shifts) for a in args.algo}
+    unknown = sorted(set(args.heuristics) - set(POLICIES))
+    if unknown:
+        raise ValueError(f"unknown heuristics {unknown}; choose from {sorted(POLICIES)}")
+    if args.episode_set and args.incidents_file:
+        raise ValueError("--incidents-file is for a new episode set, not with --episode-set")
+    first = next(iter(cfgs.values()))
+    if len({(c.env.shift, c.env.holdout_days) for c in cfgs.values()}) > 1:
+        raise ValueError("the algorithms' configs train on different shifts or held-out days")
+    shifts = first.collector.total_shifts
+    out = Path(args.out or Path(args.runs_dir) / "agents" / sdir.name
+               / f"sweep-{'-'.join(args.algo)}-{shifts}shifts").resolve()  # fmt: skip
+    config = {
+        "scenario": str(sdir), "algos": args.algo, "seeds": seeds, "shifts": args.shifts,
+        "set": list(args.set), "heuristics": args.heuristics, "episodes": args.episodes,
+        "seed": args.seed, "episode_set": args.episode_set, "traffic": args.traffic,
+        "incidents_file": args.incidents_file, "jobs": args.jobs, "ray": args.ray,
+        "train": {a: dataclasses.asdict(c) for a, c in cfgs.items()},
+    }  # fmt: skip
+    _same_sweep(out, config)
+    episodes = _sweep_episode_set(args, sdir, out, first)
+    n = (
+        len(episodes.episodes)
+        if args.episodes is None
+        else min(args.episodes, len(episodes.episodes))
+    )
+    write_run_info(out, config=config, seed=args.first_seed,
+                   inputs=[*_scenario_inputs(sdir), out / "episode_set.json"])  # fmt: skip
+
+    units = sweep.units(
+        out, scenario=sdir, cpus={a: c.collector.workers for a, c in cfgs.items()}, seeds=seeds,
+        sets=args.set, shifts=args.shifts, heuristics=args.heuristics, episodes=n, seed=args.seed,
+    )  # fmt: skip
+    todo, skipped = sweep.plan(units, _say)
+    if args.ray is not None:
+        outcomes = sweep.run_ray(todo, address=args.ray, say=_say) if todo else []
+    else:
+        outcomes = sweep.run_local(todo, jobs=args.jobs, say=_say)
+    outcomes = sorted([*skipped, *outcomes], key=lambda o: units.index(o.unit))
+    for line in sweep.summary(outcomes):
+        print(line, flush=True)
+    if any(o.status in ("failed", "blocked") for o in outcomes):
+        print(f"table not written: rerun the same command to finish the sweep ({out})")
+        return 1
+
+    eval_dirs = [u.folder for u in units if not u.is_train]
+    table = out / "table"
+    paths = result_table(eval_dirs, table)
+    rows = read_rows(eval_dirs)
+    if args.compare is not None:
+        pairs = _pairs(args.compare)
+    elif args.heuristics:
+        best = summarise(read_rows([out / "eval" / "heuristics"]))[0].policy
+        pairs = [(a, best) for a in args.algo]
+    else:
+        pairs = []
+    if pairs and n >= 2:
+        paths.append(paired_table(rows, pairs, table))
+    paths.append(learning_curves([u.folder for u in units if u.is_train],
+                                 table / "learning_curves.png", eval_dirs=eval_dirs))  # fmt: skip
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def _say(line: str) -> None:
+    print(f"{time.strftime('%H:%M:%S')} {line}", flush=True)
+
+
+def _same_sweep(out: Path, config: dict[str, Any]) -> None:
+    """Refuse to finish a sweep in ``out`` with settings its finished units did not use."""
+    saved_path = out / "config.yaml"
+    if not saved_path.is_file():
+        return
+    saved = yaml.safe_load(saved_path.read_text()) or {}
+    diffs = [f"{k}: {saved.get(k)!r} there, {config[k]!r} now" for k in SWEEP_FIXED
+             if saved.get(k) != config[k]]  # fmt: skip
+    if diffs:
+        msg = f"{out} holds a sweep with other settings ({'; '.join(diffs)}): use another --out"
+        raise ValueError(msg)
+
+
+def _sweep_episode_set(
+    args: argparse.Namespace, sdir: Path, out: Path, cfg: TrainConfig
+) -> EpisodeSet:
+    """The sweep's one episode set: kept from an earlier run, copied from --episode-set, or drawn."""
+    path = out / "episode_set.json"
+    if args.episode_set:
+        episodes = EpisodeSet.load(args.episode_set)
+        if episodes.scenario != sdir.name:
+            msg = (
+                f"{args.episode_set} is an episode set of {episodes.scenario!r}, not {sdir.name!r}"
+            )
+            raise ValueError(msg)
+        if args.traffic:
+            episodes.env["traffic"] = args.traffic
+    elif path.is_file():
+        return EpisodeSet.load(path)
+    else:
+        episodes = new_episode_set(sdir, n=args.episodes or 20, seed=args.seed,
+                                   shift=cfg.env.shift, holdout_days=cfg.env.holdout_days,
+                                   traffic=args.traffic, incidents_file=args.incidents_file)  # fmt: skip
+    if path.is_file() and EpisodeSet.load(path) != episodes:
+        raise ValueError(
+            f"{path} is another episode set than {args.episode_set}: use another --out"
+        )
+    episodes.save(path)
+    return episodes
