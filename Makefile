@@ -11,7 +11,7 @@ RUNS_DIR ?= runs
 STAMP    := $(VENV)/.installed
 
 .PHONY: setup run test test-slow smoke lint deadcode type format bench nets sim ingest risk explore \
-	forecast forecast-train nets-report nets-download clean train evaluate
+	forecast forecast-train nets-report nets-download clean train evaluate sweep
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -77,6 +77,16 @@ WORKERS ?= 1
 EVAL_EPISODES ?= 20
 evaluate: $(STAMP)
 	$(PATROL) agents evaluate --policy $(POLICY) --scenario $(SCENARIO) --episodes $(EVAL_EPISODES) --seed $(firstword $(SEEDS)) --workers $(WORKERS) --runs-dir $(RUNS_DIR)
+
+# The whole result table (docs/agents.md, "Sweeps"): ALGOS x SEEDS training runs of SHIFTS shifts,
+# each evaluated with the heuristics on one set of EVAL_EPISODES held-out shifts, then the table.
+# SEEDS= the number of seeds here; JOBS= units at a time; RAY=local (a local Ray instance) or an address.
+ALGOS ?= dqn ddqn ppo a2c
+JOBS  ?= 1
+RAY   ?=
+sweep: SEEDS = 5
+sweep: $(STAMP)
+	$(PATROL) agents sweep --scenario $(SCENARIO) --algo $(ALGOS) --seeds $(SEEDS) --shifts $(SHIFTS) --episodes $(EVAL_EPISODES) --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(if $(filter local,$(RAY)),--ray,$(if $(RAY),--ray $(RAY)))
 
 # Incidents -> risk tables of a built scenario (docs/risk.md); FIT_* are inclusive local dates.
 INCIDENTS ?= $(RUNS_DIR)/data/$(CITY)/incidents.parquet
