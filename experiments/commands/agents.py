@@ -266,6 +266,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from experiments import sweep
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    if args.seeds < 1 or args.jobs < 1:
+        raise ValueError(f"--seeds and --jobs must be at least 1, not {args.seeds}, {args.jobs}")
     sdir = resolve_scenario(args.scenario, args.build_dir).resolve()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     # every config is built here, so a bad --set fails before any unit starts
