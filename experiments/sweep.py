@@ -24,8 +24,11 @@ checkpoint resumes (``train --resume``), so a retried Ray task resumes too.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -171,7 +174,9 @@ _LIVE_LOCK = threading.Lock()
 
 
 def _call(cmd: list[str], log: Any) -> int:
-    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    # its own process group, so that stopping it stops the env workers it spawned too
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
     with _LIVE_LOCK:
         _LIVE.add(proc)
     try:
@@ -186,12 +191,17 @@ def _stop_live() -> None:
     with _LIVE_LOCK:
         procs = list(_LIVE)
     for p in procs:
-        p.terminate()
+        _signal_group(p, signal.SIGTERM)
     for p in procs:
         try:
             p.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            p.kill()
+            _signal_group(p, signal.SIGKILL)
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    with contextlib.suppress(ProcessLookupError):  # ended meanwhile
+        os.killpg(proc.pid, sig)
 
 
 Report = Callable[[str], None]
