@@ -72,6 +72,8 @@ def test_sweep_writes_the_table_and_the_run_folders(local_sweep) -> None:
     for k in (0, 1):
         assert (out / f"train/ddqn-seed{k}/episodes.csv").is_file()
         assert json.loads((out / f"train/ddqn-seed{k}/run.json").read_text())["seed"] == k
+        hashed = json.loads((out / f"eval/ddqn-seed{k}/run.json").read_text())["inputs_sha256"]
+        assert str(out / f"train/ddqn-seed{k}/policy.pt") in hashed  # LABEL=RUN: its checkpoint
     assert (out / "episode_set.json").is_file() and (out / "logs/eval-heuristics.log").is_file()
     info = json.loads((out / "run.json").read_text())
     assert info["command"][-4:] == ["--out", str(out), "--jobs", "2"]

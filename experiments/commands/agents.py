@@ -210,11 +210,18 @@ def _evaluate(args: argparse.Namespace) -> int:
               f"risk {row['risk_covered']:.2f}  intercepted {row['intercepted']}", flush=True)  # fmt: skip
     write_run_info(
         out, config={k: v for k, v in vars(args).items() if k != "func"}, seed=args.seed,
-        inputs=[*_scenario_inputs(sdir), out / "episode_set.json",
-                *[p for p in args.policy if Path(p.partition("=")[2] or p).exists()]],
+        inputs=[*_scenario_inputs(sdir), out / "episode_set.json", *_checkpoint_files(args.policy)],
     )  # fmt: skip
     print(f"wrote {out / 'episodes.csv'}")
     return 0
+
+
+def _checkpoint_files(policies: list[str]) -> list[Path]:
+    """The checkpoint file each ``[LABEL=]PATH`` policy evaluates (heuristic names have none)."""
+    from agents.checkpoint import resolve
+
+    paths = [Path(p.partition("=")[2] or p) for p in policies]
+    return [resolve(p) for p in paths if p.exists()]
 
 
 def new_episode_set(
