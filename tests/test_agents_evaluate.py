@@ -204,3 +204,17 @@ def test_gym_make_builds_the_default_city_on_first_use(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr[-2000:]
     assert (tmp_path / "build" / "scenarios" / "synthetic" / "scenario.yaml").is_file()
     assert gym.spec("PatrolTestbed/Patrol-v0").entry_point == "patrol_sim.default_scenario:make_env"
+
+
+def test_a_saved_episode_set_of_another_scenario_is_refused(tmp_path: Path) -> None:
+    from agents.episodes import Episode
+    from experiments.commands.agents import _saved_episode_set
+
+    path = EpisodeSet(
+        scenario="seattle-downtown", shift="EVENING",
+        episodes=[Episode(seed=1, date="2021-12-25", start_edge="e")], env={"traffic": "none"},
+    ).save(tmp_path / "episode_set.json")  # fmt: skip
+    with pytest.raises(ValueError, match="episode set of 'seattle-downtown', not 'synthetic'"):
+        _saved_episode_set(str(path), tmp_path / "synthetic", None)
+    here = _saved_episode_set(str(path), tmp_path / "seattle-downtown", "micro")
+    assert here.env["traffic"] == "micro" and here.episodes[0].date == "2021-12-25"

@@ -186,14 +186,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     sdir = resolve_scenario(args.scenario, args.build_dir)
     out = Path(args.out or Path(args.runs_dir) / "agents" / sdir.name / "eval")
     if args.episode_set:
-        episodes = EpisodeSet.load(args.episode_set)
-        if episodes.scenario != sdir.name:
-            msg = (
-                f"{args.episode_set} is an episode set of {episodes.scenario!r}, not {sdir.name!r}"
-            )
-            raise ValueError(msg)
-        if args.traffic:
-            episodes.env["traffic"] = args.traffic
+        episodes = _saved_episode_set(args.episode_set, sdir, args.traffic)
     else:
         episodes = new_episode_set(sdir, n=args.episodes, seed=args.seed, shift=args.shift,
                                    holdout_days=args.holdout_days, traffic=args.traffic,
@@ -222,6 +215,16 @@ def _checkpoint_files(policies: list[str]) -> list[Path]:
 
     paths = [Path(p.partition("=")[2] or p) for p in policies]
     return [resolve(p) for p in paths if p.exists()]
+
+
+def _saved_episode_set(path: str, sdir: Path, traffic: str | None) -> EpisodeSet:
+    """A saved episode set of this scenario, its traffic mode overridden when asked."""
+    episodes = EpisodeSet.load(path)
+    if episodes.scenario != sdir.name:
+        raise ValueError(f"{path} is an episode set of {episodes.scenario!r}, not {sdir.name!r}")
+    if traffic:
+        episodes.env["traffic"] = traffic
+    return episodes
 
 
 def new_episode_set(
@@ -372,14 +375,7 @@ def _sweep_episode_set(
     """The sweep's one episode set: kept from an earlier run, copied from --episode-set, or drawn."""
     path = out / "episode_set.json"
     if args.episode_set:
-        episodes = EpisodeSet.load(args.episode_set)
-        if episodes.scenario != sdir.name:
-            msg = (
-                f"{args.episode_set} is an episode set of {episodes.scenario!r}, not {sdir.name!r}"
-            )
-            raise ValueError(msg)
-        if args.traffic:
-            episodes.env["traffic"] = args.traffic
+        episodes = _saved_episode_set(args.episode_set, sdir, args.traffic)
     elif path.is_file():
         return EpisodeSet.load(path)
     else:
