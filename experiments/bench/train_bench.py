@@ -8,7 +8,9 @@ DDQN updates from the 30th decision on, PPO every 64) gives:
 - ``<algo>_w<n>_sim_h_per_wall_h``: simulated patrol hours per wall hour;
 - ``<algo>_w<n>_train_vs_env``: that ÷ the same workers' simulated hours per wall
   hour under a random policy with no learning (simulated time, not decisions: a
-  dwell is one decision of 300 s) — target ≥ 0.8;
+  dwell is one decision of 300 s) — target ≥ 0.8. Each training repeat is divided
+  by the random repeat of its seed: the same dates, so the same background traffic
+  (a Saturday's evening and a Tuesday's differ by more than learning costs);
 - ``<algo>_workers_2_vs_1``: simulated hours per wall hour, 2 workers ÷ 1 —
   target ≥ 1.5;
 - ``<algo>_w<n>_learner_share``: the learner's share of the wall time;
@@ -18,8 +20,8 @@ DDQN updates from the 30th decision on, PPO every 64) gives:
   free-running workers.
 
 Wall time counts from the first decision (worker start-up excluded); each
-figure is the median of 3 repeats within this run; ``load_1min`` says how busy
-the machine was.
+figure is the median of the repeats within this run (their spread beside it);
+``load_1min`` says how busy the machine was.
 """
 
 from __future__ import annotations
@@ -40,8 +42,8 @@ from agents.train import train
 from experiments.bench._common import BenchResult
 from patrol_sim.default_scenario import default_scenario
 
-REPEATS = 3
-FRAMES = 150  # decisions per measurement (a random shift has ~250: dwells are 300 s each)
+REPEATS = 5
+FRAMES = 300  # decisions per measurement (a random shift has ~250: dwells are 300 s each)
 
 
 def _config(algo: str, scenario: str, workers: int, seed: int) -> object:
@@ -105,14 +107,15 @@ def run(
     res = BenchResult("train")
     scenario = str(default_scenario(build))
     res.add("load_1min_start", os.getloadavg()[0], "load average")
-    env_rate = {}
+    env_rates = {}
     for workers in (1, 2):
-        rates = [_random_once(scenario, workers, seed) for seed in range(REPEATS)]
-        env_rate[workers] = statistics.median(rates)
-        res.add(f"random_w{workers}_sim_h_per_wall_h", env_rate[workers], "h/h", repeats=rates)
+        env_rates[workers] = [_random_once(scenario, workers, seed) for seed in range(REPEATS)]
+        res.add(f"random_w{workers}_sim_h_per_wall_h", statistics.median(env_rates[workers]),
+                "h/h", repeats=env_rates[workers])  # fmt: skip
     lock = [_random_lockstep(scenario, 2, seed) for seed in range(REPEATS)]
     res.add("random_w2_lockstep_sim_h_per_wall_h", statistics.median(lock), "h/h", repeats=lock)
-    res.add("free_running_vs_lockstep_w2", env_rate[2] / statistics.median(lock), "ratio")
+    free = [f / s for f, s in zip(env_rates[2], lock, strict=True)]
+    res.add("free_running_vs_lockstep_w2", statistics.median(free), "ratio", repeats=free)
     for algo in ("ddqn", "ppo"):
         rate = {}
         for workers in (1, 2):
@@ -124,7 +127,7 @@ def run(
             rate[workers] = statistics.median(sim)
             res.add(f"{key}_frames_per_s", statistics.median(fps), "decisions/s", repeats=fps)
             res.add(f"{key}_sim_h_per_wall_h", rate[workers], "h/h", repeats=sim)
-            ratios = [s / env_rate[workers] for s in sim]
+            ratios = [s / r for s, r in zip(sim, env_rates[workers], strict=True)]
             res.add(f"{key}_train_vs_env", statistics.median(ratios), "ratio", target=">= 0.8",
                     repeats=ratios)  # fmt: skip
             res.add(f"{key}_learner_share", statistics.median(share), "share", repeats=share)
