@@ -232,6 +232,12 @@ def assemble_scenario(
             + ("" if traffic.get("routed", True) else " (trips, routed by SUMO at departure)")
         )
 
+    if traffic.get("rerouting_period_s"):
+        traffic_line += (
+            f"; background vehicles reroute on current travel times every "
+            f"{float(traffic['rerouting_period_s']):g} s (SUMO's rerouting device; the patrol has none)"
+        )
+
     window = recipe.get("date_window") or {}
     date_window = (
         _date(window.get("start", DEFAULT_DATE_WINDOW[0])),
@@ -259,6 +265,7 @@ def assemble_scenario(
         date_window=date_window,
         patrol=PatrolType(**patrol_cfg),
         extra_additional=["zones.poly.xml", *extra_additional],
+        sim=_sim_options(traffic),
         extra={"build": {"seed": seed, "traffic": traffic_line, "stations": station_rule}},
         readme=_readme(
             name=name,
@@ -269,6 +276,15 @@ def assemble_scenario(
         ),
     )
     return write_scenario(out, spec)
+
+
+def _sim_options(traffic: dict[str, Any]) -> dict[str, Any]:
+    """SUMO options of the scenario's .sumocfg; ``traffic.rerouting_period_s`` makes the
+    background traffic reroute on current travel times every that many seconds."""
+    sim: dict[str, Any] = {"step_length": 1.0, "time_to_teleport": 300}
+    if traffic.get("rerouting_period_s"):
+        sim["rerouting_period_s"] = float(traffic["rerouting_period_s"])
+    return sim
 
 
 def _scc_line(scc: prune.SccReport) -> str:

@@ -42,7 +42,11 @@ class PatrolType:
     fuel_density_g_l: float = 745.0  # petrol
     max_speed: float = 16.67  # m/s (60 km/h); lanes cap it further
 
-    def xml(self) -> str:
+    def xml(self, *, keep_route: bool = False) -> str:
+        """``keep_route``: where background traffic reroutes, the patrol must not (the env routes it)."""
+        no_device = (
+            '        <param key="has.rerouting.device" value="false"/>\n' if keep_route else ""
+        )
         return (
             f'    <vType id="{PATROL_VTYPE}" vClass="{PATROL_VCLASS}" emissionClass="{self.emission_class}"'
             f' speedFactor="1" speedDev="0" maxSpeed="{self.max_speed}" color="0,0,255">\n'
@@ -50,6 +54,7 @@ class PatrolType:
             f'        <param key="patrol.tank_l" value="{self.tank_l}"/>\n'
             f'        <param key="patrol.fuel_density_g_l" value="{self.fuel_density_g_l}"/>\n'
             f'        <param key="patrol.energy" value="fuel"/>\n'
+            f"{no_device}"
             "    </vType>\n"
         )
 
@@ -77,13 +82,15 @@ class ScenarioSpec:
     readme: str = ""
 
 
-def patrol_additional_xml(patrol: PatrolType, stations: Sequence[Station]) -> str:
+def patrol_additional_xml(
+    patrol: PatrolType, stations: Sequence[Station], *, keep_route: bool = False
+) -> str:
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<!-- Patrol vehicle type and stations. Edit by hand: the env re-reads it on load. -->",
         '<additional xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
         'xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/additional_file.xsd">',
-        patrol.xml().rstrip("\n"),
+        patrol.xml(keep_route=keep_route).rstrip("\n"),
     ]
     for st in stations:
         name = f" name={quoteattr(st.name)}" if st.name else ""
@@ -101,6 +108,15 @@ def sumocfg_xml(spec: ScenarioSpec) -> str:
     adds = ",".join(["patrol.add.xml", *spec.extra_additional])
     step = spec.sim.get("step_length", 1.0)
     ttt = spec.sim.get("time_to_teleport", 300)
+    period = spec.sim.get("rerouting_period_s")
+    routing = (
+        "    <routing>\n"
+        '        <device.rerouting.probability value="1"/>\n'
+        f'        <device.rerouting.period value="{period}"/>\n'
+        "    </routing>\n"
+        if period
+        else ""
+    )
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         "<configuration>\n"
@@ -116,6 +132,7 @@ def sumocfg_xml(spec: ScenarioSpec) -> str:
         "    <processing>\n"
         f'        <time-to-teleport value="{ttt}"/>\n'
         "    </processing>\n"
+        f"{routing}"
         "    <random_number>\n"
         '        <seed value="42"/>\n'
         "    </random_number>\n"
@@ -127,7 +144,9 @@ def write_scenario(out_dir: str | Path, spec: ScenarioSpec) -> Path:
     """Write patrol.add.xml, <name>.sumocfg, scenario.yaml and README.md; return scenario.yaml."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "patrol.add.xml").write_text(patrol_additional_xml(spec.patrol, spec.stations))
+    reroutes = bool(spec.sim.get("rerouting_period_s"))
+    add_xml = patrol_additional_xml(spec.patrol, spec.stations, keep_route=reroutes)
+    (out / "patrol.add.xml").write_text(add_xml)
     cfg_name = f"{spec.name}.sumocfg"
     (out / cfg_name).write_text(sumocfg_xml(spec))
     doc: dict[str, Any] = {

@@ -82,6 +82,7 @@ class Block:
     forward: bool = True  # an edge along the digitised direction
     backward: bool = True  # an edge against it
     major: dict[str, Any] | None = None  # the matched major-road segment
+    class_from_street: bool = False  # typed by its street's other blocks, not its own match
 
 
 def _require(data_dir: Path | None, rel: str, recipe_name: str) -> Path:
@@ -235,6 +236,34 @@ def blocks_to_edges(blocks: Any, matches: list[dict[str, Any] | None]) -> list[B
     return out
 
 
+def inherit_street_class(edges: list[Block], *, min_share: float) -> int:
+    """Give a street's unmatched blocks its major class where most of it is major.
+
+    The buffer match misses blocks of arterials where the 2016 major-road
+    lines and the block centerlines part by more than MATCH_BUFFER_M (circles,
+    split carriageways, realigned blocks): Massachusetts Ave NW had 3 of its 30
+    blocks typed local, one lane, each a bottleneck. A block with no match of
+    its own takes the class of its street (same ``routename``) when at least
+    ``min_share`` of that street's blocks matched one class; it stays two-way
+    (its direction is unknown). Returns the number of blocks retyped.
+    """
+    by_name: dict[str, Counter[str]] = {}
+    for b in edges:
+        if b.name:
+            by_name.setdefault(b.name, Counter())[b.edge_type] += 1
+    retyped = 0
+    for b in edges:
+        if b.major is not None or not b.name or b.edge_type != "dc.local":
+            continue
+        counts = by_name[b.name]
+        cls, n = max(((t, c) for t, c in counts.items() if t != "dc.local"),
+                     key=lambda tc: tc[1], default=("dc.local", 0))  # fmt: skip
+        if cls != "dc.local" and n / sum(counts.values()) >= min_share:
+            b.edge_type, b.class_from_street = cls, True
+            retyped += 1
+    return retyped
+
+
 def _snap_nodes(blocks: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Node index of each block's start and end (ends within SNAP_M joined), node lon/lat."""
     import shapely
@@ -344,6 +373,8 @@ def write_plain_xml(
 
 def _params(b: Block) -> str:
     items = [("dc.street_id", str(b.street_id))]
+    if b.class_from_street:
+        items.append(("dc.class_from", "street name"))
     if b.major is not None:
         items += [
             ("dc.roadwaysegid", str(b.major["roadwaysegid"])),
@@ -438,6 +469,9 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
     major = _read_lines(major_path, what="major roads")
     matches = match_major_roads(blocks, major)
     edges = blocks_to_edges(blocks, matches)
+    share = recipe.get("street_class_share")
+    if share is not None:
+        fixes["class_from_street_blocks"] = inherit_street_class(edges, min_share=float(share))
     types = _types(recipe)
     net_file = out / f"{name}.net.xml"
     with tempfile.TemporaryDirectory(prefix="patrol-dc-") as tmp:
@@ -519,6 +553,7 @@ def build(recipe: dict[str, Any], *, out_dir: Path, data_dir: Path | None, seed:
                     "one_way_blocks",
                     "two_way_blocks",
                     "major_matched_blocks",
+                    "class_from_street_blocks",
                 )
             },
             **({"aadt": count_info} if count_info else {}),

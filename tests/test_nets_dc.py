@@ -169,18 +169,63 @@ def test_patrol_episode_runs_on_small_dc(small_dc: Path, tmp_path: Path) -> None
         env.close()
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(1800)  # a build and two hours of a shift
-def test_full_dc_downtown(tmp_path: Path, data: Path) -> None:
-    from patrol_sim.env import PatrolEnv
+_REROUTING_PROBE = """
+import sys, libsumo as t
+from patrol_io.sumo_home import binary
+t.start([binary("sumo"), "-c", sys.argv[1], "--begin", "61200", "--no-step-log", "true"])
+for _ in range(60):
+    t.simulationStep()
+bg = t.vehicle.getIDList()[0]
+t.route.add("patrol_route", [t.vehicle.getRoute(bg)[-1]])
+t.vehicle.add("patrol", "patrol_route", typeID=sys.argv[2])
+t.simulationStep()
+for v in (bg, "patrol"):
+    try:
+        print(v, t.vehicle.getParameter(v, "device.rerouting.period"))
+    except t.TraCIException:
+        print(v, "none")
+t.close()
+"""
+
+
+def test_background_reroutes_and_the_patrol_does_not(small_dc: Path) -> None:
+    """The recipe's rerouting period reaches SUMO for background vehicles, not the patrol."""
+    import subprocess
+    import sys
+
+    from patrol_io.vehicle import PATROL_VTYPE
+
+    period = _recipe("dc-downtown")["traffic"]["rerouting_period_s"]
+    cfg = small_dc / "dc-small.sumocfg"
+    done = subprocess.run(
+        [sys.executable, "-c", _REROUTING_PROBE, str(cfg), PATROL_VTYPE],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    lines = dict(line.split() for line in done.stdout.splitlines()[-2:])
+    assert lines.pop("patrol") == "none", done.stdout  # the env routes the patrol itself
+    assert [float(v) for v in lines.values()] == [period], done.stdout
+
+
+@pytest.fixture(scope="module")
+def dc_downtown(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
+    """The dc-downtown recipe built whole (scenario.yaml's path)."""
     from sumo_nets.recipes import build_scenario
 
-    _need_data(data)
-    path = build_scenario("dc-downtown", build=tmp_path, data=data, seed=0)
+    build = tmp_path_factory.mktemp("dc-downtown")
+    return build_scenario("dc-downtown", build=build, data=_need_data(data), seed=0)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)  # a build and two hours of a shift
+def test_full_dc_downtown(dc_downtown: Path) -> None:
+    from patrol_sim.env import PatrolEnv
+
+    path = dc_downtown
     report = json.loads((path.parent / "network_report.json").read_text())
     assert report["scc_before_pruning"]["share"] >= 0.95
     assert report["junctions"] > 500 and report["traffic_lights"] > 100
     assert report["count_fit"]["geh_lt5_share"] >= 0.85
+    assert report["source_fixes"]["class_from_street_blocks"] > 50
     write_uniform_edge_risk(path.parent, "2024-11-05")
     env = PatrolEnv(path.parent, dates=["2024-11-05"], shift="DAY", incidents="none", k_slots=8)
     try:
@@ -199,6 +244,35 @@ def test_full_dc_downtown(tmp_path: Path, data: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_dc_downtown_evening_peak_half_hour_without_gridlock(dc_downtown: Path) -> None:
+    """17:00-17:30 of the recipe's traffic (its scale, 0.5 of the counts) keeps moving.
+
+    The recipe of the last stop (0.25, right-before-left crossings, fixed signals, no
+    rerouting) had 73 % of its vehicles halted after its first half hour (docs/networks.md).
+    """
+    import subprocess
+    import xml.etree.ElementTree as ET
+
+    from patrol_io.sumo_home import binary, sumo_env
+
+    folder = dc_downtown.parent
+    cmd = [binary("sumo"), "-c", str(folder / "dc-downtown.sumocfg"), "--begin", "61200",
+           "--end", "63000", "--no-step-log", "true", "--no-warnings", "true",
+           "--summary-output", str(folder / "summary.xml"),
+           "--statistic-output", str(folder / "stats.xml")]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, env=sumo_env())
+    last = ET.parse(folder / "summary.xml").getroot()[-1].attrib
+    running, halting, waiting = (int(last[k]) for k in ("running", "halting", "waiting"))
+    inserted = int(last["inserted"])
+    teleports = int(ET.parse(folder / "stats.xml").getroot().find("teleports").get("total"))
+    assert inserted > 10_000  # the peak's demand came in
+    assert halting / running < 0.4, last
+    assert waiting < 0.01 * inserted, last  # the boundary takes what arrives
+    assert teleports < 0.005 * inserted, teleports
+
+
+@pytest.mark.slow
 @pytest.mark.timeout(1800)  # a city-wide build
 def test_dc_city_builds(tmp_path: Path, data: Path) -> None:
     from sumo_nets.recipes import build_scenario
@@ -207,3 +281,28 @@ def test_dc_city_builds(tmp_path: Path, data: Path) -> None:
     report = json.loads((path.parent / "network_report.json").read_text())
     assert report["scc_before_pruning"]["share"] >= 0.95
     assert report["junctions"] > 7000 and report["km_centreline"] > 1500
+
+
+def test_unmatched_block_takes_its_streets_class_when_most_of_the_street_is_major() -> None:
+    """The buffer match misses some arterial blocks; their street's other blocks type them."""
+    from sumo_nets.dc_gis import Block, inherit_street_class
+
+    def block(i: int, name: str, major: bool) -> Block:
+        b = Block(street_id=i, name=name, coords=[(0.0, 0.0), (0.0, 1.0)], length_m=100.0)
+        if major:
+            b.edge_type = "dc.principal_arterial"
+            b.major = {"directionality": "One Way (Digitizing direction)"}
+            b.forward, b.backward = True, False
+        return b
+
+    mass = [block(i, "MASSACHUSETTS AVE NW", major=i < 4) for i in range(6)]  # 4 of 6 major
+    q_st = [block(10 + i, "Q ST NW", major=i == 0) for i in range(6)]  # 1 of 6: a crossing
+    nameless = [block(20, "", major=False)]
+    edges = mass + q_st + nameless
+    assert inherit_street_class(edges, min_share=1 / 3) == 2
+    assert [b.edge_type for b in mass] == ["dc.principal_arterial"] * 6
+    assert [b.class_from_street for b in mass] == [False] * 4 + [True] * 2
+    # the retyped blocks keep both directions (theirs is unknown); the matched keep theirs
+    assert all(b.forward and b.backward for b in mass[4:]) and not mass[0].backward
+    assert [b.edge_type for b in q_st[1:]] == ["dc.local"] * 5
+    assert nameless[0].edge_type == "dc.local"
