@@ -111,7 +111,7 @@ def test_small_dc_report_and_count_fit(small_dc: Path) -> None:
     # the usual calibration criterion (GEH < 5 on >= 85 % of the counts); seeds 1-3 give 96-98 %
     assert fit["geh_lt5_share"] >= 0.85, fit["geh_lt5_share"]
     assert fit["geh_median"] < 2.0, fit["geh_median"]
-    # at scale 0.25 the same routes are also scored against the counts as counted
+    # below scale 1.0 the same routes are also scored against the counts as counted
     vs = fit["vs_unscaled_counts"]
     assert vs["achieved_vehicle_passes_day"] == fit["achieved_vehicle_passes_day"]
     ratio = vs["target_vehicle_passes_day"] / fit["target_vehicle_passes_day"]
