@@ -17,7 +17,7 @@ from typing import Any
 
 from patrol_io.vehicle import PATROL_VCLASS
 from sumo_nets import demand, prune
-from sumo_nets.common import PatrolType, ScenarioSpec, Station, write_scenario
+from sumo_nets.common import DEFAULT_SIM, PatrolType, ScenarioSpec, Station, write_scenario
 from sumo_nets.zone_polys import zone_polygons_xml
 
 DEFAULT_DATE_WINDOW = (dt.date(2024, 1, 1), dt.date(2024, 12, 31))
@@ -281,7 +281,7 @@ def assemble_scenario(
 def _sim_options(traffic: dict[str, Any]) -> dict[str, Any]:
     """SUMO options of the scenario's .sumocfg; ``traffic.rerouting_period_s`` makes the
     background traffic reroute on current travel times every that many seconds."""
-    sim: dict[str, Any] = {"step_length": 1.0, "time_to_teleport": 300}
+    sim = dict(DEFAULT_SIM)
     if traffic.get("rerouting_period_s"):
         sim["rerouting_period_s"] = float(traffic["rerouting_period_s"])
     return sim

@@ -33,6 +33,10 @@ class Station:
     name: str = ""
 
 
+DEFAULT_SIM: dict[str, Any] = {"step_length": 1.0, "time_to_teleport": 300}
+"""SUMO options of a scenario's .sumocfg (``rerouting_period_s`` adds SUMO's rerouting device)."""
+
+
 @dataclass
 class PatrolType:
     """The patrol AV: a SUMO vType of vClass authority, with a tank the env keeps."""
@@ -75,9 +79,7 @@ class ScenarioSpec:
     extra_additional: list[str] = field(default_factory=list)  # e.g. zones.poly.xml
     risk: dict[str, str] | None = None
     incidents: str | None = None
-    sim: dict[str, Any] = field(
-        default_factory=lambda: {"step_length": 1.0, "time_to_teleport": 300}
-    )
+    sim: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_SIM))
     extra: dict[str, Any] = field(default_factory=dict)  # free-form, kept in scenario.yaml
     readme: str = ""
 
