@@ -14,13 +14,11 @@ def check_training_env(cfg: TrainConfig) -> None:
     per run on seattle-downtown, which every worker then spent again."""
     if cfg.env.traffic != "replay":
         return
-    import numpy as np
-
     from patrol_sim.scenario import load_scenario
-    from patrol_sim.traffic import SpeedReplay
+    from patrol_sim.traffic import check_shift, read_recording
 
-    recording = SpeedReplay.load(load_scenario(cfg.env.scenario), [], np.zeros(0))
-    recording.shift_speeds(cfg.env.shift)
+    meta, _ = read_recording(load_scenario(cfg.env.scenario))
+    check_shift(meta, cfg.env.shift)
 
 
 def train(cfg: TrainConfig, run_dir: str | Path, *, resume: bool = False) -> Path:

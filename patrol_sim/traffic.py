@@ -218,6 +218,40 @@ def congestion_factor(table: pd.DataFrame) -> np.ndarray:
     return np.clip(np.nan_to_num(f, nan=1.0), 0.0, 1.0)
 
 
+def read_recording(sc: Scenario) -> tuple[dict[str, Any], pd.DataFrame]:
+    """The scenario's recording (its metadata and speeds table); refuse a missing or stale one."""
+    folder = sc.root / TRAFFIC_DIR
+    meta = _read_meta(folder / META_FILE)
+    table = _read_table(folder / SPEEDS_FILE)
+    if meta is None or table is None:
+        msg = (
+            f"{folder}: no traffic recording for traffic='replay'; "
+            f"record one with `{record_command(sc)}`"
+        )
+        raise TrafficRecordingError(msg)
+    now = recording_inputs(sc)
+    changed = sorted(k for k in now.keys() | meta["inputs"].keys()
+                     if now.get(k) != meta["inputs"].get(k))  # fmt: skip
+    if changed:
+        msg = (
+            f"{folder / META_FILE}: the traffic recording is stale: {', '.join(changed)} "
+            f"changed since it was recorded; record it again with `{record_command(sc)}`"
+        )
+        raise TrafficRecordingError(msg)
+    return meta, table
+
+
+def check_shift(meta: dict[str, Any], shift: str) -> None:
+    """Refuse a recording that lacks ``shift``."""
+    runs = meta["shifts"]
+    if shift not in runs:
+        msg = (
+            f"{meta['scenario']}: the traffic recording has shifts {sorted(runs)}, "
+            f"not {shift}; record it with `patrol nets traffic --scenario ... --shift {shift}`"
+        )
+        raise TrafficRecordingError(msg)
+
+
 class SpeedReplay:
     """Edge speed limits per recording interval of a shift, set in SUMO at the boundaries."""
 
@@ -236,24 +270,7 @@ class SpeedReplay:
     @classmethod
     def load(cls, sc: Scenario, edge_ids: Sequence[str], free_speed: np.ndarray) -> SpeedReplay:
         """Read the scenario's recording; refuse a missing or stale one."""
-        folder = sc.root / TRAFFIC_DIR
-        meta = _read_meta(folder / META_FILE)
-        table = _read_table(folder / SPEEDS_FILE)
-        if meta is None or table is None:
-            msg = (
-                f"{folder}: no traffic recording for traffic='replay'; "
-                f"record one with `{record_command(sc)}`"
-            )
-            raise TrafficRecordingError(msg)
-        now = recording_inputs(sc)
-        changed = sorted(k for k in now.keys() | meta["inputs"].keys()
-                         if now.get(k) != meta["inputs"].get(k))  # fmt: skip
-        if changed:
-            msg = (
-                f"{folder / META_FILE}: the traffic recording is stale: {', '.join(changed)} "
-                f"changed since it was recorded; record it again with `{record_command(sc)}`"
-            )
-            raise TrafficRecordingError(msg)
+        meta, table = read_recording(sc)
         return cls(meta, table, edge_ids, free_speed)
 
     def recorded_s(self, shift: str) -> float:
@@ -268,13 +285,8 @@ class SpeedReplay:
         """
         if shift in self._by_shift:
             return self._by_shift[shift]
+        check_shift(self.meta, shift)
         runs = self.meta["shifts"]
-        if shift not in runs:
-            msg = (
-                f"{self.meta['scenario']}: the traffic recording has shifts {sorted(runs)}, "
-                f"not {shift}; record it with `patrol nets traffic --scenario ... --shift {shift}`"
-            )
-            raise TrafficRecordingError(msg)
         n = max(int(np.ceil((runs[shift]["end_s"] - runs[shift]["begin_s"]) / self.period_s)), 1)
         speeds = np.tile(self.free_speed, (n, 1))
         rows = self._table[self._table["shift"] == shift]
