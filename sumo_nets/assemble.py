@@ -232,10 +232,11 @@ def assemble_scenario(
             + ("" if traffic.get("routed", True) else " (trips, routed by SUMO at departure)")
         )
 
-    if traffic.get("rerouting_period_s"):
+    sim = _sim_options(traffic)
+    if "rerouting_period_s" in sim:
         traffic_line += (
             f"; background vehicles reroute on current travel times every "
-            f"{float(traffic['rerouting_period_s']):g} s (SUMO's rerouting device; the patrol has none)"
+            f"{sim['rerouting_period_s']:g} s (SUMO's rerouting device; the patrol has none)"
         )
 
     window = recipe.get("date_window") or {}
@@ -265,7 +266,7 @@ def assemble_scenario(
         date_window=date_window,
         patrol=PatrolType(**patrol_cfg),
         extra_additional=["zones.poly.xml", *extra_additional],
-        sim=_sim_options(traffic),
+        sim=sim,
         extra={"build": {"seed": seed, "traffic": traffic_line, "stations": station_rule}},
         readme=_readme(
             name=name,
