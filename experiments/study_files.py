@@ -1,0 +1,115 @@
+"""The files of one experiment's folder, ``RUNS_DIR/experiments/<name>/``: what
+``patrol experiments run`` writes and ``patrol experiments report`` reads.
+
+One home for the layout, so the runner and the report never re-implement each
+other's reader (docs/experiments.md). Figures are a function of the CSVs: the
+report can redraw every one from them.
+
+- ``run.json`` / ``config.yaml``: provenance (``experiments.runinfo.write_run_info``).
+- ``summary.json``: :class:`Summary` (title, budget, seeds, dates, traffic,
+  the command that reproduces it, its tables, figures, maps and the study's claims).
+- ``curves.csv`` (:data:`CURVE_COLUMNS`): reward per training shift of every trained run.
+- ``episodes.csv`` (:data:`EPISODE_KEYS` + the evaluation columns of
+  ``experiments.patrol_runs.EPISODE_COLUMNS``): one row per evaluated (policy, episode).
+- ``fairness.csv`` (:data:`FAIRNESS_COLUMNS`): crime and patrol share per zone.
+- ``table.md`` / ``table.csv``: the experiment's result table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+EXPERIMENTS_SUBDIR = "experiments"
+REPORT_SUBDIR = "report"
+SUMMARY_FILE = "summary.json"
+CURVES_FILE = "curves.csv"
+EPISODES_FILE = "episodes.csv"
+FAIRNESS_FILE = "fairness.csv"
+
+# one row per (trained run, training shift): the learning curve's points
+CURVE_COLUMNS = ["scenario", "policy", "algo", "seed", "shift", "reward"]
+# what tells the evaluation rows of one experiment apart, before the episode's metrics:
+# the city it was trained on and the one it is evaluated on, the traffic mode of the
+# evaluation, the telemetry noise level (0 = clean) and the forecaster whose risk it saw
+EPISODE_KEYS = ["trained_on", "scenario", "traffic", "noise", "forecaster", "algo", "run_seed"]
+# one row per (policy, run seed, zone): Lorenz curves and the Gini policing index
+FAIRNESS_COLUMNS = [
+    "scenario", "policy", "run_seed", "zone_kind", "zone_id", "crime_share", "patrol_share",
+    "low_income",
+]  # fmt: skip
+
+Verdict = Literal["agrees", "disagrees", "not comparable"]
+VERDICTS: tuple[str, ...] = ("agrees", "disagrees", "not comparable")
+
+
+class SummaryError(ValueError):
+    """An experiment folder's summary.json that is missing or malformed."""
+
+
+@dataclasses.dataclass
+class Figure:
+    """A picture (PNG) or an interactive map (self-contained HTML) in the folder."""
+
+    path: str  # relative to the experiment folder
+    caption: str
+
+
+@dataclasses.dataclass
+class Claim:
+    """One of the study's claims beside what this experiment measured."""
+
+    claim: str  # what the study says, in words
+    study: str  # the study's figure, as it reports it
+    measured: str  # ours, with its CI
+    verdict: Verdict
+
+
+@dataclasses.dataclass
+class Summary:
+    experiment: str
+    title: str
+    budget: str  # "quick" | "paper" | a named budget of the config
+    command: str  # the command line that reproduces the folder
+    seeds: list[int]
+    scenarios: list[str]
+    dates: dict[str, Any]  # {"train": [start, end], "eval": [dates…]} per scenario
+    traffic: dict[str, str]  # {"train": mode, "eval": mode}
+    wall_s: float
+    tables: list[str] = dataclasses.field(default_factory=list)  # relative .md paths
+    figures: list[Figure] = dataclasses.field(default_factory=list)
+    maps: list[Figure] = dataclasses.field(default_factory=list)
+    claims: list[Claim] = dataclasses.field(default_factory=list)
+    notes: list[str] = dataclasses.field(default_factory=list)
+
+
+def experiment_dir(runs_dir: str | Path, name: str) -> Path:
+    return Path(runs_dir) / EXPERIMENTS_SUBDIR / name
+
+
+def write_summary(folder: str | Path, summary: Summary) -> Path:
+    for c in summary.claims:
+        if c.verdict not in VERDICTS:
+            msg = f"claim {c.claim!r}: verdict {c.verdict!r} is not one of {VERDICTS}"
+            raise SummaryError(msg)
+    path = Path(folder) / SUMMARY_FILE
+    path.write_text(json.dumps(dataclasses.asdict(summary), indent=2, default=str))
+    return path
+
+
+def read_summary(folder: str | Path) -> Summary:
+    path = Path(folder) / SUMMARY_FILE
+    if not path.is_file():
+        msg = f"{path}: no summary; run `patrol experiments run {Path(folder).name}` first"
+        raise SummaryError(msg)
+    try:
+        raw = json.loads(path.read_text())
+        raw["figures"] = [Figure(**f) for f in raw.get("figures", [])]
+        raw["maps"] = [Figure(**f) for f in raw.get("maps", [])]
+        raw["claims"] = [Claim(**c) for c in raw.get("claims", [])]
+        return Summary(**raw)
+    except (json.JSONDecodeError, TypeError) as exc:
+        msg = f"{path}: not a summary written by `patrol experiments run` ({exc}); rerun it"
+        raise SummaryError(msg) from exc
