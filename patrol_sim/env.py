@@ -835,9 +835,13 @@ class PatrolEnv(gym.Env):
         """Credit the risk watched while dwelling; the block counts as patrolled."""
         if self.mode != Mode.DWELLING:
             return
-        started = self._dwell_started
-        h = self._hour()
-        watched = float(self.risk_hours[h, self.cur]) * (self.t - started) / 3600.0
+        # ρ of each hour the dwell spans, for the part of the dwell in it (hours from t0)
+        watched, a, last = 0.0, self._dwell_started, len(self.risk_hours) - 1
+        while a < self.t:
+            h = min(int((a - self.t0) // 3600), last)
+            b = self.t if h == last else min(self.t, self.t0 + 3600.0 * (h + 1))
+            watched += float(self.risk_hours[h, self.cur]) * (b - a) / 3600.0
+            a = b
         acct.covered += watched
         self.stats["risk_covered"] += float(watched)
         self.idle.visit(self.cur, self.t)

@@ -1,7 +1,7 @@
 """The reward of one macro step (docs/environment.md has the formula).
 
     r = w_cov · Σ_e ρ_e(t_e) · min(I_e, I_cap)/3600      risk covered on traversed edges
-      + w_cov · ρ_e(t) · Δt_dwell/3600                    risk watched while dwelling
+      + w_cov · ∫_dwell ρ_e(t) dt/3600                    risk watched while dwelling
       − w_rev · Σ_e max(0, 1 − I_e / I_rev)               revisiting a just-patrolled edge
       − w_fuel · litres − w_time · hours
       + w_int · Σ severity of incidents intercepted
