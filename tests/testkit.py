@@ -120,12 +120,14 @@ def write_edge_risk(
     end: dt.date,
     risk: Mapping[str, float] | None = None,
     by_hour: bool = False,
+    daily: Mapping[str, Sequence[float]] | None = None,
 ) -> Path:
     """``risk/edge_risk.parquet`` over every local hour from ``start`` to the morning after ``end``.
 
     ``risk`` gives edges a constant rate (others get 0); ``by_hour`` instead sets
     every edge's risk to the hour's ordinal number since the first hour (UTC), so a
-    test can read which hour the env looked up.
+    test can read which hour the env looked up; ``daily`` gives edges 24 rates, one
+    per local hour of the day (others get 0), the same every day.
     """
     first = pd.Timestamp(start).tz_localize(TZ)
     last = pd.Timestamp(end + dt.timedelta(days=1)).tz_localize(TZ) + pd.Timedelta(hours=8)
@@ -133,6 +135,10 @@ def write_edge_risk(
     ids = list(edges)
     if by_hour:
         values = np.tile(np.arange(len(hours), dtype=float), len(ids))
+    elif daily is not None:
+        profile = {e: np.asarray(r, dtype=float) for e, r in daily.items()}
+        none = np.zeros(24)
+        values = np.concatenate([profile.get(e, none)[hours.hour] for e in ids])
     else:
         rates = risk or {}
         values = np.repeat([float(rates.get(e, 0.0)) for e in ids], len(hours))
@@ -156,11 +162,13 @@ def crossroads_scenario(
     end: dt.date = dt.date(2024, 10, 3),
     risk: Mapping[str, float] | None = None,
     by_hour: bool = False,
+    daily: Mapping[str, Sequence[float]] | None = None,
     tank_l: float = 45.0,
     time_to_teleport: float = 300,
     routes_xml: str = "<routes/>\n",
     incidents: str | None = None,
     split_m: float | None = None,
+    step_length: float = 1.0,
 ) -> Path:
     """A complete scenario folder on the crossroads net (patrol type, a station, risk)."""
     net = crossroads_net(folder, split_m=split_m)
@@ -180,10 +188,10 @@ def crossroads_scenario(
         patrol=PatrolType(tank_l=tank_l),
         risk={"edge_risk": "risk/edge_risk.parquet"},
         incidents=incidents,
-        sim={"step_length": 1.0, "time_to_teleport": time_to_teleport},
+        sim={"step_length": step_length, "time_to_teleport": time_to_teleport},
     )
     write_scenario(folder, spec)
-    write_edge_risk(folder, edges, start=start, end=end, risk=risk, by_hour=by_hour)
+    write_edge_risk(folder, edges, start=start, end=end, risk=risk, by_hour=by_hour, daily=daily)
     return folder
 
 
