@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import sumolib
-from testkit import SPEED_MS, STATION_EDGE, TZ, WEST_IN, crossroads_net
+from testkit import BLOCK_M, SPEED_MS, STATION_EDGE, TZ, WEST_IN, crossroads_net
 
 from patrol_io.sumo_home import binary, sumo_env
 from patrol_sim.env import PatrolEnv
@@ -223,19 +223,24 @@ def test_dwell_length_credit_and_the_block_counts_as_patrolled(crossroads_env) -
     _, r, _, _, info = env.step(2 * env.K)  # dwell at the end of the block
     assert info["edge"] == entered["edge"] == "n1_1-n2_1"
     assert env.stats["dwells"] == 1
-    # driving to the end of the block (<= 200 m) and the stop itself
-    assert dwell_s <= info["elapsed_s"] <= dwell_s + 30.0
+    # the patrol stands where the dwell ended from the step it stopped (the env sees it stopped
+    # then and counts dwell_s from there) to the step the dwell ends: dwell_s, to the second
     traj = env.trajectory()
-    moved = np.hypot(*np.diff(traj[:, 1:], axis=0).T) > 0.01
-    still = traj[1:][~moved, 0]
-    still = still[still > entered["sim_time"]]
-    assert still.max() - still.min() == pytest.approx(dwell_s, abs=2.0)  # stopped, for dwell_s
+    still = traj[np.hypot(*(traj[:, 1:] - traj[-1, 1:]).T) < 0.01, 0]
+    stopped_at = still[0]
+    assert still[-1] - stopped_at == dwell_s and still[-1] == info["sim_time"]
+    # the macro step is the drive to the end of the block (< 200 m, under two blocks' time at
+    # the limit), then the dwell itself
+    assert 0.0 < stopped_at - entered["sim_time"] < 2 * BLOCK_M / SPEED_MS
+    assert info["elapsed_s"] == stopped_at - entered["sim_time"] + dwell_s
     # the credit is the risk watched while stopped: rho x dwell time, nothing else
     assert r == pytest.approx(rho * dwell_s / 3600.0, rel=1e-6)
     # the block was patrolled until the dwell ended: its idleness restarts there
     assert env.idleness_now()[env.current_edge()] == 0.0
     _, r2, _, _, after = env.step(2)  # drive on: right turn off the dwelled block
-    assert after["edge"] != info["edge"]
+    # the stop is over: the patrol, 1 m before the junction, is on the exit within seconds
+    assert after["edge"] == "n2_1-n2_0" and after["elapsed_s"] < 10.0
+    assert r2 == 0.0  # a riskless block: nothing more for the dwell
 
 
 def test_dwell_is_cut_and_credited_at_the_end_of_the_shift(crossroads_env, tmp_path: Path) -> None:
@@ -310,15 +315,32 @@ def test_interception_radius_and_scan_radius(
     assert env.stats["intercepted_severity"] == caught
 
 
-@pytest.mark.parametrize(("window_s", "caught"), [(3.0, 0.0), (900.0, 1.0)])
-def test_interception_window(crossroads_env, west_incidents: str, window_s: float, caught: float):
-    """The patrol reaches the incident ~10 s after it occurred: caught only within the window."""
-    env = crossroads_env(
-        incidents="replay", incidents_file=west_incidents, intercept_window_s=window_s
-    )
+def test_interception_window_at_its_boundary(crossroads_env, west_incidents: str) -> None:
+    """The patrol first comes within 40 m of the incident on the road ``age`` s after it
+    occurred: a window of exactly ``age`` catches it, a window half a step shorter does not
+    (the incident has expired by the one step the patrol is near enough)."""
+    env = crossroads_env(incidents="replay", incidents_file=west_incidents, record_every_s=1.0)
     env.reset(seed=0, options={"date": DATE})
     _, _, _, _, info = env.step(2)
-    assert info["intercepted"] == caught
+    assert info["intercepted"] == 1.0
+    on_road = int(np.flatnonzero(env.incidents.severity == 1.0)[0])
+    x, y, t_inc = (float(a[on_road]) for a in (env.incidents.x, env.incidents.y, env.incidents.t))
+    traj = env.trajectory()
+    near = traj[np.hypot(traj[:, 1] - x, traj[:, 2] - y) <= 40.0, 0]
+    age = float(near[0] - t_inc)  # when the patrol is first within the radius
+    assert 0.0 < age < 20.0  # half a block's drive from the shift's start
+    env.close()  # libsumo: one simulation per process; the same scenario again
+    for window_s, caught in ((age, 1.0), (age - 0.5, 0.0)):
+        again = PatrolEnv(
+            env.scenario, background_traffic=False, incidents="replay",
+            incidents_file=west_incidents, intercept_window_s=window_s,
+        )  # fmt: skip
+        try:
+            again.reset(seed=0, options={"date": DATE})
+            _, _, _, _, info = again.step(2)
+        finally:
+            again.close()
+        assert info["intercepted"] == caught, window_s
 
 
 def test_incident_during_a_dwell_is_intercepted(crossroads_env, tmp_path: Path) -> None:
@@ -371,6 +393,52 @@ def test_fuel_drained_matches_sumos_fuel_rate_on_the_same_trip(crossroads_env, t
         assert env_l == pytest.approx(sumo_l, rel=0.03), (k, path[k])
 
 
+def _trip_at(crossroads_env, step_length: float) -> tuple[list[dict], list[float], float, float]:
+    """Infos, odometer km, the dwell's parked seconds and the litres of a fixed trip."""
+    env = crossroads_env({"step_length": step_length}, dwell_s=120.0, record_every_s=step_length)
+    _, info = env.reset(seed=0, options={"date": DATE})
+    assert info["sim_time"] == T0 + step_length  # inserted in one step
+    steps, km, parked = [info], [0.0], 0.0
+    for a in [2, 0, 0, 2, 2 * env.K, 0, 2, 4, 2, 0, 0, 2]:  # a loop, a dwell, another loop
+        n_traj = len(env.trajectory())
+        _, _, term, trunc, info = env.step(a)
+        assert not (term or trunc)
+        steps.append(info)
+        km.append(env.stats["km"])
+        if a == 2 * env.K:  # samples where the dwell ended: the patrol stood there for ...
+            traj = env.trajectory()[n_traj:]
+            still = traj[np.hypot(*(traj[:, 1:] - traj[-1, 1:]).T) < 0.01, 0]
+            parked = float(still[-1] - still[0])
+    return steps, km, parked, env.stats["fuel_l"]
+
+
+def test_the_same_trip_at_half_and_one_second_steps(crossroads_env) -> None:
+    """SUMO at step-length 0.5 s and 1 s, the same decisions: every use of Δt (time, fuel,
+    odometer, dwell) must give the same trip within what the discretisation explains."""
+    fine, km_fine, parked_fine, litres_fine = _trip_at(crossroads_env, 0.5)
+    coarse, km_coarse, parked_coarse, litres_coarse = _trip_at(crossroads_env, 1.0)
+    assert [s["edge"] for s in fine] == [s["edge"] for s in coarse]
+    # the dwell: the patrol stops, and stands still from that step for dwell_s exactly
+    assert parked_fine == parked_coarse == 120.0
+    # odometer (km): the trip's distance is the same; a decision is seen at the first step
+    # after the patrol entered its edge, by when it has driven less than one step's reach
+    # into it (SPEED_MS x 1 s at most, the patrol's speed is capped by the lanes')
+    for a, b in zip(km_fine[1:], km_coarse[1:], strict=True):
+        assert abs(a - b) * 1000.0 < SPEED_MS * 1.0
+    # elapsed time: each macro step is seen up to one step late at either end (< 1.5 s
+    # between the two runs), and SUMO's own car-following brakes for junctions a step
+    # earlier at 1 s (plain SUMO drives this route's blocks ~0.5 s slower each at 1 s than
+    # at 0.5 s): 2.5 s per macro step, 5 % of the trip's time
+    for a, b in zip(fine[1:], coarse[1:], strict=True):
+        assert a["elapsed_s"] == pytest.approx(b["elapsed_s"], abs=2.5), a["edge"]
+    total_fine = sum(s["elapsed_s"] for s in fine)
+    total_coarse = sum(s["elapsed_s"] for s in coarse)
+    assert total_fine == pytest.approx(total_coarse, rel=0.05)
+    # fuel: SUMO's HBEFA rate (mg/s) times Δt, over the same 2.6 km: litres per km agree as
+    # the speed profiles do (within 3 %; a rate not scaled by Δt is off by a factor 2)
+    assert litres_fine / km_fine[-1] == pytest.approx(litres_coarse / km_coarse[-1], rel=0.03)
+
+
 def test_low_tank_detours_to_the_station_stops_and_fills_up(crossroads_env) -> None:
     env = crossroads_env(tank_l=0.5, refuel_threshold=0.99, refuel_time_s=240.0, record_every_s=1.0)
     env.reset(seed=0, options={"date": DATE})
@@ -382,10 +450,10 @@ def test_low_tank_detours_to_the_station_stops_and_fills_up(crossroads_env) -> N
     assert info["edge"] == STATION_EDGE and info["fuel_l"] == env.tank_l
     assert info["elapsed_s"] > 240.0
     # parked inside the station's parkingArea (60-90 m along its lane) for refuel_time_s
+    # standing where the refuel ended from the step it stopped there, for refuel_time_s
     traj = env.trajectory()
-    moved = np.hypot(*np.diff(traj[:, 1:], axis=0).T) > 0.01
-    still = traj[1:][~moved]
-    assert still[-1, 0] - still[0, 0] == pytest.approx(240.0, abs=2.0)
+    still = traj[np.hypot(*(traj[:, 1:] - traj[-1, 1:]).T) < 0.01]
+    assert still[-1, 0] - still[0, 0] == 240.0 and still[-1, 0] == info["sim_time"]
     lane = sumolib.net.readNet(str(env.scenario.net)).getLane(f"{STATION_EDGE}_0")
     pos, _ = sumolib.geomhelper.polygonOffsetAndDistanceToPoint(
         tuple(still[-1, 1:]), lane.getShape()
@@ -427,6 +495,40 @@ def test_a_real_teleport_is_counted_and_survived(crossroads_env) -> None:
         _, _, term, trunc, info = env.step(a)
         assert not (term or trunc)
     assert env.episode_metrics()["teleports"] == 1 and info["edge"] == "n0_0-n1_0"
+
+
+def test_two_teleports_count_two_and_the_edges_jumped_are_not_patrolled(crossroads_env) -> None:
+    """Cars stopped for good on n1_1-s1 (the block east of the centre, split by a 3-m edge) and
+    on n2_1-n2_2: SUMO teleports the patrol past each. The first jump carries it over the
+    3-m edge s1-s2 (too short to insert a car on) onto s2-n2_1. s1-s2 was not driven: it
+    earns no coverage, keeps its idleness, is not visited and not counted as crossed."""
+    short, landed = "s1-s2", "s2-n2_1"
+    blocked = _blockers([("n1_1-s1", 90.0, 5.0, T0), ("n2_1-n2_2", 150.0, 5.0, T0)])
+    env = crossroads_env(
+        {"split_m": 3.0, "time_to_teleport": 20, "routes_xml": blocked,
+         "risk": {short: 2.0, landed: 1.0}},
+        background_traffic=True,
+        reward=_weights(coverage=1.0),
+    )  # fmt: skip
+    env.reset(seed=0, options={"date": DATE})
+    _, _, _, _, info = env.step(2)  # east, onto the first half of the block
+    assert info["edge"] == "n1_1-s1" and _edge_names(env, env.exits()) == [short, "s1-n1_1"]
+    _, r, term, trunc, info = env.step(0)  # straight on: stuck behind the car, teleported
+    assert not (term or trunc) and env.stats["teleports"] == 1
+    assert info["edge"] == landed and env.stats["short_edges_crossed"] == 0
+    t = info["sim_time"]
+    assert r == pytest.approx(1.0 * (t - T0) / 3600.0)  # the edge it landed on, no more
+    assert env.idleness_now()[env.road.index[short]] == t - T0  # never patrolled
+    assert short not in _edge_names(env, [e for _, e in env.visits])
+    _, _, _, _, info = env.step(0)  # left at n2_1: north, onto the second blocked block
+    assert info["edge"] == "n2_1-n2_2" and env.stats["teleports"] == 1
+    _, _, term, trunc, info = env.step(0)
+    assert not (term or trunc) and info["edge"] == "n2_2-n1_2"
+    assert env.stats["teleports"] == 2  # the second teleport counts too
+    for a in (2, 0):  # and the patrol drives on unblocked
+        _, _, term, trunc, info = env.step(a)
+        assert not (term or trunc)
+    assert env.episode_metrics()["teleports"] == 2 and env.stats["reinsertions"] == 0
 
 
 def _jammed(tmp_path: Path, *, free: tuple[str, ...] = ()) -> str:
@@ -594,3 +696,72 @@ def test_risk_of_each_real_hour_across_dst(crossroads_env, date: str) -> None:
         _, _, _, trunc, info = env.step(2 * env.K)
     assert seen[0] == 23 and seen[-1] == 6
     assert (1 in seen) and (3 in seen)  # the hours around the change were both lived
+
+
+def _hour_number(midnight: pd.Timestamp, t: float) -> float:
+    """The ``by_hour`` table's risk at SUMO second ``t``: the real (UTC) hour's number."""
+    now = midnight + pd.Timedelta(seconds=t)  # absolute time: DST-safe
+    first = pd.Timestamp(DST_WINDOW["start"]).tz_localize(TZ)
+    return (now.tz_convert("UTC").floor("h") - first) / pd.Timedelta(hours=1)
+
+
+def _watched(midnight: pd.Timestamp, a: float, b: float) -> float:
+    """∫ ρ dt / 3600 over [a, b] for the ``by_hour`` table (ρ steps at each real hour)."""
+    total, t = 0.0, a
+    while t < b:
+        nxt = min(b, (np.floor(t / 3600.0) + 1) * 3600.0)  # SUMO hours are real hours
+        total += _hour_number(midnight, t) * (nxt - t) / 3600.0
+        t = nxt
+    return total
+
+
+@pytest.mark.parametrize("date", ["2024-03-09", "2024-11-02"])
+def test_coverage_takes_the_risk_of_the_hour_entered_and_of_each_hour_dwelt(
+    crossroads_env, date: str
+) -> None:
+    """Every edge's risk is the table's hour number, so it changes at each hour. Over the
+    first four hours of a night shift across a DST change, the patrol dwells through most of
+    each hour; before the end of an even hour it drives blocks across the boundary, across
+    the end of an odd hour it stays parked. Each block entered earns ρ of the hour it was
+    entered in × its idleness, each dwell ∫ρ over the hours it spans, where that hour is the
+    real one, not the wall clock's (01:00–02:00 happens twice on 3 November, 02:00–03:00
+    never on 10 March)."""
+    dwell_s, horizon_h = 600.0, 4
+    env = crossroads_env(
+        DST_WINDOW | {"by_hour": True},
+        reward=_weights(coverage=1.0, idle_cap_s=1e9),
+        dwell_s=dwell_s,
+        shift="MIDNIGHT",
+    )
+    midnight = pd.Timestamp(date).tz_localize(TZ)
+    _, info = env.reset(seed=0, options={"date": date})
+    t0 = env.t0
+    last = dict.fromkeys(env.road.ids, t0) | {info["edge"]: info["sim_time"]}
+    rng = np.random.default_rng(0)
+    driven, dwelt, parked_since = set(), set(), None
+    while info["sim_time"] < t0 + horizon_h * 3600.0:
+        hour, phase = divmod(info["sim_time"] - t0, 3600.0)
+        drive = (hour % 2 == 0 and phase > 3600.0 - dwell_s - 60.0) or (
+            hour % 2 == 1 and phase < 60.0
+        )
+        _, r, term, trunc, info = env.step(int(rng.integers(0, 2)) if drive else 2 * env.K)
+        assert not (term or trunc)
+        now = info["sim_time"]
+        if drive:
+            e, parked_since = info["edge"], None
+            expected = _hour_number(midnight, now) * (now - last[e]) / 3600.0
+            assert r == pytest.approx(expected, rel=1e-9), (e, now)
+            last[e] = now
+            driven.add(int((now - t0) // 3600))
+        else:
+            # a fresh dwell starts when the patrol stops, dwell_s before it ends; a dwell
+            # chosen while parked goes on from the decision
+            start = parked_since if parked_since is not None else now - dwell_s
+            assert now - start == dwell_s
+            assert r == pytest.approx(_watched(midnight, start, now), rel=1e-9), (start, now)
+            if (start - t0) // 3600 != (now - t0) // 3600:
+                dwelt.add(int((now - t0) // 3600))
+            last[info["edge"]] = parked_since = now
+    # blocks were entered in hours 0-3 (a boundary crossed driving at 1 h and 3 h),
+    # dwells spanned the boundary at 2 h (and the one at 4 h)
+    assert driven == {0, 1, 2, 3} and 2 in dwelt
