@@ -120,14 +120,23 @@ def test_invalid_actions_are_mapped_and_counted(quiet_env: PatrolEnv) -> None:
 
 
 def test_dwell_stops_for_the_dwell_time(quiet_env: PatrolEnv) -> None:
-    quiet_env.reset(seed=4)
+    """The macro step is the drive to the block's end, then dwell_s; then the patrol drives on."""
+    _, start = quiet_env.reset(seed=4)
     dwell = 2 * quiet_env.K
     _, _, _, _, info = quiet_env.step(dwell)
-    assert info["elapsed_s"] >= quiet_env.cfg.dwell_s
-    assert quiet_env.stats["dwells"] == 1
-    edge = info["edge"]
-    _, _, _, _, info = quiet_env.step(0)  # drive on from the dwell
-    assert info["edge"] != edge
+    assert quiet_env.stats["dwells"] == 1 and info["edge"] == start["edge"]
+    # the drive to the stop covers at most the block (the shortest free-flow time at 60 km/h
+    # and twice the time at a quarter of the block's limit bound it)
+    length = float(quiet_env.road.length[quiet_env.current_edge()])
+    limit = float(quiet_env.road.speed[quiet_env.current_edge()])
+    drive_s = info["elapsed_s"] - quiet_env.cfg.dwell_s
+    assert 0.0 < drive_s <= 2 * length / (0.25 * limit)
+    exits = quiet_env.exits()
+    n_visits = len(quiet_env.visits)
+    quiet_env.step(0)  # drive on from the dwell, onto exit 0
+    t_first, first = quiet_env.visits[n_visits]
+    assert first == exits[0]
+    assert t_first - info["sim_time"] < 10.0  # at once: the patrol stood 1 m before it
 
 
 def test_scan_caps_speed(quiet_env: PatrolEnv) -> None:
