@@ -722,7 +722,8 @@ class PatrolEnv(gym.Env):
         if res[tc.VAR_SPEED] < 0.1:
             if self._stopped_since is None:
                 self._stopped_since = self.t
-            elif self.t - self._stopped_since == 240.0:
+            # the one step nearest 4 min (steps of 0.1 s never sum to exactly 240 s)
+            elif abs(self.t - self._stopped_since - 240.0) < 0.5 * self.step_len:
                 self.stats["stuck_events"] += 1
         else:
             self._stopped_since = None
