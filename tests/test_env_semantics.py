@@ -497,6 +497,24 @@ def test_a_real_teleport_is_counted_and_survived(crossroads_env) -> None:
     assert env.episode_metrics()["teleports"] == 1 and info["edge"] == "n0_0-n1_0"
 
 
+@pytest.mark.parametrize("step_length", [1.0, 0.1])
+def test_standing_four_minutes_is_one_stuck_event_at_any_step_length(
+    crossroads_env, step_length: float
+) -> None:
+    """Behind a car stopped for good, the patrol stands until SUMO teleports it (300 s): past
+    4 minutes it counts as stuck, once, whatever the step length (steps of 0.1 s do not add
+    up to exactly 240 s in floating point)."""
+    blocked = _blockers([("n1_1-n2_1", 150.0, 5.0, T0)])
+    env = crossroads_env(
+        {"step_length": step_length, "routes_xml": blocked}, background_traffic=True
+    )
+    env.reset(seed=0, options={"date": DATE})
+    env.step(2)  # east, onto the blocked block
+    _, _, term, trunc, info = env.step(0)
+    assert not (term or trunc) and info["elapsed_s"] > 300.0
+    assert env.stats["teleports"] == 1 and env.stats["stuck_events"] == 1
+
+
 def test_two_teleports_count_two_and_the_edges_jumped_are_not_patrolled(crossroads_env) -> None:
     """Cars stopped for good on n1_1-s1 (the block east of the centre, split by a 3-m edge) and
     on n2_1-n2_2: SUMO teleports the patrol past each. The first jump carries it over the
