@@ -145,7 +145,7 @@ def write_edge_risk(
     df = pd.DataFrame(
         {
             "edge_id": np.repeat(ids, len(hours)),
-            "hour_start": np.tile(hours, len(ids)),
+            "hour_start": hours[np.tile(np.arange(len(hours)), len(ids))],  # stays datetime64
             "risk": values,
         }
     )
