@@ -722,7 +722,8 @@ class PatrolEnv(gym.Env):
         if res[tc.VAR_SPEED] < 0.1:
             if self._stopped_since is None:
                 self._stopped_since = self.t
-            elif self.t - self._stopped_since == 240.0:
+            # the one step nearest 4 min (steps of 0.1 s never sum to exactly 240 s)
+            elif abs(self.t - self._stopped_since - 240.0) < 0.5 * self.step_len:
                 self.stats["stuck_events"] += 1
         else:
             self._stopped_since = None
@@ -835,9 +836,13 @@ class PatrolEnv(gym.Env):
         """Credit the risk watched while dwelling; the block counts as patrolled."""
         if self.mode != Mode.DWELLING:
             return
-        started = self._dwell_started
-        h = self._hour()
-        watched = float(self.risk_hours[h, self.cur]) * (self.t - started) / 3600.0
+        # ρ of each hour the dwell spans, for the part of the dwell in it (hours from t0)
+        watched, a, last = 0.0, self._dwell_started, len(self.risk_hours) - 1
+        while a < self.t:
+            h = min(int((a - self.t0) // 3600), last)
+            b = self.t if h == last else min(self.t, self.t0 + 3600.0 * (h + 1))
+            watched += float(self.risk_hours[h, self.cur]) * (b - a) / 3600.0
+            a = b
         acct.covered += watched
         self.stats["risk_covered"] += float(watched)
         self.idle.visit(self.cur, self.t)
