@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from delayed_env import DelayedEnvFactory
 from testkit import crossroads_scenario
 from torchrl.envs.utils import check_env_specs
 
@@ -106,6 +109,40 @@ def test_a_dead_worker_is_reported_by_number(crossroads_dir: Path) -> None:
         venv.procs[1].join(timeout=10)
         with pytest.raises(WorkerError, match=r"worker 1 .*died"):
             venv.step([0, 0])
+
+
+@pytest.mark.timeout(60)  # a wait that misses the death hangs rather than fails
+def test_a_worker_that_dies_mid_step_is_reported_by_number(crossroads_dir: Path) -> None:
+    """Killed while the caller waits on its step (not before a send): the same error, at once."""
+    slow = DelayedEnvFactory(_factory(crossroads_dir), delay_s=30.0, tag=1)
+    with ProcessVectorEnv([_factory(crossroads_dir), slow], 2) as venv:
+        venv.reset(seeds=[1, 2])
+        killer = threading.Timer(1.0, venv.procs[1].kill)
+        start = time.monotonic()
+        killer.start()
+        try:
+            with pytest.raises(WorkerError, match=r"worker 1 \(pid \d+\) died \(exit code -9\)"):
+                venv.step([0, 0])
+        finally:
+            killer.cancel()
+        assert 1.0 <= time.monotonic() - start < 15.0  # raised on the death, not after the sleep
+
+
+@pytest.mark.timeout(120)  # a pipe mix-up hangs rather than fails
+def test_step_returns_results_in_worker_order_not_arrival_order(crossroads_dir: Path) -> None:
+    """Worker 0 is 0.5 s slower per step, so worker 1's result always arrives first."""
+    slow = DelayedEnvFactory(_factory(crossroads_dir), delay_s=0.5, tag=0)
+    fast = DelayedEnvFactory(_factory(crossroads_dir), delay_s=0.0, tag=1)
+    with ProcessVectorEnv([slow, fast], 2) as venv:
+        assert [info["tag"] for _obs, info in venv.reset(seeds=[1, 2])] == [0, 1]
+        venv.send(0, 0)
+        venv.send(1, 0)
+        first = venv.poll()  # the premise: worker 1 answers while worker 0 sleeps
+        assert [i for i, _res in first] == [1] and first[0][1][4]["tag"] == 1
+        assert [(i, res[4]["tag"]) for i, res in venv.poll(timeout=30)] == [(0, 0)]
+        for actions in ([0, 2], [2, 0], [1, 1]):
+            results = venv.step(actions)
+            assert [info["tag"] for *_rest, info in results] == [0, 1]
 
 
 @pytest.mark.timeout(120)  # a pipe mix-up hangs rather than fails
