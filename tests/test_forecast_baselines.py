@@ -53,25 +53,63 @@ def _poisoned(tensor, start: int):
     return out
 
 
+def _incidents(tensor) -> pd.DataFrame:
+    """The incidents behind a tensor's counts: each at its zone's centroid, mid-hour, all months.
+
+    The whole table, as the evaluation hands it to ``fit``: a model must drop what lies
+    outside the training months itself.
+    """
+    hour, zone = np.nonzero(tensor.counts)
+    reps = tensor.counts[hour, zone].astype(np.int64)
+    hour, zone = np.repeat(hour, reps), np.repeat(zone, reps)
+    sev = (tensor.severity[hour, zone] / tensor.counts[hour, zone]).astype(float)
+    return pd.DataFrame(
+        {
+            "time": tensor.hours[hour].tz_convert("UTC") + pd.Timedelta(minutes=30),
+            "lat": np.asarray(tensor.zone_lat)[zone],
+            "lon": np.asarray(tensor.zone_lon)[zone],
+            "severity": sev,
+        }
+    )
+
+
+def _poisoned_incidents(tensor, incidents: pd.DataFrame, start: int) -> pd.DataFrame:
+    """The table with every incident from hour ``start`` on moved to zone 0, absurdly severe.
+
+    Zone 0 is a corner of the grid, inside the KDE's raster: read, these move every share.
+    """
+    cut = tensor.hours[start].tz_convert("UTC")
+    later = incidents["time"] >= cut
+    out = incidents.copy()
+    out.loc[later, ["lat", "lon"]] = (float(tensor.zone_lat[0]), float(tensor.zone_lon[0]))
+    out.loc[later, "severity"] = 5000.0
+    return out
+
+
 def assert_no_leak(make_model) -> None:
     """Fit on the training months, predict at an origin; then make everything later absurd.
 
     The histories a model gets are views that end at the cut, but their arrays are the
     whole tensor's (``.base``), so a model that reads past the cut sees the poison and
     its forecast moves: fitting must not read after ``train_end``, predicting not after
-    the origin.
+    the origin. ``fit`` also gets the incidents table of every month (the KDE reads
+    it); poisoning its rows after ``train_end`` must not move the forecast either.
     """
     tensor = _tensor()
+    incidents = _incidents(tensor)
     midnights = np.flatnonzero(tensor.hours.hour == 0)
     train_end, origin = midnights[60], midnights[75]
     model = make_model()
-    model.fit(history_view(tensor, train_end))
+    model.fit(history_view(tensor, train_end), incidents=incidents)
     before = model.predict(history_view(tensor, origin))
     assert before.shape == (24, tensor.n_zones) and np.all(before >= 0)
     after = model.predict(history_view(_poisoned(tensor, origin), origin))
     np.testing.assert_array_equal(before, after)  # predicting read nothing after the origin
     refit = make_model()
-    refit.fit(history_view(_poisoned(tensor, train_end), train_end))
+    refit.fit(
+        history_view(_poisoned(tensor, train_end), train_end),
+        incidents=_poisoned_incidents(tensor, incidents, train_end),
+    )
     # fitting read nothing after the training months
     np.testing.assert_allclose(refit.predict(history_view(tensor, origin)), before, rtol=1e-5)
 
@@ -102,7 +140,22 @@ class _PeeksWhenFitting(LongTermCounts):
         return self.scale * super().predict(history, horizon=horizon)
 
 
-@pytest.mark.parametrize("leaky", [_PeeksWhenPredicting, _PeeksWhenFitting])
+class _KDEReadsOtherMonths(StaticKDE):
+    """Leaks: counts the incidents before and after training as if in its first or last hour."""
+
+    def fit(self, train, *, incidents=None):
+        first = train.hours[0].tz_convert("UTC")
+        last = train.hours[-1].tz_convert("UTC") + pd.Timedelta(minutes=30)
+        if incidents is not None:
+            incidents = incidents.assign(time=incidents["time"].clip(lower=first, upper=last))
+        return super().fit(train, incidents=incidents)
+
+
+def _leaky_kde() -> StaticKDE:
+    return _KDEReadsOtherMonths(bandwidths_m=(100.0, 400.0), validation_days=14)
+
+
+@pytest.mark.parametrize("leaky", [_PeeksWhenPredicting, _PeeksWhenFitting, _leaky_kde])
 def test_the_leak_check_catches_a_leaking_forecaster(leaky) -> None:
     with pytest.raises(AssertionError):
         assert_no_leak(leaky)
@@ -136,13 +189,20 @@ def test_kde_ignores_incidents_outside_the_training_months_and_prefers_small_ban
     assert kde.bandwidth_m in (50.0, 200.0)
     assert kde.validation_pai5[kde.bandwidth_m] > kde.validation_pai5[1600.0]
     assert kde.shares is not None and kde.shares.sum() == pytest.approx(1.0)
-    future = inc.copy()
-    future["time"] = future["time"] + pd.Timedelta(days=365)  # all after training: ignored
-    both = pd.concat([inc, future.assign(lat=lat0 + 0.02)], ignore_index=True)
+    # the same incidents a year later and a year earlier, all in the far corner zone 15
+    # (on the raster, where the training spots put little mass): ignored
+    corner = {"lat": float(base.zone_lat[15]), "lon": float(base.zone_lon[15])}
+    year = pd.Timedelta(days=365)
+    outside = pd.concat([inc.assign(time=inc["time"] + year), inc.assign(time=inc["time"] - year)])
+    both = pd.concat([inc, outside.assign(**corner)], ignore_index=True)
     kde2 = StaticKDE(bandwidths_m=(50.0, 200.0, 1600.0), validation_days=20).fit(
         train, incidents=both
     )
     np.testing.assert_allclose(kde2.shares, kde.shares)
+    # and where they lie a KDE that read them would move: the corner would take most mass
+    assert kde.shares[15] < 0.05
+    leaky = _KDEReadsOtherMonths(bandwidths_m=(50.0, 200.0, 1600.0), validation_days=20)
+    assert leaky.fit(train, incidents=both).shares[15] > 0.5
 
 
 def test_recent_counts_follow_a_shift_that_long_term_counts_miss() -> None:
