@@ -45,30 +45,43 @@ def test_shapes_and_gradients_for_any_zone_count(kind: str, n_zones: int) -> Non
         model.zero_grad()
 
 
-def test_graph_conv_mixes_neighbours_only() -> None:
-    """A spike in one zone reaches its neighbours through the graph, not far zones."""
+@pytest.mark.parametrize(
+    ("conv", "reach"),
+    [
+        # the default: Chebyshev terms T_0..T_2 of L~, so L~^2 reaches two hops
+        ({}, {10, 11, 0, 1, 2}),
+        ({"graph_conv": "cheb", "cheb_k": 2}, {11, 0, 1}),  # T_0, T_1: one hop
+        ({"graph_conv": "cheb", "cheb_k": 3, "blocks": 2}, {8, 9, 10, 11, 0, 1, 2, 3, 4}),
+        ({"graph_conv": "first_order"}, {11, 0, 1}),  # (A + I) once: one hop
+    ],
+    ids=["cheb-default", "cheb-k2", "cheb-2blocks", "first_order"],
+)
+def test_graph_conv_mixes_neighbours_only(conv: dict, reach: set[int]) -> None:
+    """A zone's forecast reads the zones within the conv's hops on the graph, and no others.
+
+    On a ring of 12 each block's graph conv reaches (cheb_k − 1) hops for Chebyshev
+    (first order: one), the temporal convs none, so zone 0 reads exactly ``reach``: a
+    conv that never mixed zones would give {0}, one that mixed everything all twelve.
+    """
     cfg = STGCNConfig(
-        in_channels=1,
-        static_features=0,
-        input_steps=5,
-        blocks=1,
+        **{"in_channels": 1, "static_features": 0, "input_steps": 6, "blocks": 1, **conv},
         kt=2,
-        graph_conv="first_order",
         dropout=0.0,
     )
+    if not conv:
+        assert (cfg.graph_conv, cfg.cheb_k) == ("cheb", 3)  # what the reach above assumes
     model = STGCN(cfg)
     with torch.no_grad():  # an untrained model outputs its baseline (zero head): wake it up
         for p in model.parameters():
             p.normal_(0.0, 0.5, generator=torch.Generator().manual_seed(p.numel()))
     z = 12
-    op = graph_operator(_ring(z), "first_order")
-    x = torch.zeros(1, 1, 5, z, requires_grad=True)
+    op = graph_operator(_ring(z), cfg.graph_conv)
+    x = torch.randn(1, 1, 6, z, generator=torch.Generator().manual_seed(0), requires_grad=True)
     out = model(x, torch.zeros(z, 0), torch.zeros(1, cfg.horizon, z), op)
     out[0, :, 0].sum().backward()
+    assert x.grad is not None
     touched = (x.grad.abs().sum(dim=(0, 1, 2)) > 0).nonzero().ravel().tolist()
-    # zone 0's forecast reads zone 0 and its ring neighbours 11 and 1, and nothing further:
-    # a conv that never mixed zones would give {0}, one that mixed everything all twelve
-    assert set(touched) == {11, 0, 1}
+    assert set(touched) == reach
 
 
 def test_untrained_model_forecasts_its_baseline() -> None:
