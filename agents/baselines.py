@@ -5,6 +5,9 @@
 - ``idleness``: the exit idle the longest (Machado et al. 2002's conscientious agent).
 - ``fixed-loop``: a fixed closed tour through the highest-risk edges, driven
   over and over — today's static patrol route.
+- ``oracle-plan`` (agents.oracle): the risk tour with a look-ahead over the whole
+  shift's risk — not a heuristic a patrol could run, the yardstick learners are
+  measured against.
 - ``risk-tour``: drive the cheapest path to the edge with the most unwatched
   risk per unit of travel, under an edge cost that falls with risk, again and
   again (the strongest heuristic: the bar a learner must clear).
@@ -22,6 +25,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
+from agents.oracle import OraclePlanPolicy
+from agents.tour import TourGraph, risk_reference, target_scores
 from patrol_sim.reach import successor_arcs
 
 
@@ -39,6 +44,10 @@ class PatrolView(Protocol):
     def edge_risk_shift_mean(self) -> np.ndarray: ...
     def idleness_now(self) -> np.ndarray: ...
     def travel_times_now(self) -> np.ndarray: ...
+    # what only a planner that knows the shift in advance reads (agents.oracle)
+    def edge_risk_by_hour(self) -> tuple[float, np.ndarray]: ...
+    def sim_time(self) -> float: ...
+    def shift_end(self) -> float: ...
 
 
 class Policy(Protocol):
@@ -181,36 +190,18 @@ class RiskTourPolicy:
         self._path: list[int] = []
 
     def reset(self, env: PatrolView) -> None:
-        road = env.road
-        self._rows, self._cols = successor_arcs(road)
-        self._n = road.n_edges
-        risk = env.edge_risk_shift_mean()
-        pos = risk[risk > 0]
-        self._ref = float(np.quantile(pos, 0.99)) if pos.size else 1.0
+        ref = risk_reference(env.edge_risk_shift_mean())
+        self._graph = TourGraph(env.road, beta=self.beta, risk_ref=ref)
         self._path = []
 
     def _plan(self, env: PatrolView, cur: int) -> list[int]:
         risk = env.edge_risk_now()
-        tt = np.maximum(env.travel_times_now(), 0.1)
-        cost = tt * np.exp(-self.beta * risk / self._ref)
-        graph = sp.csr_matrix((cost[self._cols], (self._rows, self._cols)), shape=(self._n,) * 2)
-        dist, pred = dijkstra(graph, indices=cur, return_predecessors=True)
-        drive = np.full(self._n, np.inf)  # travel time along each cheapest path
-        drive[cur] = 0.0
-        for v in np.argsort(dist)[1:]:
-            if not np.isfinite(dist[v]):
-                break
-            drive[v] = drive[pred[v]] + tt[v]
-        value = risk * np.minimum(env.idleness_now(), self.idle_cap_s)
-        score = np.where(np.isfinite(drive), value / (drive + self.t0_s), -np.inf)
-        score[cur] = -np.inf
+        search = self._graph.search(cur, risk, np.maximum(env.travel_times_now(), 0.1))
+        score = target_scores(
+            search, risk, env.idleness_now(), idle_cap_s=self.idle_cap_s, t0_s=self.t0_s
+        )
         target = int(np.argmax(score))
-        if not score[target] > 0:
-            return []
-        path = [target]
-        while path[-1] != cur:
-            path.append(int(pred[path[-1]]))
-        return path[::-1]
+        return search.path(target) if score[target] > 0 else []
 
     def act(self, obs: dict[str, np.ndarray], env: PatrolView) -> int:
         cur = env.current_edge()
@@ -230,6 +221,7 @@ POLICIES: dict[str, Callable[..., Policy]] = {
     "idleness": IdlenessPolicy,
     "fixed-loop": FixedLoopPolicy,
     "risk-tour": RiskTourPolicy,
+    "oracle-plan": OraclePlanPolicy,
 }
 
 

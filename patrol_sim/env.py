@@ -1025,6 +1025,21 @@ class PatrolEnv(gym.Env):
     def edge_risk_shift_mean(self) -> np.ndarray:
         return self.risk_hours.mean(axis=0)
 
+    def edge_risk_by_hour(self) -> tuple[float, np.ndarray]:
+        """(the shift's start, [H, E] every edge's risk in each hour of the shift): what
+        only a planner that knows the shift in advance may read (agents.oracle)."""
+        return self.t0, self.risk_hours
+
+    def sim_time(self) -> float:
+        return self.t
+
+    def shift_end(self) -> float:
+        return self.t_end
+
+    @property
+    def reward_weights(self) -> RewardWeights:
+        return self.cfg.reward
+
     def idleness_now(self) -> np.ndarray:
         return self.t - self.idle.last
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from agents.baselines import FixedLoopPolicy, GreedyRiskPolicy, make_policy
+from agents.oracle import OraclePlanPolicy
 from experiments.patrol_runs import run_episode
 from patrol_sim.env import PatrolEnv
 
@@ -57,3 +58,40 @@ def test_idleness_beats_random_on_hotspot_idleness(env: PatrolEnv) -> None:
     idle = run_episode(env, make_policy("idleness"), seed=5)
     rand = run_episode(env, make_policy("random", seed=5), seed=5)
     assert idle["idleness_top_avg_min"] < rand["idleness_top_avg_min"]
+
+
+def _actions(env: PatrolEnv, policy, *, seed: int, n: int) -> list[int]:
+    obs, info = env.reset(seed=seed)
+    policy.reset(env)
+    actions = []
+    while len(actions) < n and "episode" not in info:
+        actions.append(policy.act(obs, env))
+        obs, _, _, _, info = env.step(actions[-1])
+    return actions
+
+
+def test_oracle_plan_with_one_candidate_drives_the_risk_tour(env: PatrolEnv) -> None:
+    """Its candidate 0 is the tour's own target: with no other candidate it is the tour."""
+    tour = _actions(env, make_policy("risk-tour"), seed=6, n=300)
+    oracle = _actions(env, OraclePlanPolicy(candidates=1), seed=6, n=300)
+    assert len(tour) == 300 and oracle == tour
+
+
+def test_oracle_plan_looks_ahead_and_departs_from_the_tour(env: PatrolEnv) -> None:
+    """With candidates to choose from, the look-ahead changes some targets (else it is
+    the tour under another name) and plans within its horizon's budget of searches."""
+    pol = OraclePlanPolicy(candidates=4, horizon_s=300.0)
+    tour = _actions(env, make_policy("risk-tour"), seed=6, n=150)
+    oracle = _actions(env, pol, seed=6, n=150)
+    assert oracle != tour and env.action_masks().any()
+    assert pol.compute_s > 0
+
+
+@pytest.mark.slow
+def test_oracle_plan_beats_the_risk_tour_on_empty_roads(env: PatrolEnv) -> None:
+    """Knowing the shift's risk ahead is worth something: over three shifts the planner
+    books more reward and more risk covered than the tour it rolls out."""
+    tour = [run_episode(env, make_policy("risk-tour"), seed=s) for s in (21, 22, 23)]
+    oracle = [run_episode(env, make_policy("oracle-plan"), seed=s) for s in (21, 22, 23)]
+    for key in ("reward", "risk_covered"):
+        assert np.mean([m[key] for m in oracle]) > np.mean([m[key] for m in tour])
