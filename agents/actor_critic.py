@@ -148,7 +148,7 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
         for _ in range(o.epochs):
             for idx in torch.randperm(len(data)).split(o.minibatch_size):
                 out = loss(data[idx])
-                total = sum(v for k, v in out.items() if k.startswith("loss_"))
+                total = sum((v for k, v in out.items() if k.startswith("loss_")), torch.zeros(()))
                 optim.zero_grad()
                 total.backward()
                 grad_norm = nn.utils.clip_grad_norm_(loss.parameters(), o.max_grad_norm)
