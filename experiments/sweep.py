@@ -66,7 +66,7 @@ class Unit:
 
     @property
     def is_train(self) -> bool:
-        return self.name.startswith("train/")
+        return self.name.split("/")[-2] == "train"  # [PREFIX/]train/<run>
 
     def finished(self) -> str | None:
         """Why the unit needs no run (its output is complete), or None."""
@@ -110,8 +110,12 @@ def units(
     heuristics: list[str],
     episodes: int,
     seed: int,
+    prefix: str = "",
 ) -> list[Unit]:
-    """Train and evaluate units of every (algorithm, seed) of ``cpus``, then the heuristics'."""
+    """Train and evaluate units of every (algorithm, seed) of ``cpus``, then the heuristics'.
+
+    ``prefix`` (``"<scenario>/"``) keeps unit names apart when one run holds several sweeps.
+    """
     on_set = ["--scenario", str(scenario), "--episode-set", str(out / "episode_set.json"),
               "--episodes", str(episodes), "--seed", str(seed)]  # fmt: skip
     budget = ["--shifts", str(shifts)] if shifts is not None else []
@@ -121,19 +125,20 @@ def units(
             run = f"{algo}-seed{k}"
             train, ev = out / "train" / run, out / "eval" / run
             found.append(Unit(
-                f"train/{run}", train, ("agents", "train", "--algo", algo, "--scenario",
+                f"{prefix}train/{run}", train, ("agents", "train", "--algo", algo, "--scenario",
                 str(scenario), "--seed", str(k), *budget, "--run-dir", str(train), "--set", *sets),
                 out / "logs" / f"train-{run}.log", cpus=n_cpus,
             ))  # fmt: skip
             found.append(Unit(
-                f"eval/{run}", ev, ("agents", "evaluate", "--policy", f"{run}={train}", *on_set,
-                "--out", str(ev)), out / "logs" / f"eval-{run}.log", needs=f"train/{run}",
+                f"{prefix}eval/{run}", ev, ("agents", "evaluate", "--policy", f"{run}={train}",
+                *on_set, "--out", str(ev)), out / "logs" / f"eval-{run}.log",
+                needs=f"{prefix}train/{run}",
                 rows=frozenset((run, e) for e in range(episodes)), policy=train / "policy.pt",
             ))  # fmt: skip
     if heuristics:
         ev = out / "eval" / "heuristics"
         found.append(Unit(
-            "eval/heuristics", ev, ("agents", "evaluate", "--policy", *heuristics, *on_set,
+            f"{prefix}eval/heuristics", ev, ("agents", "evaluate", "--policy", *heuristics, *on_set,
             "--out", str(ev)), out / "logs" / "eval-heuristics.log",
             rows=frozenset((h, e) for h in heuristics for e in range(episodes)),
         ))  # fmt: skip

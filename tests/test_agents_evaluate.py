@@ -208,7 +208,7 @@ def test_gym_make_builds_the_default_city_on_first_use(tmp_path: Path) -> None:
 
 def test_a_saved_episode_set_of_another_scenario_is_refused(tmp_path: Path) -> None:
     from agents.episodes import Episode
-    from experiments.commands.agents import _saved_episode_set
+    from experiments.agent_runs import saved_episode_set as _saved_episode_set
 
     path = EpisodeSet(
         scenario="seattle-downtown", shift="EVENING",

@@ -18,26 +18,15 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import signal
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from agents.config import CONFIG_CLASSES, TrainConfig, config_from_dict, load_config
-from agents.episodes import EpisodeSet
+from agents.config import CONFIG_CLASSES
 from experiments.paths import resolve_scenario
-from experiments.patrol_runs import write_rows
-from experiments.runinfo import write_run_info
-from patrol_io.scenario_file import risk_table_paths, scenario_file
-
-SWEEP_HEURISTICS = ("risk-tour", "idleness", "greedy", "fixed-loop", "random")
-# what a sweep's output depends on: a rerun with other values would mix two studies
-SWEEP_FIXED = ("scenario", "set", "shifts", "episodes", "seed", "traffic", "incidents_file")
+from experiments.sweep_run import SWEEP_HEURISTICS
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -73,6 +62,9 @@ def register(verbs: argparse._SubParsersAction) -> None:
     e.add_argument("--act", default="auto", choices=["auto", "greedy", "sample"],
                    help="trained agents: auto = greedy for DQN/DDQN, sampled (seeded by the "
                    "episode) for PPO/A2C")  # fmt: skip
+    e.add_argument("--noise", type=float, default=None, metavar="FACTOR",
+                   help="telemetry noise: FACTOR × every channel's default noise "
+                   "(TelemetryConfig.scaled; default: as trained)")  # fmt: skip
     e.add_argument("--sumo-output", default=None, metavar="DIR",
                    help="write each episode's SUMO FCD and tripinfo (the patrol's) as "
                    "DIR/POLICY/EPISODE.fcd.xml and .tripinfo.xml, to replay it in sumo-gui; "
@@ -121,64 +113,26 @@ def register(verbs: argparse._SubParsersAction) -> None:
     w.set_defaults(func=_sweep)
 
 
-def train_config(
-    algo: str,
-    *,
-    path: str | None = None,
-    sets: Sequence[str] = (),
-    seed: int | None = None,
-    shifts: int | None = None,
-    workers: int | None = None,
-) -> TrainConfig:
-    """The config `train` runs with: the YAML, ``--set`` overrides, then the flags (the sweep
-    reads it too, for its Ray CPUs and its run.json)."""
-    overrides = list(sets)
-    for key, value in (("seed", seed), ("collector.total_shifts", shifts),
-                       ("collector.workers", workers)):  # fmt: skip
-        if value is not None:
-            overrides.append(f"{key}={value}")
-    return load_config(algo, path=path, overrides=overrides)
-
-
 def _train(args: argparse.Namespace) -> int:
-    from agents.train import train
-    from agents.training import resume_state
+    from experiments.agent_runs import train_config, train_run
 
     cfg = train_config(args.algo, path=args.config, sets=args.set, seed=args.seed,
                        shifts=args.shifts, workers=args.workers)  # fmt: skip
-    scenario = args.scenario or cfg.env.scenario
-    sdir = resolve_scenario(scenario, args.build_dir)
+    sdir = resolve_scenario(args.scenario or cfg.env.scenario, args.build_dir)
     run_dir = Path(
         args.run_dir or Path(args.runs_dir) / "agents" / sdir.name / f"{args.algo}-seed{cfg.seed}"
     )
-    if args.resume:
-        state, _ = resume_state(run_dir, args.algo)
-        saved = config_from_dict(state["config"])
-        # the budget may be extended on resume; anything else must be the run's own
-        saved.collector = dataclasses.replace(
-            saved.collector,
-            total_shifts=cfg.collector.total_shifts,
-            total_frames=cfg.collector.total_frames,
-        )
-        cfg = saved
-    else:
-        cfg.env.scenario = str(sdir.resolve())
-        if (run_dir / "checkpoints").exists():
-            msg = (
-                f"{run_dir} already holds a run: pass --resume to continue it or another --run-dir"
-            )
-            raise ValueError(msg)
-    write_run_info(
-        run_dir / "resumed" if args.resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
-        inputs=_scenario_inputs(sdir),
-    )  # fmt: skip
-    policy = train(cfg, run_dir, resume=args.resume)
-    print(f"wrote {policy}")
+    print(f"wrote {train_run(cfg, sdir, run_dir, resume=args.resume)}")
     return 0
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from agents.evaluate import evaluate
+    from experiments.agent_runs import (
+        evaluate_run,
+        new_episode_set,
+        noise_overrides,
+        saved_episode_set,
+    )
 
     # a terminated evaluation unwinds (and stops its worker pool) instead of orphaning it
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
@@ -186,67 +140,26 @@ def _evaluate(args: argparse.Namespace) -> int:
     sdir = resolve_scenario(args.scenario, args.build_dir)
     out = Path(args.out or Path(args.runs_dir) / "agents" / sdir.name / "eval")
     if args.episode_set:
-        episodes = _saved_episode_set(args.episode_set, sdir, args.traffic)
+        episodes = saved_episode_set(args.episode_set, sdir, args.traffic)
     else:
         episodes = new_episode_set(sdir, n=args.episodes, seed=args.seed, shift=args.shift,
                                    holdout_days=args.holdout_days, traffic=args.traffic,
                                    incidents_file=args.incidents_file)  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
-    episodes.save(out / "episode_set.json")
-    overrides = {"sumo_output": str(Path(args.sumo_output).resolve())} if args.sumo_output else None
-    rows = []
-    for row in evaluate(args.policy, episodes, sdir, n=args.episodes, workers=args.workers,
-                        seed=args.seed, act=args.act, env_overrides=overrides):  # fmt: skip
-        rows.append(row)
-        write_rows(rows, out)  # after every episode: a stopped evaluation keeps what it did
-        print(f"{row['policy']:>16} episode {row['episode']:>3}: reward {row['reward']:9.1f}  "
-              f"risk {row['risk_covered']:.2f}  intercepted {row['intercepted']}", flush=True)  # fmt: skip
-    write_run_info(
-        out, config={k: v for k, v in vars(args).items() if k != "func"}, seed=args.seed,
-        inputs=[*_scenario_inputs(sdir), out / "episode_set.json", *_checkpoint_files(args.policy)],
+    overrides = noise_overrides(args.noise)
+    if args.sumo_output:
+        overrides["sumo_output"] = str(Path(args.sumo_output).resolve())
+    csv_path = evaluate_run(
+        args.policy, episodes, sdir, out, n=args.episodes, workers=args.workers, seed=args.seed,
+        act=args.act, env_overrides=overrides or None, on_row=_print_row,
+        config={k: v for k, v in vars(args).items() if k != "func"},
     )  # fmt: skip
-    print(f"wrote {out / 'episodes.csv'}")
+    print(f"wrote {csv_path}")
     return 0
 
 
-def _checkpoint_files(policies: list[str]) -> list[Path]:
-    """The checkpoint file each ``[LABEL=]PATH`` policy evaluates (heuristic names have none)."""
-    from agents.checkpoint import resolve
-
-    paths = [Path(p.partition("=")[2] or p) for p in policies]
-    return [resolve(p) for p in paths if p.exists()]
-
-
-def _saved_episode_set(path: str, sdir: Path, traffic: str | None) -> EpisodeSet:
-    """A saved episode set of this scenario, its traffic mode overridden when asked."""
-    episodes = EpisodeSet.load(path)
-    if episodes.scenario != sdir.name:
-        raise ValueError(f"{path} is an episode set of {episodes.scenario!r}, not {sdir.name!r}")
-    if traffic:
-        episodes.env["traffic"] = traffic
-    return episodes
-
-
-def new_episode_set(
-    sdir: Path,
-    *,
-    n: int,
-    seed: int,
-    shift: str,
-    holdout_days: int,
-    traffic: str | None = None,
-    incidents_file: str | None = None,
-) -> EpisodeSet:
-    """A new set of held-out episodes, in full traffic unless told (`evaluate` and the sweep)."""
-    env: dict[str, Any] = {"traffic": traffic or "micro"}
-    if incidents_file:
-        env |= {"incidents": "replay", "incidents_file": str(Path(incidents_file))}
-    return EpisodeSet.draw(sdir, n=n, seed=seed, shift=shift, holdout_days=holdout_days, env=env)
-
-
-def _scenario_inputs(sdir: Path) -> list[Path]:
-    """What a run reads of the scenario: its scenario.yaml and risk tables (hashed)."""
-    return [scenario_file(sdir), *risk_table_paths(sdir).values()]
+def _print_row(row: dict[str, Any]) -> None:
+    print(f"{row['policy']:>16} episode {row['episode']:>3}: reward {row['reward']:9.1f}  "
+          f"risk {row['risk_covered']:.2f}  intercepted {row['intercepted']}", flush=True)  # fmt: skip
 
 
 def _table(args: argparse.Namespace) -> int:
@@ -277,114 +190,27 @@ def _pairs(items: list[str]) -> list[tuple[str, str]]:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from agents.baselines import POLICIES
-    from agents.results import learning_curves, paired_table, read_rows, result_table, summarise
-    from experiments import sweep
+    from experiments.sweep_run import SweepSettings, run_sweep
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
-    if args.seeds < 1 or args.jobs < 1:
-        raise ValueError(f"--seeds and --jobs must be at least 1, not {args.seeds}, {args.jobs}")
-    sdir = resolve_scenario(args.scenario, args.build_dir).resolve()
-    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    # every config is built here, so a bad --set fails before any unit starts
-    cfgs = {a: train_config(a, sets=args.set, seed=seeds[0], shifts=args.shifts) for a in args.algo}
-    unknown = sorted(set(args.heuristics) - set(POLICIES))
-    if unknown:
-        raise ValueError(f"unknown heuristics {unknown}; choose from {sorted(POLICIES)}")
-    if args.episode_set and args.incidents_file:
-        raise ValueError("--incidents-file is for a new episode set, not with --episode-set")
-    first = next(iter(cfgs.values()))
-    if len({(c.env.shift, c.env.holdout_days) for c in cfgs.values()}) > 1:
-        raise ValueError("the algorithms' configs train on different shifts or held-out days")
-    shifts = first.collector.total_shifts
-    out = Path(args.out or Path(args.runs_dir) / "agents" / sdir.name
-               / f"sweep-{'-'.join(args.algo)}-{shifts}shifts").resolve()  # fmt: skip
-    config = {
-        "scenario": str(sdir), "algos": args.algo, "seeds": seeds, "shifts": args.shifts,
-        "set": list(args.set), "heuristics": args.heuristics, "episodes": args.episodes,
-        "seed": args.seed, "episode_set": args.episode_set, "traffic": args.traffic,
-        "incidents_file": args.incidents_file, "jobs": args.jobs, "ray": args.ray,
-        "train": {a: dataclasses.asdict(c) for a, c in cfgs.items()},
-    }  # fmt: skip
-    _same_sweep(out, config)
-    episodes = _sweep_episode_set(args, sdir, out, first)
-    n = (
-        len(episodes.episodes)
-        if args.episodes is None
-        else min(args.episodes, len(episodes.episodes))
-    )
-    write_run_info(out, config=config, seed=args.first_seed,
-                   inputs=[*_scenario_inputs(sdir), out / "episode_set.json"])  # fmt: skip
-
-    units = sweep.units(
-        out, scenario=sdir, cpus={a: c.collector.workers for a, c in cfgs.items()}, seeds=seeds,
-        sets=args.set, shifts=args.shifts, heuristics=args.heuristics, episodes=n, seed=args.seed,
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be at least 1, not {args.seeds}")
+    settings = SweepSettings(
+        scenario=resolve_scenario(args.scenario, args.build_dir), algos=args.algo,
+        seeds=list(range(args.first_seed, args.first_seed + args.seeds)), shifts=args.shifts,
+        sets=args.set, heuristics=args.heuristics, episode_set=args.episode_set,
+        episodes=args.episodes, seed=args.seed, incidents_file=args.incidents_file,
+        traffic=args.traffic, compare=None if args.compare is None else _pairs(args.compare),
+        out=Path(args.out) if args.out else None, runs_dir=Path(args.runs_dir), jobs=args.jobs,
+        ray=args.ray,
     )  # fmt: skip
-    todo, skipped = sweep.plan(units, _say)
-    if args.ray is not None:
-        outcomes = sweep.run_ray(todo, address=args.ray, say=_say) if todo else []
-    else:
-        outcomes = sweep.run_local(todo, jobs=args.jobs, say=_say)
-    outcomes = sorted([*skipped, *outcomes], key=lambda o: units.index(o.unit))
-    for line in sweep.summary(outcomes):
+    lines, paths = run_sweep(settings, _say)
+    for line in lines:
         print(line, flush=True)
-    if any(o.status in ("failed", "blocked") for o in outcomes):
-        print(f"table not written: rerun the same command to finish the sweep ({out})")
-        return 1
-
-    eval_dirs = [u.folder for u in units if not u.is_train]
-    table = out / "table"
-    paths = result_table(eval_dirs, table)
-    rows = read_rows(eval_dirs)
-    if args.compare is not None:
-        pairs = _pairs(args.compare)
-    elif args.heuristics:
-        best = summarise(read_rows([out / "eval" / "heuristics"]))[0].policy
-        pairs = [(a, best) for a in args.algo]
-    else:
-        pairs = []
-    if pairs and n >= 2:
-        paths.append(paired_table(rows, pairs, table))
-    paths.append(learning_curves([u.folder for u in units if u.is_train],
-                                 table / "learning_curves.png", eval_dirs=eval_dirs))  # fmt: skip
     for p in paths:
         print(f"wrote {p}")
-    return 0
+    return 0 if paths else 1
 
 
 def _say(line: str) -> None:
     print(f"{time.strftime('%H:%M:%S')} {line}", flush=True)
-
-
-def _same_sweep(out: Path, config: dict[str, Any]) -> None:
-    """Refuse to finish a sweep in ``out`` with settings its finished units did not use."""
-    saved_path = out / "config.yaml"
-    if not saved_path.is_file():
-        return
-    saved = yaml.safe_load(saved_path.read_text()) or {}
-    diffs = [f"{k}: {saved.get(k)!r} there, {config[k]!r} now" for k in SWEEP_FIXED
-             if saved.get(k) != config[k]]  # fmt: skip
-    if diffs:
-        msg = f"{out} holds a sweep with other settings ({'; '.join(diffs)}): use another --out"
-        raise ValueError(msg)
-
-
-def _sweep_episode_set(
-    args: argparse.Namespace, sdir: Path, out: Path, cfg: TrainConfig
-) -> EpisodeSet:
-    """The sweep's one episode set: kept from an earlier run, copied from --episode-set, or drawn."""
-    path = out / "episode_set.json"
-    if args.episode_set:
-        episodes = _saved_episode_set(args.episode_set, sdir, args.traffic)
-    elif path.is_file():
-        return EpisodeSet.load(path)
-    else:
-        episodes = new_episode_set(sdir, n=args.episodes or 20, seed=args.seed,
-                                   shift=cfg.env.shift, holdout_days=cfg.env.holdout_days,
-                                   traffic=args.traffic, incidents_file=args.incidents_file)  # fmt: skip
-    if path.is_file() and EpisodeSet.load(path) != episodes:
-        raise ValueError(
-            f"{path} is another episode set than {args.episode_set}: use another --out"
-        )
-    episodes.save(path)
-    return episodes
