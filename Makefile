@@ -88,6 +88,28 @@ sweep: SEEDS = 5
 sweep: $(STAMP)
 	$(PATROL) agents sweep --scenario $(SCENARIO) --algo $(ALGOS) --seeds $(SEEDS) --shifts $(SHIFTS) --episodes $(EVAL_EPISODES) --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(if $(filter local,$(RAY)),--ray,$(if $(RAY),--ray $(RAY)))
 
+# The study's experiments (docs/experiments.md): experiments/configs/<name>.yaml into
+# RUNS_DIR/experiments/<name>/; BUDGET=quick|paper; JOBS and RAY as for sweep. A rerun finishes
+# what a stopped one left. paper-quick: every experiment at the quick budget (synthetic city).
+BUDGET      ?= quick
+EXPERIMENTS := dqn-vs-ddqn ddqn-vs-ppo baselines cross-city noise
+RAY_FLAG     = $(if $(filter local,$(RAY)),--ray,$(if $(RAY),--ray $(RAY)))
+.PHONY: experiments-list paper-quick paper $(EXPERIMENTS)
+$(EXPERIMENTS): $(STAMP)
+	$(PATROL) experiments run $@ --budget $(BUDGET) --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(RAY_FLAG)
+
+experiments-list: $(STAMP)
+	$(PATROL) experiments list --budget $(BUDGET) --runs-dir $(RUNS_DIR)
+
+build/scenarios/synthetic/scenario.yaml: $(STAMP)
+	$(PATROL) nets build --scenario synthetic
+
+paper-quick: build/scenarios/synthetic/scenario.yaml
+	for e in $(EXPERIMENTS); do $(PATROL) experiments run $$e --budget quick --jobs 2 --runs-dir $(RUNS_DIR) $(RAY_FLAG) || exit 1; done
+
+paper: $(STAMP)
+	for e in $(EXPERIMENTS); do $(PATROL) experiments run $$e --budget paper --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(RAY_FLAG) || exit 1; done
+
 # Incidents -> risk tables of a built scenario (docs/risk.md); FIT_* are inclusive local dates.
 INCIDENTS ?= $(RUNS_DIR)/data/$(CITY)/incidents.parquet
 FIT_START ?= 2024-01-01

@@ -34,6 +34,10 @@ STAGES: dict[str, tuple[str, list[str]]] = {
         "train and evaluate patrol agents (DQN, DDQN, PPO, A2C, heuristics)",
         ["experiments.commands.agents"],
     ),
+    "experiments": (
+        "the study's experiments as configs: run, list (docs/experiments.md)",
+        ["experiments.commands.experiments"],
+    ),
     "demo": ("the embedded end-to-end demo (make run)", ["experiments.commands.demo"]),
     "bench": ("benchmarks: runs/bench/<name>.json", ["experiments.commands.bench"]),
 }

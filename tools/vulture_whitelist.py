@@ -37,3 +37,14 @@ CORE_COLUMNS  # forecasting.incidents.schema: the core column names of incidents
 
 # Gymnasium entry point named by string in patrol_sim/__init__.py's registration.
 _.make_env  # patrol_sim.default_scenario.make_env
+
+# experiments/study_files.py: the experiment folder's contract, read by the report (issue 18's
+# report half, `patrol experiments report`) and written by `patrol experiments run`.
+REPORT_SUBDIR
+FAIRNESS_FILE
+FAIRNESS_COLUMNS
+_.caption
+_.experiment
+_.scenarios
+_.maps
+read_summary

@@ -1,0 +1,24 @@
+# Every learner beside every heuristic on the operational metrics of the agents table, per city.
+title: "Learners and heuristics on the operational metrics, per city"
+analysis: baselines
+algos: [dqn, ddqn, ppo, a2c]
+heuristics: [risk-tour, idleness, greedy, fixed-loop, random]
+obs_mode: local
+shift: EVENING
+holdout_days: 7
+budgets:
+  quick:
+    seeds: 2
+    shifts: 1
+    episodes: 2
+    cities:
+      synthetic: {train: none, eval: none}
+  paper:
+    seeds: 10
+    shifts: 100
+    episodes: 20
+    cities:
+      seattle-downtown: {train: replay, eval: micro}
+      dc-downtown: {train: replay, eval: replay}
+notes:
+  - "dc-downtown is evaluated in replay, not micro (a DC shift in micro takes over an hour)"

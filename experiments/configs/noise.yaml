@@ -1,0 +1,32 @@
+# Every learner and heuristic under rising telemetry noise: trained with the default telemetry
+# (noise × 1), evaluated at each level (TelemetryConfig.scaled multiplies GNSS, visual, fuel
+# and speed noise, and the risk features' noise under GNSS loss).
+title: "Reward and risk covered under rising telemetry noise (trained at × 1)"
+analysis: noise
+algos: [dqn, ddqn, ppo, a2c]
+heuristics: [risk-tour, idleness, greedy, fixed-loop, random]
+noise: [1, 2, 4, 8]
+obs_mode: local
+shift: EVENING
+holdout_days: 7
+claims:
+  - claim: "PPO is the most resilient to telemetry noise"
+    study: "PPO degrades least"
+    check: {most_resilient: ppo}
+budgets:
+  quick:
+    seeds: 2
+    shifts: 1
+    episodes: 2
+    cities:
+      synthetic: {train: none, eval: none}
+  paper:
+    seeds: 10
+    shifts: 100
+    episodes: 20
+    cities:
+      seattle-downtown: {train: replay, eval: micro}
+      dc-downtown: {train: replay, eval: replay}
+notes:
+  - "trained clean (the default telemetry) and evaluated noisy; training at each level is not run"
+  - "dc-downtown is evaluated in replay, not micro (a DC shift in micro takes over an hour)"

@@ -1,0 +1,219 @@
+"""`patrol experiments run|list`: one experiment of the study, from its config to its folder.
+
+:func:`run_experiment` expands the config (``experiments.study_config``), runs
+every unit that is not finished (locally, ``jobs`` at a time, or on Ray: the
+sweep's own machinery, so a killed run, re-run, finishes the rest), then
+gathers what the units wrote into ``RUNS_DIR/experiments/<name>/``
+(``experiments.study_files``): ``curves.csv``, ``episodes.csv``, the tables and
+``summary.json`` (``experiments.study_tables``), with ``run.json`` and ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import re
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from experiments import study_config, study_tables, sweep
+from experiments.patrol_runs import EPISODE_COLUMNS
+from experiments.runinfo import write_run_info
+from experiments.study_config import Expansion, StudyConfig
+from experiments.study_files import (
+    CURVE_COLUMNS,
+    CURVES_FILE,
+    EPISODE_KEYS,
+    EPISODES_FILE,
+    Summary,
+    experiment_dir,
+    write_summary,
+)
+from experiments.sweep_run import PreparedSweep, execute, failed, prepare_sweep
+
+_SEEDED = re.compile(r"^(?P<algo>.+)-seed(?P<seed>\d+)$")
+DEFAULT_RISK = "scenario"  # the forecaster column: the scenario's own risk tables
+
+
+@dataclasses.dataclass
+class Plan:
+    """An experiment's units: each city's prepared sweep and the evaluations it adds."""
+
+    expansion: Expansion
+    sweeps: dict[str, PreparedSweep]  # city -> its sweep
+    extra: list[tuple[sweep.Unit, dict[str, Any]]]  # unit, the keys of its rows
+
+    @property
+    def units(self) -> list[sweep.Unit]:
+        return [u for p in self.sweeps.values() for u in p.units] + [u for u, _ in self.extra]
+
+
+def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None = None,
+         jobs: int = 1, ray: str | None = None) -> Plan:  # fmt: skip
+    """Expand the config and prepare its sweeps (episode sets drawn or kept, run.json written)."""
+    from experiments.paths import resolve_scenario
+
+    cities = cfg.budget(budget).cities
+    dirs = {c.scenario: resolve_scenario(c.scenario, build_dir).resolve() for c in cities}
+    exp = study_config.expand(cfg, budget, runs_dir=runs_dir, scenario_dirs=dirs, jobs=jobs,
+                              ray=ray)  # fmt: skip
+    sweeps = {s.city.scenario: prepare_sweep(s.settings, prefix=f"{s.key}/") for s in exp.sweeps}
+    extra: list[tuple[sweep.Unit, dict[str, Any]]] = []
+    for s in exp.sweeps:
+        p = sweeps[s.city.scenario]
+        if cfg.analysis == "noise":
+            for u in study_config.noise_units(p.units, cfg.noise, p.out, f"{s.key}/"):
+                level = float(u.name.split("/")[-2].removeprefix("noise-"))
+                extra.append(
+                    (u, _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, level))
+                )
+        if cfg.analysis == "cross-city":
+            for other in exp.sweeps:
+                if other.city.scenario == s.city.scenario:
+                    continue  # the native runs
+                src = sweeps[other.city.scenario]
+                for u in study_config.transfer_units(src.units, p.units, p.out, f"{s.key}/",
+                                                     other.city.scenario):  # fmt: skip
+                    keys = _keys(other.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
+                    extra.append((u, keys))
+    return Plan(exp, sweeps, extra)
+
+
+def _keys(trained_on: str, scenario: str, traffic: str, noise: float) -> dict[str, Any]:
+    return {"trained_on": trained_on, "scenario": scenario, "traffic": traffic, "noise": noise,
+            "forecaster": DEFAULT_RISK}  # fmt: skip
+
+
+def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | None = None,
+                   jobs: int = 1, ray: str | None = None,
+                   say: sweep.Report = print) -> tuple[list[str], Path | None]:  # fmt: skip
+    """Run (or finish) the experiment; (lines saying what ran, its folder or None if a unit
+    failed: rerunning the same command finishes it)."""
+    t0 = time.perf_counter()
+    cfg = study_config.load(name)
+    p = plan(cfg, budget, runs_dir=runs_dir, build_dir=build_dir, jobs=jobs, ray=ray)
+    outcomes = execute(p.units, jobs=jobs, ray=ray, say=say)
+    lines = sweep.summary(outcomes)
+    if failed(outcomes):
+        lines.append(f"experiment {cfg.name} not finished: rerun the same command to finish it")
+        return lines, None
+    folder = experiment_dir(runs_dir, cfg.name)
+    folder.mkdir(parents=True, exist_ok=True)
+    episodes = collect_episodes(p)
+    curves = collect_curves(p)
+    _write_csv(folder / EPISODES_FILE, [*EPISODE_KEYS, *EPISODE_COLUMNS], episodes)
+    _write_csv(folder / CURVES_FILE, CURVE_COLUMNS, curves)
+    tables, claims, notes = study_tables.analyse(cfg, budget, episodes, folder)
+    b = p.expansion.budget
+    summary = Summary(
+        experiment=cfg.name, title=cfg.title, budget=budget, command=_command(), seeds=p.expansion.seeds,
+        scenarios=[c.scenario for c in b.cities], dates=_dates(p),
+        traffic={c.scenario: f"train {c.train_traffic}, evaluate {c.eval_traffic}"
+                 for c in b.cities},
+        wall_s=time.perf_counter() - t0, tables=tables, figures=[], claims=claims,
+        notes=[*cfg.notes, *notes],
+    )  # fmt: skip
+    write_summary(folder, summary)
+    write_run_info(folder, config={"experiment": cfg.name, "budget": budget,
+                                   "config": cfg.path.read_text(), "sweeps":
+                                   {c: str(s.out) for c, s in p.sweeps.items()}},
+                   seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()]])  # fmt: skip
+    lines.append(f"wrote {folder}")
+    return lines, folder
+
+
+def _command() -> str:
+    return shlex.join(["patrol", *sys.argv[1:]]) if sys.argv[1:2] == ["experiments"] else ""
+
+
+def _dates(p: Plan) -> dict[str, Any]:
+    from agents.episodes import EpisodeSet, split_dates
+
+    out = {}
+    for city, s in p.sweeps.items():
+        train, held_out = split_dates(s.settings.scenario, p.expansion.config.holdout_days)
+        used = EpisodeSet.load(s.out / "episode_set.json")
+        out[city] = {"train": [train[0], train[-1]], "eval": sorted({e.date for e in used.episodes}),
+                     "held_out": [held_out[0], held_out[-1]], "shift": used.shift}  # fmt: skip
+    return out
+
+
+def collect_episodes(p: Plan) -> list[dict[str, Any]]:
+    """Every evaluation row of the experiment's policies, with the keys that tell them apart."""
+    cfg = p.expansion.config
+    wanted = set(cfg.algos) | set(cfg.heuristics)
+    sources: list[tuple[sweep.Unit, dict[str, Any]]] = []
+    for s in p.expansion.sweeps:
+        keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
+        sources += [(u, keys) for u in p.sweeps[s.city.scenario].units if not u.is_train]
+    rows = []
+    for u, keys in [*sources, *p.extra]:
+        for r in _read_csv(u.folder / "episodes.csv"):
+            m = _SEEDED.match(r["policy"])
+            algo, seed = (m["algo"], m["seed"]) if m else (r["policy"], "")
+            if algo in wanted:
+                rows.append({**keys, "algo": algo, "run_seed": seed, **r})
+    return rows
+
+
+def collect_curves(p: Plan) -> list[dict[str, Any]]:
+    """Reward per training shift of every trained run of the experiment."""
+    rows = []
+    for city, s in p.sweeps.items():
+        for u in s.units:
+            if not u.is_train:
+                continue
+            algo, seed = _SEEDED.match(u.folder.name).groups()  # type: ignore[union-attr]
+            for k, r in enumerate(_read_csv(u.folder / "episodes.csv")):
+                rows.append({"scenario": city, "policy": u.folder.name, "algo": algo,
+                             "seed": seed, "shift": k, "reward": r["reward"]})  # fmt: skip
+    return rows
+
+
+def status(cfg: StudyConfig, budget: str, *, runs_dir: Path,
+           build_dir: str | None = None) -> tuple[int, int, str]:  # fmt: skip
+    """(finished units, all units, a word on the folder) without preparing anything."""
+    from experiments.paths import resolve_scenario
+
+    try:
+        dirs = {c.scenario: resolve_scenario(c.scenario, build_dir).resolve()
+                for c in cfg.budget(budget).cities}  # fmt: skip
+    except FileNotFoundError as exc:
+        return 0, 0, f"not built: {str(exc).split(': run ')[-1]}"
+    exp = study_config.expand(cfg, budget, runs_dir=runs_dir, scenario_dirs=dirs)
+    base: dict[str, list[sweep.Unit]] = {}
+    for s in exp.sweeps:
+        base[s.city.scenario] = sweep.units(
+            s.settings.out or Path(), scenario=s.settings.scenario,
+            cpus=dict.fromkeys(s.settings.algos, 1), seeds=s.settings.seeds, sets=s.settings.sets,
+            shifts=s.settings.shifts, heuristics=s.settings.heuristics,
+            episodes=s.settings.episodes or 0, seed=0,
+        )  # fmt: skip
+    units = [u for us in base.values() for u in us]
+    for s in exp.sweeps:
+        out, here = s.settings.out or Path(), base[s.city.scenario]
+        if cfg.analysis == "noise":
+            units += study_config.noise_units(here, cfg.noise, out, "")
+        if cfg.analysis == "cross-city":
+            for city, there in base.items():
+                if city != s.city.scenario:
+                    units += study_config.transfer_units(there, here, out, "", city)
+    done = sum(u.finished() is not None for u in units)
+    folder = experiment_dir(runs_dir, cfg.name)
+    word = "summary written" if (folder / "summary.json").is_file() else "no summary yet"
+    return done, len(units), word
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _write_csv(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)

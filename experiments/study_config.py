@@ -1,0 +1,262 @@
+"""The study's experiments as data: ``experiments/configs/<name>.yaml`` and its expansion.
+
+A config names what an experiment compares (``analysis``, ``algos``,
+``heuristics``, ``compare`` pairs, ``noise`` levels, the study's ``claims``)
+and, per named budget (``quick``, ``paper``), the seeds, the training shifts,
+the evaluation episodes and the cities with their training and evaluation
+traffic modes. :func:`expand` turns one (config, budget) into sweep units
+(``experiments.sweep``):
+
+- one sweep per city (``experiments.sweep_run``): a training run per (algorithm,
+  seed), its evaluation and the heuristics', on one saved set of held-out shifts
+  (the shipped configs all name the five heuristics, so that they find one
+  heuristics unit finished: another list evaluates them again).
+  The sweep's folder, ``RUNS_DIR/experiments/_sweeps/<city>/<budget key>/``, is
+  keyed by what its units depend on (shifts, episodes, traffic modes, observation,
+  shift, held-out days), so experiments of the same budget share their trained runs
+  and evaluations: ``ddqn-vs-ppo`` does not train DDQN again after ``dqn-vs-ddqn``.
+- ``noise``: every evaluation again at each telemetry noise level (``--noise``).
+- ``cross-city``: every trained run of one city evaluated on the other's episode set.
+
+Training dates are the scenario's window less its last ``holdout_days`` dates,
+which are the held-out evaluation dates (``agents.episodes.split_dates``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from experiments import sweep
+from experiments.study_files import EXPERIMENTS_SUBDIR
+from experiments.sweep_run import SWEEP_HEURISTICS, SweepSettings
+
+ANALYSES = ("compare", "baselines", "cross-city", "noise")
+TRAFFIC_MODES = ("micro", "replay", "none")
+SWEEPS_SUBDIR = "_sweeps"
+
+
+class StudyConfigError(ValueError):
+    """An experiment config that is missing or malformed."""
+
+
+@dataclass(frozen=True)
+class City:
+    scenario: str
+    train_traffic: str
+    eval_traffic: str
+
+
+@dataclass(frozen=True)
+class Budget:
+    name: str
+    seeds: int
+    shifts: int
+    episodes: int
+    cities: tuple[City, ...]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One of the study's claims and how to check it (``analysis`` reads the keys it knows)."""
+
+    claim: str
+    study: str
+    check: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    name: str
+    title: str
+    analysis: str
+    algos: tuple[str, ...]
+    heuristics: tuple[str, ...]
+    budgets: dict[str, Budget]
+    compare: tuple[tuple[str, str], ...] = ()
+    noise: tuple[float, ...] = ()
+    obs_mode: str = "local"
+    shift: str = "EVENING"
+    holdout_days: int = 7
+    sets: tuple[str, ...] = ()
+    claims: tuple[Claim, ...] = ()
+    notes: tuple[str, ...] = ()
+    path: Path = Path()
+
+    def budget(self, name: str) -> Budget:
+        if name not in self.budgets:
+            msg = f"{self.path}: no budget {name!r}; it has {sorted(self.budgets)}"
+            raise StudyConfigError(msg)
+        return self.budgets[name]
+
+
+def configs_dir() -> Path:
+    return Path(str(resources.files("experiments") / "configs"))
+
+
+def config_names() -> list[str]:
+    return sorted(p.stem for p in configs_dir().glob("*.yaml"))
+
+
+def load(name_or_path: str | Path) -> StudyConfig:
+    """A config by name (``experiments/configs/<name>.yaml``) or path, checked."""
+    path = Path(name_or_path)
+    if not path.is_file():
+        path = configs_dir() / f"{name_or_path}.yaml"
+    if not path.is_file():
+        msg = f"no experiment config {name_or_path!r}: choose from {config_names()}"
+        raise StudyConfigError(msg)
+    raw = yaml.safe_load(path.read_text()) or {}
+    try:
+        return _parse(path, dict(raw))
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, StudyConfigError):
+            raise
+        raise StudyConfigError(f"{path}: {type(exc).__name__}: {exc}") from exc
+
+
+def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
+    from agents.config import CONFIG_CLASSES
+
+    def need(cond: bool, what: str) -> None:
+        if not cond:
+            raise StudyConfigError(f"{path}: {what}")
+
+    analysis = raw.pop("analysis")
+    need(analysis in ANALYSES, f"analysis {analysis!r} is not one of {ANALYSES}")
+    algos = tuple(raw.pop("algos", []))
+    need(set(algos) <= set(CONFIG_CLASSES), f"algos {list(algos)}: of {sorted(CONFIG_CLASSES)}")
+    heuristics = tuple(raw.pop("heuristics", SWEEP_HEURISTICS))
+    need(set(heuristics) <= set(SWEEP_HEURISTICS), f"heuristics: of {SWEEP_HEURISTICS}")
+    compare = []
+    for item in raw.pop("compare", []):
+        a, sep, b = str(item).partition(":")
+        need(bool(sep and a and b), f"compare {item!r} is not A:B (e.g. ppo:ddqn)")
+        compare.append((a, b))
+    budgets = {}
+    for bname, b in dict(raw.pop("budgets")).items():
+        cities = []
+        for scenario, modes in dict(b.pop("cities")).items():
+            modes = dict(modes or {})
+            city = City(scenario, modes.pop("train", "replay"), modes.pop("eval", "micro"))
+            need(not modes, f"budget {bname}, city {scenario}: unknown keys {sorted(modes)}")
+            need(city.train_traffic in TRAFFIC_MODES and city.eval_traffic in TRAFFIC_MODES,
+                 f"budget {bname}, city {scenario}: traffic of {TRAFFIC_MODES}")  # fmt: skip
+            cities.append(city)
+        budgets[bname] = Budget(bname, int(b.pop("seeds")), int(b.pop("shifts")),
+                                int(b.pop("episodes")), tuple(cities))  # fmt: skip
+        need(not b, f"budget {bname}: unknown keys {sorted(b)}")
+        need(budgets[bname].seeds >= 1 and budgets[bname].episodes >= 1,
+             f"budget {bname}: at least one seed and one episode")  # fmt: skip
+    claims = tuple(Claim(c.pop("claim"), str(c.pop("study")), dict(c.pop("check", {})))
+                   for c in raw.pop("claims", []))  # fmt: skip
+    cfg = StudyConfig(
+        name=path.stem, title=raw.pop("title"), analysis=analysis, algos=algos,
+        heuristics=heuristics, budgets=budgets, compare=tuple(compare),
+        noise=tuple(float(x) for x in raw.pop("noise", [])),
+        obs_mode=raw.pop("obs_mode", "local"), shift=raw.pop("shift", "EVENING"),
+        holdout_days=int(raw.pop("holdout_days", 7)), sets=tuple(raw.pop("set", [])),
+        claims=claims, notes=tuple(raw.pop("notes", [])), path=path,
+    )  # fmt: skip
+    need(not raw, f"unknown keys {sorted(raw)}")
+    need(analysis != "noise" or bool(cfg.noise), "a noise experiment needs noise levels")
+    need(analysis != "cross-city" or all(len(b.cities) >= 1 for b in budgets.values()),
+         "a cross-city experiment needs cities")  # fmt: skip
+    return cfg
+
+
+@dataclass
+class CitySweep:
+    """One city's sweep of an experiment, and the extra evaluations the experiment adds."""
+
+    city: City
+    settings: SweepSettings
+    key: str  # the unit-name prefix: <city>/<budget key>
+
+
+@dataclass
+class Expansion:
+    config: StudyConfig
+    budget: Budget
+    sweeps: list[CitySweep]
+
+    @property
+    def seeds(self) -> list[int]:
+        return list(range(self.budget.seeds))
+
+
+def expand(
+    cfg: StudyConfig, budget: str, *, runs_dir: Path, scenario_dirs: dict[str, Path], jobs: int = 1,
+    ray: str | None = None,
+) -> Expansion:  # fmt: skip
+    """The sweeps of (config, budget); ``scenario_dirs``: each city's built folder."""
+    b = cfg.budget(budget)
+    sweeps = []
+    for city in b.cities:
+        budget_key = (f"{b.shifts}shifts-{b.episodes}ep-train-{city.train_traffic}"
+                      f"-eval-{city.eval_traffic}-{cfg.obs_mode}-{cfg.shift.lower()}"
+                      f"-holdout{cfg.holdout_days}")  # fmt: skip
+        key = f"{city.scenario}/{budget_key}"
+        sets = [f"env.traffic={city.train_traffic}", f"env.obs_mode={cfg.obs_mode}",
+                f"env.shift={cfg.shift}", f"env.holdout_days={cfg.holdout_days}",
+                "logger.progress=false", *cfg.sets]  # fmt: skip
+        sweeps.append(CitySweep(city, SweepSettings(
+            scenario=scenario_dirs[city.scenario], algos=list(cfg.algos),
+            seeds=list(range(b.seeds)), shifts=b.shifts, sets=sets,
+            heuristics=list(cfg.heuristics), episodes=b.episodes, seed=0,
+            traffic=city.eval_traffic, compare=[],
+            out=Path(runs_dir) / EXPERIMENTS_SUBDIR / SWEEPS_SUBDIR / key, jobs=jobs, ray=ray,
+        ), key))  # fmt: skip
+    return Expansion(cfg, b, sweeps)
+
+
+def noise_units(base: list[sweep.Unit], levels: tuple[float, ...], out: Path,
+                prefix: str) -> list[sweep.Unit]:  # fmt: skip
+    """Each evaluation unit of a sweep again at every noise level but 1 (the sweep's own)."""
+    found = []
+    for level in levels:
+        if level == 1.0:
+            continue
+        for u in base:
+            if u.is_train:
+                continue
+            run = u.folder.name
+            folder = out / f"noise-{level:g}" / run
+            argv = _with_out(u.argv, folder) + ("--noise", f"{level:g}")
+            found.append(sweep.Unit(f"{prefix}noise-{level:g}/{run}", folder, argv,
+                                    out / "logs" / f"noise-{level:g}-{run}.log", needs=u.needs,
+                                    rows=u.rows, policy=u.policy))  # fmt: skip
+    return found
+
+
+def transfer_units(source: list[sweep.Unit], target: list[sweep.Unit], out: Path,
+                   prefix: str, source_name: str) -> list[sweep.Unit]:  # fmt: skip
+    """Every trained run of the source city's sweep on the target city's episode set."""
+    evals = {u.needs: u for u in target if u.needs}
+    template = next(iter(evals.values()), None)
+    if template is None:
+        return []
+    found = []
+    for u in source:
+        if not u.is_train:
+            continue
+        run = u.folder.name
+        folder = out / f"transfer-from-{source_name}" / run
+        argv = list(template.argv)
+        argv[argv.index("--policy") + 1] = f"{run}={u.folder}"
+        found.append(sweep.Unit(f"{prefix}transfer-from-{source_name}/{run}", folder,
+                                _with_out(tuple(argv), folder),
+                                out / "logs" / f"transfer-{source_name}-{run}.log", needs=u.name,
+                                rows=frozenset((run, e) for _, e in template.rows),
+                                policy=u.folder / "policy.pt"))  # fmt: skip
+    return found
+
+
+def _with_out(argv: tuple[str, ...], folder: Path) -> tuple[str, ...]:
+    a = list(argv)
+    a[a.index("--out") + 1] = str(folder)
+    return tuple(a)

@@ -1,0 +1,215 @@
+"""An experiment's tables and its claims, from the rows of its ``episodes.csv``.
+
+Every table is mean ± 95 % CI per policy (``agents.results.summarise``: over
+trained seeds for a learner, over the episodes for a heuristic), one block per
+city (and noise level, and training city); then what the analysis adds:
+
+- ``compare``: the paired t-test of each ``A:B`` pair on the same saved shifts
+  (per shift, a learner's value is the mean over its seeds), ``experiments.stats.paired_t``;
+- ``cross-city``: retention per algorithm and direction, with the naive ratio;
+- ``noise``: each policy's reward at the highest noise level as a share of its
+  reward at level 1 (the telemetry it trained with).
+
+A claim of the study is only judged ("agrees" / "disagrees") at the ``paper``
+budget; a smaller budget's numbers are "not comparable".
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.results import TABLE_METRICS, _pm, per_episode, summarise
+from experiments import stats
+from experiments.study_config import StudyConfig
+from experiments.study_files import Claim
+
+TABLE_MD, TABLE_CSV = "table.md", "table.csv"
+PAPER = "paper"
+
+
+def analyse(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
+            folder: Path) -> tuple[list[str], list[Claim], list[str]]:  # fmt: skip
+    """Write table.md and table.csv; (the tables, the claims, notes) for summary.json."""
+    group = ["scenario", "trained_on", "noise"]
+    blocks = _blocks(rows, group)
+    md = [f"# {cfg.title}", "", f"Budget `{budget}`. Mean ± 95 % CI: learners over "
+          "independently trained seeds (each seed's mean over the paired evaluation "
+          "shifts), heuristics over the shifts.", ""]  # fmt: skip
+    csv_rows = []
+    for key, block in blocks.items():
+        md += [f"## {_title(dict(zip(group, key, strict=True)))}", "", *_md_table(block), ""]
+        for ln in summarise(block):
+            values = {f"{k}{s}": x for k, _ in TABLE_METRICS
+                      for s, x in zip(("", "_ci95"), ln.stats[k], strict=True)}  # fmt: skip
+            csv_rows.append({**dict(zip(group, key, strict=True)), "policy": ln.policy,
+                             "seeds": ln.seeds, "episodes": ln.episodes, **values})  # fmt: skip
+    claims: list[Claim] = []
+    notes: list[str] = []
+    if cfg.analysis == "compare":
+        md += _compare(cfg, budget, blocks, claims)
+    elif cfg.analysis == "cross-city":
+        md += _cross_city(cfg, budget, rows, claims, notes)
+    elif cfg.analysis == "noise":
+        md += _noise(cfg, budget, rows, claims)
+    (folder / TABLE_MD).write_text("\n".join(md) + "\n")
+    cols = [*group, "policy", "seeds", "episodes",
+            *[f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]]  # fmt: skip
+    with (folder / TABLE_CSV).open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(csv_rows)
+    return [TABLE_MD], claims, notes
+
+
+def _blocks(rows: list[dict[str, Any]], group: list[str]) -> dict[tuple, list[dict[str, Any]]]:
+    out: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        out[tuple(r[k] for k in group)].append({k: str(v) for k, v in r.items()})
+    return dict(sorted(out.items(), key=lambda kv: tuple(map(str, kv[0]))))
+
+
+def _title(key: dict[str, Any]) -> str:
+    t = key["scenario"]
+    if key["trained_on"] != key["scenario"]:
+        t += f", trained on {key['trained_on']}"
+    if float(key["noise"]) != 1.0:
+        t += f", telemetry noise × {float(key['noise']):g}"
+    return t
+
+
+def _md_table(rows: list[dict[str, Any]]) -> list[str]:
+    head = ["policy", "seeds", "shifts", *[label for _, label in TABLE_METRICS]]
+    md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for ln in summarise(rows):
+        cells = [ln.policy, str(ln.seeds or "—"), str(ln.episodes)]
+        md.append("| " + " | ".join(cells + [_pm(*ln.stats[k]) for k, _ in TABLE_METRICS]) + " |")
+    return md
+
+
+def _shift_values(rows: list[dict[str, Any]], policy: str, key: str = "reward") -> dict[int, float]:
+    return per_episode(rows, policy, key)
+
+
+def _compare(cfg: StudyConfig, budget: str, blocks: dict[tuple, list[dict[str, Any]]],
+             claims: list[Claim]) -> list[str]:  # fmt: skip
+    md = ["## Paired t-tests (reward, the same saved shifts)", "",
+          "| city | a − b | shifts | t (df) | p | mean difference [95 % CI] | d_z |",
+          "|---|---|---|---|---|---|---|"]  # fmt: skip
+    tests: dict[tuple[str, str, str], stats.PairedTest] = {}
+    for (scenario, trained_on, noise), block in blocks.items():
+        if trained_on != scenario or float(noise) != 1.0:
+            continue
+        for a, b in cfg.compare:
+            va, vb = _shift_values(block, a), _shift_values(block, b)
+            common = sorted(va.keys() & vb.keys())
+            if len(common) < 2:
+                md.append(f"| {scenario} | {a} − {b} | {len(common)} | too few shifts to pair |||")
+                continue
+            t = stats.paired_t([va[k] for k in common], [vb[k] for k in common])
+            tests[(scenario, a, b)] = t
+            md.append(f"| {scenario} | {a} − {b} | {t.n} | {t.t:.2f} ({t.df}) | {t.p:.2g} | "
+                      f"{t.mean_diff:.1f} [{t.ci[0]:.1f}, {t.ci[1]:.1f}] | {t.d_z:.2f} |")  # fmt: skip
+    md += ["", "Per shift, a learner's reward is the mean over its trained seeds.", ""]
+    for c in cfg.claims:
+        a, b = c.check.get("better", ""), c.check.get("worse", "")
+        found = {s: t for (s, x, y), t in tests.items() if (x, y) == (a, b)}
+        measured = "; ".join(f"{s}: {t.line()}" for s, t in found.items()) or "not measured"
+        verdict = "not comparable"
+        if budget == PAPER and found:
+            ok = all(t.p < 0.05 and t.mean_diff > 0 for t in found.values())
+            verdict = "agrees" if ok else "disagrees"
+        claims.append(Claim(c.claim, c.study, measured, verdict))  # type: ignore[arg-type]
+    return md
+
+
+def _matrix(rows: list[dict[str, Any]], algo: str) -> np.ndarray:
+    """[seeds × shifts] reward of one algorithm's rows."""
+    by_seed: dict[str, dict[int, float]] = defaultdict(dict)
+    for r in rows:
+        if r["algo"] == algo:
+            by_seed[str(r["run_seed"])][int(r["episode"])] = float(r["reward"])
+    shifts = sorted(set.intersection(*(set(v) for v in by_seed.values()))) if by_seed else []
+    return np.array([[v[k] for k in shifts] for _, v in sorted(by_seed.items())])
+
+
+def _cross_city(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
+                claims: list[Claim], notes: list[str]) -> list[str]:  # fmt: skip
+    md = ["## Retention: (R_transfer − R_random) ÷ (R_native − R_random)", "",
+          "| trained on → evaluated on | algorithm | retention [95 % CI] | naive R_transfer ÷ "
+          "R_native [95 % CI] | R_transfer | R_native | R_random |",
+          "|---|---|---|---|---|---|---|"]  # fmt: skip
+    cities = sorted({r["scenario"] for r in rows})
+    if len(cities) < 2:
+        notes.append("one city at this budget: every agent is native, no transfer is measured")
+    found: dict[str, list[stats.Retention]] = defaultdict(list)
+    for target in cities:
+        here = [r for r in rows if r["scenario"] == target and float(r["noise"]) == 1.0]
+        native = [r for r in here if r["trained_on"] == target]
+        rnd = _shift_values(native, "random")
+        for source in cities:
+            if source == target:
+                continue
+            moved = [r for r in here if r["trained_on"] == source]
+            for algo in cfg.algos:
+                t, n = _matrix(moved, algo), _matrix(native, algo)
+                if t.size == 0 or n.size == 0:
+                    continue
+                shifts = sorted(rnd)[: t.shape[1]]
+                ret = stats.retention(t, n, np.array([rnd[k] for k in shifts]))
+                found[algo].append(ret)
+                md.append(f"| {source} → {target} | {algo} | {_pct(ret.retention, ret.ci)} | "
+                          f"{_pct(ret.naive, ret.naive_ci)} | {ret.r_transfer:.1f} | "
+                          f"{ret.r_native:.1f} | {ret.r_random:.1f} |")  # fmt: skip
+    md += ["", "Bootstrap CI over the seeds of both sides and the shifts (10 000 draws, "
+           "seeded); the naive ratio misleads when rewards are negative or near random's.", ""]  # fmt: skip
+    for c in cfg.claims:
+        algo, value = c.check.get("algo", ""), float(c.check.get("retention", math.nan))
+        got = found.get(algo, [])
+        measured = "; ".join(_pct(r.retention, r.ci) for r in got) or "not measured"
+        verdict = "not comparable"
+        if budget == PAPER and got:
+            inside = all(r.ci[0] <= value <= r.ci[1] for r in got)
+            verdict = "agrees" if inside else "disagrees"
+        claims.append(Claim(c.claim, c.study, measured, verdict))  # type: ignore[arg-type]
+    return md
+
+
+def _pct(x: float, ci: tuple[float, float]) -> str:
+    return f"{100 * x:.1f} % [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+
+
+def _noise(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
+           claims: list[Claim]) -> list[str]:  # fmt: skip
+    top = max(cfg.noise)
+    md = [f"## Reward kept at telemetry noise × {top:g} (share of the reward at × 1)", "",
+          "| city | policy | reward × 1 | reward at the top level | kept |", "|---|---|---|---|---|"]  # fmt: skip
+    kept: dict[str, list[float]] = defaultdict(list)
+    for city in sorted({r["scenario"] for r in rows}):
+        here = [r for r in rows if r["scenario"] == city and r["trained_on"] == city]
+        for policy in [*cfg.algos, *cfg.heuristics]:
+            at = {lvl: [r for r in here if r["algo"] == policy and float(r["noise"]) == lvl]
+                  for lvl in (1.0, top)}  # fmt: skip
+            if not at[1.0] or not at[top]:
+                continue
+            r1 = float(np.mean([float(r["reward"]) for r in at[1.0]]))
+            rt = float(np.mean([float(r["reward"]) for r in at[top]]))
+            share = rt / r1 if r1 else math.nan
+            if policy in cfg.algos:
+                kept[policy].append(share)
+            md.append(f"| {city} | {policy} | {r1:.1f} | {rt:.1f} | {100 * share:.1f} % |")
+    md.append("")
+    for c in cfg.claims:
+        best = max(kept, key=lambda a: float(np.mean(kept[a])), default="")
+        measured = (", ".join(f"{a} {100 * float(np.mean(v)):.1f} %" for a, v in kept.items())
+                    + f": most resilient {best or 'none'}")  # fmt: skip
+        verdict = "not comparable"
+        if budget == PAPER and best:
+            verdict = "agrees" if best == c.check.get("most_resilient") else "disagrees"
+        claims.append(Claim(c.claim, c.study, measured, verdict))  # type: ignore[arg-type]
+    return md

@@ -1,0 +1,307 @@
+"""`patrol experiments run|list`: configs expanded into sweep units, run end to end on the
+synthetic city, finished after a kill, and the same on Ray.
+
+The end-to-end runs are tiny: one algorithm × 1 seed × 1 training shift on empty roads,
+evaluated on 2 held-out shifts, no heuristics: two units, each a `patrol agents` subprocess.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from experiments import study_config
+from experiments.cli import main
+from experiments.study_files import CURVE_COLUMNS, EPISODE_KEYS, read_summary
+
+PATROL = [sys.executable, "-m", "experiments.cli"]
+TINY = """
+title: tiny
+analysis: compare
+algos: [ddqn]
+heuristics: []
+compare: []
+budgets:
+  quick:
+    seeds: 1
+    shifts: 1
+    episodes: 2
+    cities:
+      synthetic: {train: none, eval: none}
+"""
+
+
+def _fake_dirs(cfg: study_config.StudyConfig, budget: str, root: Path) -> dict[str, Path]:
+    return {c.scenario: root / c.scenario for c in cfg.budget(budget).cities}
+
+
+@pytest.mark.parametrize("name", study_config.config_names())
+def test_every_shipped_config_expands_into_its_units(name: str, tmp_path: Path) -> None:
+    from experiments import sweep
+
+    cfg = study_config.load(name)
+    assert set(cfg.budgets) >= {"quick", "paper"}
+    for budget, b in cfg.budgets.items():
+        exp = study_config.expand(cfg, budget, runs_dir=tmp_path,
+                                  scenario_dirs=_fake_dirs(cfg, budget, tmp_path))  # fmt: skip
+        assert [s.city for s in exp.sweeps] == list(b.cities)
+        for s in exp.sweeps:
+            assert s.settings.seeds == list(range(b.seeds)) and s.settings.shifts == b.shifts
+            assert f"env.traffic={s.city.train_traffic}" in s.settings.sets
+            assert s.settings.traffic == s.city.eval_traffic
+            assert s.settings.out is not None and s.settings.out.parts[-3:-1] == (
+                "_sweeps",
+                s.city.scenario,
+            )
+            units = sweep.units(s.settings.out, scenario=s.settings.scenario,
+                                cpus=dict.fromkeys(cfg.algos, 1), seeds=s.settings.seeds,
+                                sets=s.settings.sets, shifts=b.shifts,
+                                heuristics=s.settings.heuristics, episodes=b.episodes, seed=0,
+                                prefix=f"{s.key}/")  # fmt: skip
+            trains = [u for u in units if u.is_train]
+            assert len(trains) == len(cfg.algos) * b.seeds
+            assert len(units) == 2 * len(trains) + 1  # + the heuristics' evaluation
+            if cfg.analysis == "noise":
+                noisy = study_config.noise_units(units, cfg.noise, s.settings.out, "")
+                assert len(noisy) == (len(cfg.noise) - 1) * (len(units) - len(trains))
+                assert all(u.argv[-2] == "--noise" for u in noisy)
+    if cfg.analysis == "compare":
+        assert cfg.compare and all(a in cfg.algos and b in cfg.algos for a, b in cfg.compare)
+
+
+def test_the_paper_budget_shares_trained_runs_between_experiments(tmp_path: Path) -> None:
+    """The same city and budget: the same sweep folder, so a run is trained once."""
+    outs = {}
+    for name in ("dqn-vs-ddqn", "ddqn-vs-ppo", "cross-city", "noise", "baselines"):
+        cfg = study_config.load(name)
+        exp = study_config.expand(cfg, "paper", runs_dir=tmp_path,
+                                  scenario_dirs=_fake_dirs(cfg, "paper", tmp_path))  # fmt: skip
+        outs[name] = {s.city.scenario: s.settings.out for s in exp.sweeps}
+    assert len({json.dumps({k: str(v) for k, v in o.items()}) for o in outs.values()}) == 1
+    assert set(outs["noise"]) == {"seattle-downtown", "dc-downtown"}
+
+
+def test_cross_city_evaluates_each_citys_runs_on_the_others_shifts(tmp_path: Path) -> None:
+    from experiments import sweep
+
+    cfg = study_config.load("cross-city")
+    exp = study_config.expand(cfg, "paper", runs_dir=tmp_path,
+                              scenario_dirs=_fake_dirs(cfg, "paper", tmp_path))  # fmt: skip
+    built = {s.city.scenario: sweep.units(
+        s.settings.out, scenario=s.settings.scenario, cpus=dict.fromkeys(cfg.algos, 1),
+        seeds=s.settings.seeds, sets=s.settings.sets, shifts=100, heuristics=[], episodes=20,
+        seed=0, prefix=f"{s.key}/") for s in exp.sweeps}  # fmt: skip
+    moved = study_config.transfer_units(built["dc-downtown"], built["seattle-downtown"],
+                                        tmp_path / "sea", "sea/", "dc-downtown")  # fmt: skip
+    assert len(moved) == len(cfg.algos) * 10
+    u = next(m for m in moved if m.folder.name == "ppo-seed3")
+    source = next(t for t in built["dc-downtown"] if t.name == u.needs)
+    assert source.is_train and source.folder.name == "ppo-seed3"
+    argv = list(u.argv)
+    assert argv[argv.index("--policy") + 1] == f"ppo-seed3={source.folder}"
+    assert "seattle-downtown" in argv[argv.index("--scenario") + 1]  # the target's set
+    assert (
+        argv[argv.index("--out") + 1] == str(u.folder) and u.policy == source.folder / "policy.pt"
+    )
+
+
+def test_a_malformed_config_is_refused_by_name(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(TINY.replace("algos: [ddqn]", "algos: [ddqn, sarsa]"))
+    with pytest.raises(study_config.StudyConfigError, match=r"bad.yaml: algos \['ddqn', 'sarsa'\]"):
+        study_config.load(bad)
+    bad.write_text(TINY.replace("eval: none", "eval: fast"))
+    with pytest.raises(study_config.StudyConfigError, match="city synthetic: traffic of"):
+        study_config.load(bad)
+    with pytest.raises(study_config.StudyConfigError, match="no experiment config 'nope'"):
+        study_config.load("nope")
+    with pytest.raises(study_config.StudyConfigError, match="no budget 'huge'"):
+        study_config.load("noise").budget("huge")
+
+
+def _run(config: Path, runs: Path, build: Path, *extra: str) -> list[str]:
+    return ["experiments", "run", str(config), "--runs-dir", str(runs), "--build-dir", str(build),
+            *extra]  # fmt: skip
+
+
+def _ran(stdout: str) -> set[str]:
+    return {
+        ln.split()[1].split("/", 2)[-1] for ln in stdout.splitlines() if ln.startswith("  ran ")
+    }
+
+
+@pytest.fixture(scope="module")
+def tiny(synthetic_build: Path, tmp_path_factory: pytest.TempPathFactory):
+    root = tmp_path_factory.mktemp("study")
+    config = root / "tiny.yaml"
+    config.write_text(TINY)
+    runs, build = root / "runs", synthetic_build.parent.parent
+    res = subprocess.run([*PATROL, *_run(config, runs, build, "--jobs", "2")],
+                         capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    return config, runs, build, res.stdout
+
+
+def test_an_experiment_writes_its_folder(tiny) -> None:
+    config, runs, _, stdout = tiny
+    folder = runs / "experiments" / "tiny"
+    s = read_summary(folder)
+    assert (s.experiment, s.budget, s.seeds, s.scenarios) == ("tiny", "quick", [0], ["synthetic"])
+    assert s.tables == ["table.md"] and s.figures == []
+    assert s.traffic == {"synthetic": "train none, evaluate none"}
+    assert s.dates["synthetic"]["held_out"] == ["2024-10-22", "2024-10-28"]
+    assert set(s.dates["synthetic"]["eval"]) <= {f"2024-10-{d}" for d in range(22, 29)}
+    assert s.command.startswith("patrol experiments run")
+    with (folder / "curves.csv").open() as fh:
+        curves = list(csv.DictReader(fh))
+    assert list(curves[0]) == CURVE_COLUMNS
+    assert [(r["policy"], r["algo"], r["seed"], r["shift"]) for r in curves] == [
+        ("ddqn-seed0", "ddqn", "0", "0")]  # fmt: skip
+    (log,) = (runs / "experiments/_sweeps").glob("synthetic/*/train/ddqn-seed0/episodes.csv")
+    with log.open() as fh:  # the training run's own log of its shifts
+        assert float(curves[0]["reward"]) == float(next(csv.DictReader(fh))["reward"])
+    with (folder / "episodes.csv").open() as fh:
+        episodes = list(csv.DictReader(fh))
+    assert list(episodes[0])[: len(EPISODE_KEYS)] == EPISODE_KEYS
+    assert sorted((r["run_seed"], r["episode"]) for r in episodes) == [("0", "0"), ("0", "1")]
+    assert {(r["trained_on"], r["scenario"], r["traffic"], r["noise"], r["algo"])
+            for r in episodes} == {("synthetic", "synthetic", "none", "1.0", "ddqn")}  # fmt: skip
+    table = (folder / "table.csv").read_text().splitlines()
+    assert table[0].startswith("scenario,trained_on,noise,policy,seeds,episodes,reward,reward_ci95")
+    assert table[1].startswith("synthetic,synthetic,1.0,ddqn,1,2,")
+    mean = sum(float(r["reward"]) for r in episodes) / 2
+    assert float(table[1].split(",")[6]) == pytest.approx(mean, rel=1e-12)
+    assert "## synthetic" in (folder / "table.md").read_text()
+    assert json.loads((folder / "run.json").read_text())["inputs_sha256"]
+    assert "sweep: 2 units: 2 ran, 0 skipped, 0 failed" in stdout
+
+
+@pytest.mark.slow
+def test_a_killed_run_rerun_finishes_the_rest_and_gives_the_same_table(
+    tiny, tmp_path: Path
+) -> None:
+    """SIGTERM once the training run has finished, in its evaluation; the rerun skips the
+    training run, evaluates it and ends with the table of the uninterrupted run."""
+    config, done, build, _ = tiny
+    runs = tmp_path / "runs"
+    proc = subprocess.Popen([*PATROL, *_run(config, runs, build, "--jobs", "1")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    assert proc.stdout is not None
+    first = []
+    for line in proc.stdout:
+        first.append(line)
+        if " finished " in line and "/train/ddqn-seed0" in line:
+            time.sleep(3)  # into the next unit
+            proc.send_signal(signal.SIGTERM)
+            break
+    proc.wait(timeout=120)
+    assert proc.returncode != 0, "".join(first)
+    assert not (runs / "experiments" / "tiny" / "summary.json").exists()
+    res = subprocess.run([*PATROL, *_run(config, runs, build)], capture_output=True, text=True,
+                         timeout=900)  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert _ran(res.stdout) == {"eval/ddqn-seed0"}
+    assert "sweep: 2 units: 1 ran, 1 skipped, 0 failed" in res.stdout
+    name = "experiments/tiny/table.csv"
+    assert (runs / name).read_text() == (done / name).read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:Precision loss occurred:RuntimeWarning")  # 2 episodes
+def test_the_ray_backend_gives_the_local_backends_results(tiny, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    ray = pytest.importorskip("ray")
+    config, done, build, _ = tiny
+    runs = tmp_path / "runs"
+    sigterm = signal.getsignal(signal.SIGTERM)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        assert main(_run(config, runs, build, "--ray")) == 0
+    finally:
+        ray.shutdown()
+        signal.signal(signal.SIGTERM, sigterm)
+    out = capsys.readouterr().out
+    assert "sweep: 2 units: 2 ran, 0 skipped, 0 failed" in out and "queued " in out
+    for name in ("table.csv", "curves.csv"):
+        path = f"experiments/tiny/{name}"
+        assert (runs / path).read_text() == (done / path).read_text(), name
+
+
+@pytest.mark.slow
+def test_dqn_vs_ddqn_runs_end_to_end_at_the_quick_budget(
+    synthetic_build: Path, tmp_path: Path
+) -> None:
+    """The shipped config, as `make dqn-vs-ddqn BUDGET=quick` runs it."""
+    runs = tmp_path / "runs"
+    res = subprocess.run([*PATROL, "experiments", "run", "dqn-vs-ddqn", "--budget", "quick",
+                          "--jobs", "2", "--runs-dir", str(runs),
+                          "--build-dir", str(synthetic_build.parent.parent)],
+                         capture_output=True, text=True, timeout=1800)  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    folder = runs / "experiments" / "dqn-vs-ddqn"
+    s = read_summary(folder)
+    assert [c.verdict for c in s.claims] == ["not comparable"]  # quick: not the study's budget
+    assert s.claims[0].measured.startswith("synthetic: t(1) = ")
+    table = (folder / "table.md").read_text()
+    assert "| synthetic | ddqn − dqn | 2 |" in table
+    policies = {ln.split(",")[3] for ln in (folder / "table.csv").read_text().splitlines()[1:]}
+    assert policies == {"dqn", "ddqn", "risk-tour", "idleness", "greedy", "fixed-loop", "random"}
+    with (folder / "curves.csv").open() as fh:
+        assert {r["algo"] for r in csv.DictReader(fh)} == {"dqn", "ddqn"}
+
+
+TWO_CITIES = """
+title: two synthetic cities
+analysis: cross-city
+algos: [ddqn]
+heuristics: [random]
+budgets:
+  quick:
+    seeds: 1
+    shifts: 1
+    episodes: 2
+    cities:
+      synthetic: {train: none, eval: none}
+      synthetic-b: {train: none, eval: none}
+"""
+
+
+@pytest.mark.slow
+def test_cross_city_evaluates_a_checkpoint_on_another_city(synthetic_build: Path,
+                                                           tmp_path: Path) -> None:  # fmt: skip
+    """Two cities (the synthetic recipe built with another seed is another street grid and
+    other traffic): each city's run drives the other's saved shifts with no retraining."""
+    import shutil
+
+    from sumo_nets.recipes import build_scenario
+
+    build = tmp_path / "build"
+    shutil.copytree(synthetic_build, build / "scenarios" / "synthetic")
+    other = build_scenario("synthetic", build=tmp_path / "b", seed=1).parent
+    shutil.move(other, build / "scenarios" / "synthetic-b")
+    yaml_path = build / "scenarios" / "synthetic-b" / "scenario.yaml"
+    yaml_path.write_text(yaml_path.read_text().replace("name: synthetic\n", "name: synthetic-b\n"))
+    config = tmp_path / "two.yaml"
+    config.write_text(TWO_CITIES)
+    runs = tmp_path / "runs"
+    res = subprocess.run([*PATROL, *_run(config, runs, build, "--jobs", "2")],
+                         capture_output=True, text=True, timeout=1800)  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert "sweep: 8 units: 8 ran" in res.stdout  # 2 × (train, eval, random) + 2 transfers
+    folder = runs / "experiments" / "two"
+    with (folder / "episodes.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    moved = {(r["trained_on"], r["scenario"]) for r in rows if r["algo"] == "ddqn"}
+    assert moved == {("synthetic", "synthetic"), ("synthetic-b", "synthetic-b"),
+                     ("synthetic", "synthetic-b"), ("synthetic-b", "synthetic")}  # fmt: skip
+    table = (folder / "table.md").read_text()
+    assert "| synthetic → synthetic-b | ddqn |" in table
+    assert "| synthetic-b → synthetic | ddqn |" in table
+    assert "## synthetic-b, trained on synthetic" in table
