@@ -147,7 +147,7 @@ def _cross_city(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
     cities = sorted({r["scenario"] for r in rows})
     if len(cities) < 2:
         notes.append("one city at this budget: every agent is native, no transfer is measured")
-    found: dict[str, list[stats.Retention]] = defaultdict(list)
+    found: dict[tuple[str, str, str], stats.Retention] = {}  # (algo, from, to)
     for target in cities:
         here = [r for r in rows if r["scenario"] == target and float(r["noise"]) == 1.0]
         native = [r for r in here if r["trained_on"] == target]
@@ -162,7 +162,7 @@ def _cross_city(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
                     continue
                 shifts = sorted(rnd)[: t.shape[1]]
                 ret = stats.retention(t, n, np.array([rnd[k] for k in shifts]))
-                found[algo].append(ret)
+                found[(algo, source, target)] = ret
                 md.append(f"| {source} → {target} | {algo} | {_pct(ret.retention, ret.ci)} | "
                           f"{_pct(ret.naive, ret.naive_ci)} | {ret.r_transfer:.1f} | "
                           f"{ret.r_native:.1f} | {ret.r_random:.1f} |")  # fmt: skip
@@ -170,7 +170,8 @@ def _cross_city(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
            "seeded); the naive ratio misleads when rewards are negative or near random's.", ""]  # fmt: skip
     for c in cfg.claims:
         algo, value = c.check.get("algo", ""), float(c.check.get("retention", math.nan))
-        got = found.get(algo, [])
+        got = [r for (a, src, dst), r in found.items() if a == algo
+               and c.check.get("from", src) == src and c.check.get("to", dst) == dst]  # fmt: skip
         measured = "; ".join(_pct(r.retention, r.ci) for r in got) or "not measured"
         verdict = "not comparable"
         if budget == PAPER and got:

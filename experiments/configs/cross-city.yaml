@@ -11,10 +11,10 @@ holdout_days: 7
 claims:
   - claim: "Double DQN trained on DC keeps most of its margin on Seattle"
     study: "86.3 %"
-    check: {algo: ddqn, retention: 0.863}
+    check: {algo: ddqn, retention: 0.863, from: dc-downtown, to: seattle-downtown}
   - claim: "PPO trained on DC keeps most of its margin on Seattle"
     study: "91.2 %"
-    check: {algo: ppo, retention: 0.912}
+    check: {algo: ppo, retention: 0.912, from: dc-downtown, to: seattle-downtown}
 budgets:
   quick:                     # one city: the transfer needs two (the paper budget)
     seeds: 2
