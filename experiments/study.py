@@ -14,7 +14,6 @@ import csv
 import dataclasses
 import re
 import shlex
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -65,7 +64,9 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
     for s in exp.sweeps:
         p = sweeps[s.city.scenario]
         if cfg.analysis == "noise":
-            for u in study_config.noise_units(p.units, cfg.noise, p.out, f"{s.key}/"):
+            for u in study_config.noise_units(
+                p.units, cfg.noise_levels(budget), p.out, f"{s.key}/"
+            ):
                 level = float(u.name.split("/")[-2].removeprefix("noise-"))
                 extra.append(
                     (u, _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, level))
@@ -109,7 +110,8 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     tables, claims, notes = study_tables.analyse(cfg, budget, episodes, folder)
     b = p.expansion.budget
     summary = Summary(
-        experiment=cfg.name, title=cfg.title, budget=budget, command=_command(), seeds=p.expansion.seeds,
+        experiment=cfg.name, title=cfg.title, budget=budget,
+        command=_command(name, budget, runs_dir, jobs, ray), seeds=p.expansion.seeds,
         scenarios=[c.scenario for c in b.cities], dates=_dates(p),
         traffic={c.scenario: f"train {c.train_traffic}, evaluate {c.eval_traffic}"
                  for c in b.cities},
@@ -125,8 +127,11 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     return lines, folder
 
 
-def _command() -> str:
-    return shlex.join(["patrol", *sys.argv[1:]]) if sys.argv[1:2] == ["experiments"] else ""
+def _command(name: str, budget: str, runs_dir: Path, jobs: int, ray: str | None) -> str:
+    """The command line that reproduces the folder (a rerun skips what is done)."""
+    argv = ["patrol", "experiments", "run", name, "--budget", budget, "--runs-dir", str(runs_dir)]
+    argv += ["--jobs", str(jobs)] if ray is None else ["--ray", *([ray] if ray else [])]
+    return shlex.join(argv)
 
 
 def _dates(p: Plan) -> dict[str, Any]:
@@ -196,7 +201,7 @@ def status(cfg: StudyConfig, budget: str, *, runs_dir: Path,
     for s in exp.sweeps:
         out, here = s.settings.out or Path(), base[s.city.scenario]
         if cfg.analysis == "noise":
-            units += study_config.noise_units(here, cfg.noise, out, "")
+            units += study_config.noise_units(here, cfg.noise_levels(budget), out, "")
         if cfg.analysis == "cross-city":
             for city, there in base.items():
                 if city != s.city.scenario:

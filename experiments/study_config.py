@@ -58,6 +58,7 @@ class Budget:
     shifts: int
     episodes: int
     cities: tuple[City, ...]
+    noise: tuple[float, ...] = ()  # the noise levels at this budget (default: the config's)
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,10 @@ class StudyConfig:
     claims: tuple[Claim, ...] = ()
     notes: tuple[str, ...] = ()
     path: Path = Path()
+
+    def noise_levels(self, budget: str) -> tuple[float, ...]:
+        """The telemetry noise levels evaluated at ``budget`` (1: as the agents trained)."""
+        return self.budget(budget).noise or self.noise
 
     def budget(self, name: str) -> Budget:
         if name not in self.budgets:
@@ -148,7 +153,8 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
                  f"budget {bname}, city {scenario}: traffic of {TRAFFIC_MODES}")  # fmt: skip
             cities.append(city)
         budgets[bname] = Budget(bname, int(b.pop("seeds")), int(b.pop("shifts")),
-                                int(b.pop("episodes")), tuple(cities))  # fmt: skip
+                                int(b.pop("episodes")), tuple(cities),
+                                tuple(float(x) for x in b.pop("noise", [])))  # fmt: skip
         need(not b, f"budget {bname}: unknown keys {sorted(b)}")
         need(budgets[bname].seeds >= 1 and budgets[bname].episodes >= 1,
              f"budget {bname}: at least one seed and one episode")  # fmt: skip

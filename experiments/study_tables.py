@@ -187,7 +187,7 @@ def _pct(x: float, ci: tuple[float, float]) -> str:
 
 def _noise(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
            claims: list[Claim]) -> list[str]:  # fmt: skip
-    top = max(cfg.noise)
+    top = max(cfg.noise_levels(budget))
     md = [f"## Reward kept at telemetry noise × {top:g} (share of the reward at × 1)", "",
           "| city | policy | reward × 1 | reward at the top level | kept |", "|---|---|---|---|---|"]  # fmt: skip
     kept: dict[str, list[float]] = defaultdict(list)

@@ -69,8 +69,9 @@ def test_every_shipped_config_expands_into_its_units(name: str, tmp_path: Path) 
             assert len(trains) == len(cfg.algos) * b.seeds
             assert len(units) == 2 * len(trains) + 1  # + the heuristics' evaluation
             if cfg.analysis == "noise":
-                noisy = study_config.noise_units(units, cfg.noise, s.settings.out, "")
-                assert len(noisy) == (len(cfg.noise) - 1) * (len(units) - len(trains))
+                levels = cfg.noise_levels(budget)
+                noisy = study_config.noise_units(units, levels, s.settings.out, "")
+                assert len(noisy) == (len(levels) - 1) * (len(units) - len(trains))
                 assert all(u.argv[-2] == "--noise" for u in noisy)
     if cfg.analysis == "compare":
         assert cfg.compare and all(a in cfg.algos and b in cfg.algos for a, b in cfg.compare)

@@ -18,6 +18,7 @@ budgets:
     seeds: 2
     shifts: 1
     episodes: 2
+    noise: [1, 8]            # one noisy level: every evaluation again costs minutes
     cities:
       synthetic: {train: none, eval: none}
   paper:
