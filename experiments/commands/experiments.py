@@ -57,8 +57,8 @@ def _list(args: argparse.Namespace) -> int:
         for b in cfg.budgets.values():
             cities = ", ".join(f"{c.scenario} (train {c.train_traffic}, eval {c.eval_traffic})"
                                for c in b.cities)  # fmt: skip
-            print(f"  {b.name}: {b.seeds} seeds × {b.shifts} shifts, {b.episodes} held-out "
-                  f"shifts; {cities}")  # fmt: skip
+            print(f"  {b.name}: seeds {b.seeds}, training shifts {b.shifts} a run, held-out "
+                  f"shifts {b.episodes}; {cities}")  # fmt: skip
         if args.budget in cfg.budgets:
             done, total, word = status(cfg, args.budget, runs_dir=Path(args.runs_dir),
                                        build_dir=args.build_dir)  # fmt: skip
