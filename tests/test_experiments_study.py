@@ -192,17 +192,17 @@ def test_a_killed_run_rerun_finishes_the_rest_and_gives_the_same_table(
     training run, evaluates it and ends with the table of the uninterrupted run."""
     config, done, build, _ = tiny
     runs = tmp_path / "runs"
-    proc = subprocess.Popen([*PATROL, *_run(config, runs, build, "--jobs", "1")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
-    assert proc.stdout is not None
-    first = []
-    for line in proc.stdout:
-        first.append(line)
-        if " finished " in line and "/train/ddqn-seed0" in line:
-            time.sleep(3)  # into the next unit
-            proc.send_signal(signal.SIGTERM)
-            break
-    proc.wait(timeout=120)
+    with subprocess.Popen([*PATROL, *_run(config, runs, build, "--jobs", "1")],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) as proc:  # fmt: skip
+        assert proc.stdout is not None
+        first = []
+        for line in proc.stdout:
+            first.append(line)
+            if " finished " in line and "/train/ddqn-seed0" in line:
+                time.sleep(3)  # into the evaluation
+                proc.send_signal(signal.SIGTERM)
+                break
+        proc.wait(timeout=120)
     assert proc.returncode != 0, "".join(first)
     assert not (runs / "experiments" / "tiny" / "summary.json").exists()
     res = subprocess.run([*PATROL, *_run(config, runs, build)], capture_output=True, text=True,
