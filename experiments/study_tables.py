@@ -7,8 +7,8 @@ city (and noise level, and training city); then what the analysis adds:
 - ``compare``: the paired t-test of each ``A:B`` pair on the same saved shifts
   (per shift, a learner's value is the mean over its seeds), ``experiments.stats.paired_t``;
 - ``cross-city``: retention per algorithm and direction, with the naive ratio;
-- ``noise``: each policy's reward at the highest noise level as a share of its
-  reward at level 1 (the telemetry it trained with).
+- ``noise``: each policy's reward at the highest noise level minus its reward at
+  level 1 (the telemetry it trained with), paired over the shifts.
 
 A claim of the study is only judged ("agrees" / "disagrees") at the ``paper``
 budget; a smaller budget's numbers are "not comparable".
@@ -187,27 +187,33 @@ def _pct(x: float, ci: tuple[float, float]) -> str:
 
 def _noise(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
            claims: list[Claim]) -> list[str]:  # fmt: skip
+    """Each policy's reward at the top noise level minus its reward at × 1, paired over the
+    same shifts (a ratio would mislead: untrained agents' rewards are negative)."""
     top = max(cfg.noise_levels(budget))
-    md = [f"## Reward kept at telemetry noise × {top:g} (share of the reward at × 1)", "",
-          "| city | policy | reward × 1 | reward at the top level | kept |", "|---|---|---|---|---|"]  # fmt: skip
-    kept: dict[str, list[float]] = defaultdict(list)
+    md = [f"## Reward at telemetry noise × {top:g} minus the reward at × 1 (paired shifts)", "",
+          "| city | policy | reward × 1 | reward at the top level | change [95 % CI] | p |",
+          "|---|---|---|---|---|---|"]  # fmt: skip
+    change: dict[str, list[float]] = defaultdict(list)
     for city in sorted({r["scenario"] for r in rows}):
         here = [r for r in rows if r["scenario"] == city and r["trained_on"] == city]
         for policy in [*cfg.algos, *cfg.heuristics]:
-            at = {lvl: [r for r in here if r["algo"] == policy and float(r["noise"]) == lvl]
-                  for lvl in (1.0, top)}  # fmt: skip
-            if not at[1.0] or not at[top]:
+            at = [_shift_values([r for r in here if float(r["noise"]) == lvl
+                                 and r["algo"] == policy], policy)
+                  if any(float(r["noise"]) == lvl and r["algo"] == policy for r in here) else {}
+                  for lvl in (1.0, top)]  # fmt: skip
+            common = sorted(at[0].keys() & at[1].keys())
+            if len(common) < 2:
                 continue
-            r1 = float(np.mean([float(r["reward"]) for r in at[1.0]]))
-            rt = float(np.mean([float(r["reward"]) for r in at[top]]))
-            share = rt / r1 if r1 else math.nan
+            t = stats.paired_t([at[1][k] for k in common], [at[0][k] for k in common])
             if policy in cfg.algos:
-                kept[policy].append(share)
-            md.append(f"| {city} | {policy} | {r1:.1f} | {rt:.1f} | {100 * share:.1f} % |")
-    md.append("")
+                change[policy].append(t.mean_diff)
+            r1, rt = np.mean([at[0][k] for k in common]), np.mean([at[1][k] for k in common])
+            md.append(f"| {city} | {policy} | {r1:.1f} | {rt:.1f} | {t.mean_diff:+.1f} "
+                      f"[{t.ci[0]:+.1f}, {t.ci[1]:+.1f}] | {t.p:.2g} |")  # fmt: skip
+    md += ["", "Per shift, a learner's reward is the mean over its trained seeds.", ""]
     for c in cfg.claims:
-        best = max(kept, key=lambda a: float(np.mean(kept[a])), default="")
-        measured = (", ".join(f"{a} {100 * float(np.mean(v)):.1f} %" for a, v in kept.items())
+        best = max(change, key=lambda a: float(np.mean(change[a])), default="")
+        measured = (", ".join(f"{a} {float(np.mean(v)):+.1f}" for a, v in change.items())
                     + f": most resilient {best or 'none'}")  # fmt: skip
         verdict = "not comparable"
         if budget == PAPER and best:

@@ -86,11 +86,14 @@ def test_the_noise_table_and_the_most_resilient_learner(tmp_path: Path) -> None:
     rows = [_row("random", e, 1.0, noise=n) for e in range(3) for n in (1.0, 4.0)]
     for s in (0, 1):
         for e in range(3):
-            rows += [_row(f"ddqn-seed{s}", e, 10.0), _row(f"ddqn-seed{s}", e, 5.0, noise=4.0),
+            rows += [_row(f"ddqn-seed{s}", e, 10.0), _row(f"ddqn-seed{s}", e, 5.0 + e, noise=4.0),
                      _row(f"ppo-seed{s}", e, 10.0), _row(f"ppo-seed{s}", e, 9.0, noise=4.0)]  # fmt: skip
     _, claims, _ = analyse(cfg, "paper", rows, tmp_path)
     md = (tmp_path / "table.md").read_text()
-    assert "| a | ddqn | 10.0 | 5.0 | 50.0 % |" in md and "| a | ppo | 10.0 | 9.0 | 90.0 % |" in md
+    # DDQN: −5, −4, −3 (mean −4, SD 1: CI −4 ± 4.303/√3, t(2) = −6.93); PPO: −1 every shift
+    assert "| a | ddqn | 10.0 | 6.0 | -4.0 [-6.5, -1.5] | 0.02 |" in md
+    assert "| a | ppo | 10.0 | 9.0 | -1.0 [-1.0, -1.0] | 0 |" in md
+    assert "| a | random | 1.0 | 1.0 | +0.0 [+0.0, +0.0] | 1 |" in md
     assert "## a, telemetry noise × 4" in md
     assert claims[0].verdict == "agrees" and "most resilient ppo" in claims[0].measured
 
