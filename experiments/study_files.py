@@ -33,7 +33,9 @@ FAIRNESS_FILE = "fairness.csv"
 CURVE_COLUMNS = ["scenario", "policy", "algo", "seed", "shift", "reward"]
 # what tells the evaluation rows of one experiment apart, before the episode's metrics:
 # the city it was trained on and the one it is evaluated on, the traffic mode of the
-# evaluation, the telemetry noise level (0 = clean) and the forecaster whose risk it saw
+# evaluation, the telemetry noise level (the factor of TelemetryConfig.scaled: 1 = the default
+# telemetry every agent trains with, not noiseless) and the source of the risk it saw
+# ("scenario": the scenario's own risk tables)
 EPISODE_KEYS = ["trained_on", "scenario", "traffic", "noise", "forecaster", "algo", "run_seed"]
 # one row per (policy, run seed, zone): Lorenz curves and the Gini policing index
 FAIRNESS_COLUMNS = [
