@@ -258,20 +258,13 @@ def test_dqn_vs_ddqn_runs_end_to_end_at_the_quick_budget(
         assert {r["algo"] for r in csv.DictReader(fh)} == {"dqn", "ddqn"}
 
 
-TWO_CITIES = """
-title: two synthetic cities
-analysis: cross-city
-algos: [ddqn]
-heuristics: [random]
-budgets:
-  quick:
-    seeds: 1
-    shifts: 1
-    episodes: 2
-    cities:
-      synthetic: {train: none, eval: none}
-      synthetic-b: {train: none, eval: none}
-"""
+# the tiny config on two cities, with the random heuristic that retention needs
+TWO_CITIES = (
+    TINY.replace("analysis: compare", "analysis: cross-city")
+    .replace("heuristics: []", "heuristics: [random]")
+    .replace("compare: []\n", "")
+    + "      synthetic-b: {train: none, eval: none}\n"
+)
 
 
 @pytest.mark.slow
