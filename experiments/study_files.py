@@ -13,10 +13,18 @@ report can redraw every one from them.
   ``experiments.patrol_runs.EPISODE_COLUMNS``): one row per evaluated (policy, episode).
 - ``fairness.csv`` (:data:`FAIRNESS_COLUMNS`): crime and patrol share per zone.
 - ``table.md`` / ``table.csv``: the experiment's result table.
+- ``edges.csv`` (:data:`EDGE_COLUMNS`), ``paths.csv`` (:data:`PATH_COLUMNS`),
+  ``incidents.csv`` (:data:`INCIDENT_COLUMNS`): one evaluated shift per (scenario,
+  policy, run seed) drawn on the map — the roads with their risk, the patrol's path,
+  the held-out incidents and whether each was intercepted
+  (``experiments.episode_record.record_episode`` writes them from the env).
+- ``zone_hours.csv`` (:data:`ZONE_HOUR_COLUMNS`): the risk table's mean risk per
+  zone and hour of day (``experiments.episode_record.record_zone_hours``).
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 from pathlib import Path
@@ -40,6 +48,18 @@ FAIRNESS_COLUMNS = [
     "scenario", "policy", "run_seed", "zone_kind", "zone_id", "crime_share", "patrol_share",
     "low_income",
 ]  # fmt: skip
+
+# the map of one evaluated shift: roads (shape: "x y;x y;…" in the net's metres), the
+# patrol's path sampled in time (t_h: hours into the shift) and the shift's incidents
+EDGES_FILE = "edges.csv"
+PATHS_FILE = "paths.csv"
+INCIDENTS_FILE = "incidents.csv"
+ZONE_HOURS_FILE = "zone_hours.csv"
+EDGE_COLUMNS = ["scenario", "edge_id", "risk", "shape"]
+PATH_COLUMNS = ["scenario", "policy", "run_seed", "date", "t_h", "x", "y"]
+INCIDENT_COLUMNS = ["scenario", "policy", "run_seed", "date", "t_h", "x", "y", "intercepted"]
+# mean risk per zone and local hour of day (0–23) over the scenario's risk window
+ZONE_HOUR_COLUMNS = ["scenario", "zone_id", "hour", "risk"]
 
 Verdict = Literal["agrees", "disagrees", "not comparable"]
 VERDICTS: tuple[str, ...] = ("agrees", "disagrees", "not comparable")
@@ -113,3 +133,36 @@ def read_summary(folder: str | Path) -> Summary:
     except (json.JSONDecodeError, TypeError) as exc:
         msg = f"{path}: not a summary written by `patrol experiments run` ({exc}); rerun it"
         raise SummaryError(msg) from exc
+
+
+def write_rows(path: str | Path, columns: list[str], rows: list[dict[str, Any]]) -> Path:
+    """Append ``rows`` to one of the folder's CSVs (header on creation), in ``columns`` order.
+
+    A row missing a column is an error naming the file and the column, so a CSV
+    the figures read never has a silently empty field.
+    """
+    path = Path(path)
+    for r in rows:
+        missing = [c for c in columns if c not in r]
+        if missing:
+            msg = f"{path}: a row lacks column(s) {missing}; it has {sorted(r)}"
+            raise SummaryError(msg)
+    new = not path.is_file() or path.stat().st_size == 0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        if new:
+            w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def read_rows(folder: str | Path, name: str) -> Any:
+    """One of the folder's CSVs as a DataFrame; None where it is absent or has no rows."""
+    import pandas as pd
+
+    path = Path(folder) / name
+    if not path.is_file() or path.stat().st_size == 0:
+        return None
+    df = pd.read_csv(path)
+    return df if not df.empty else None
