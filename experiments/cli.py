@@ -36,6 +36,7 @@ STAGES: dict[str, tuple[str, list[str]]] = {
     ),
     "demo": ("the embedded end-to-end demo (make run)", ["experiments.commands.demo"]),
     "bench": ("benchmarks: runs/bench/<name>.json", ["experiments.commands.bench"]),
+    "experiments": ("the study's experiments and their report", ["experiments.commands.report"]),
 }
 
 

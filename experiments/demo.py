@@ -3,9 +3,9 @@
 synthetic city → synthetic incident log (DC MPD schema, Hawkes) → ingest →
 zones, snapping, edge shares → ST-GCN forecast fitted on Jan–Sep → zone and
 edge risk for the scenario's October window →
-a short Double DQN training → baseline policies and the DDQN for one shift
-each, replaying the held-out October incidents → metrics, maps, a bar chart
-and the learning curve under runs/demo/.
+a short Double DQN training → baseline policies and the DDQN on the same
+three October shifts, replaying the held-out incidents → per-shift metrics,
+their means with 95 % CIs, maps, a bar chart and the learning curve under runs/demo/.
 """
 
 from __future__ import annotations
@@ -16,17 +16,24 @@ from typing import Any
 
 from agents.baselines import make_policy
 from agents.demo_agent import DEMO_SHIFTS, train_demo_agent
-from experiments.figures import plot_patrol_map, plot_policy_bars
+from agents.results import mean_ci
+from experiments.figures import plot_patrol_map
 from experiments.paths import data_dir, scenario_dir
 from experiments.patrol_runs import run_policies, write_rows
 from experiments.report import write_report
 from experiments.runinfo import write_run_info
+from experiments.study_figures import METRIC_WORDS, policy_bars
 from patrol_io.scenario_file import is_built, read_scenario_file, risk_table_paths, scenario_file
 from patrol_sim.env import EnvConfig, PatrolEnv
 from sumo_nets.recipes import build_scenario, load_recipe
 
 DEMO_POLICIES = ["greedy", "idleness", "fixed-loop", "random"]
 FIT_START, FIT_END = "2024-01-01", "2024-09-30"  # the history the risk stages fit on
+EVAL_SHIFTS = 3  # every policy on the same first days of the window: a mean with a CI
+# the page's table: these metrics, named in words, mean ± 95 % CI over the shifts
+TABLE_KEYS = ["reward", "risk_covered", "risk_covered_per_km", "intercepted", "incidents",
+              "idleness_top_avg_min", "idleness_top_worst_min", "km", "fuel_l"]  # fmt: skip
+BAR_KEYS = ["reward", "risk_covered", "intercepted", "idleness_top_avg_min", "km", "fuel_l"]
 
 
 def _stage(msg: str) -> float:
@@ -85,11 +92,13 @@ def run_demo(
     build_dir: str | Path | None = None,
     seed: int = 0,
     shift: str = EnvConfig.shift,
+    shifts: int = EVAL_SHIFTS,
     rebuild: bool = False,
 ) -> dict[str, Any]:
     """Build (if needed), make the risk, run the baseline policies; write ``<runs_dir>/demo``.
 
-    Returns a summary per policy (reward, risk covered, interceptions, km).
+    Returns per policy the mean over the ``shifts`` evaluated shifts of reward, risk
+    covered, interceptions and km.
     """
     t_all = time.perf_counter()
     out = Path(runs_dir) / "demo"
@@ -120,54 +129,92 @@ def run_demo(
     print(f"[demo]   trained in {time.perf_counter() - t:.1f} s")
     policies.append(agent)
     names = [p.name for p in policies]
-    date = env.dates[0].isoformat()
-    _stage(f"{len(policies)} policies, one {shift} shift each on {date}")
+    dates = [d.isoformat() for d in env.dates[:shifts]]
+    _stage(f"{len(policies)} policies, the same {len(dates)} {shift} shifts each: {dates}")
 
     def save_map(policy: str, k: int, e: PatrolEnv) -> None:
-        plot_patrol_map(
-            e, out / f"path_{policy}.png", title=f"{policy} patrol — {e.date} {e.shift}"
-        )
+        if k == 0:  # one map per policy: the first shift's
+            plot_patrol_map(
+                e, out / f"path_{policy}.png", title=f"{policy} patrol — {e.date} {e.shift}"
+            )
 
     try:
         rows = run_policies(
-            env, policies, seeds=[seed], options={"date": date}, on_episode=save_map
-        )
+            env, policies, seeds=[seed + k for k in range(len(dates))],
+            episode_options=[{"date": d} for d in dates], on_episode=save_map,
+        )  # fmt: skip
     finally:
         env.close()
     write_rows(rows, out)
-    plot_policy_bars(
-        rows, out / "policies.png",
-        keys=["reward", "risk_covered", "intercepted", "idleness_top_avg_min", "km"],
-    )  # fmt: skip
+    policy_bars(rows, out / "policies.png", keys=BAR_KEYS)
     write_run_info(
         out,
-        config={"scenario": str(sdir), "policies": names, "env": cfg, "date": date},
+        config={"scenario": str(sdir), "policies": names, "env": cfg, "dates": dates},
         seed=seed,
         inputs=[scenario_file(sdir), risk_table_paths(sdir)["edge_risk"].parent],
         extra={"wall_s": time.perf_counter() - t_all},
     )
-    page = write_report(
-        out,
-        title=f"Patrol demo — {scenario}, {date} {shift}",
-        intro=(
-            "Baseline patrol policies and a Double DQN trained for "
-            f"{DEMO_SHIFTS} shifts (a pipeline check, not a trained patrol: docs/agents.md) "
-            "for one shift in SUMO traffic; risk forecast by the "
-            "ST-GCN fitted on Jan–Sep 2024 of the synthetic incident log; the day's "
-            "incidents replayed."
-        ),
-        rows=rows,
-        columns=["policy", "reward", "risk_covered", "risk_covered_per_km", "intercepted",
-                 "incidents", "idleness_top_avg_min", "idleness_top_worst_min", "km",
-                 "fuel_l", "decisions", "wall_s"],
-        figures=[("policies.png", "metrics by policy")]
-        + [(f"path_{p}.png", f"{p}: patrol path over the risk map") for p in names]
-        + [(str(curve.relative_to(out)), "Double DQN: reward per training shift")],
-        notes=["episodes.csv and metrics.json hold these numbers; run.json the provenance."],
-    )  # fmt: skip
+    page = write_demo_page(out, rows, scenario=scenario, shift=shift, dates=dates, curve=curve)
     print(f"[demo] report: {page}")
     print(f"[demo] wrote {out} in {time.perf_counter() - t_all:.0f} s")
-    return {
-        r["policy"]: {k: r[k] for k in ("reward", "risk_covered", "intercepted", "incidents", "km")}
-        for r in rows
-    }
+    means = mean_rows(rows, ["reward", "risk_covered", "intercepted", "incidents", "km"], pm=False)
+    return {r.pop("policy"): r for r in means}
+
+
+def write_demo_page(
+    out: Path,
+    rows: list[dict[str, Any]],
+    *,
+    scenario: str,
+    shift: str,
+    dates: list[str],
+    curve: Path,
+) -> Path:
+    """index.html: the per-policy means ± CI over the shifts, the bars, the maps, the curve.
+
+    The figures are those ``run_demo`` draws beside it (policies.png, path_<policy>.png).
+    """
+    names = list(dict.fromkeys(r["policy"] for r in rows))
+    return write_report(
+        out,
+        title=f"Patrol demo — {scenario}, {len(dates)} {shift} shifts from {dates[0]}",
+        intro=(
+            "Baseline patrol policies and a Double DQN trained for "
+            f"{DEMO_SHIFTS} shifts (a pipeline check, not a trained patrol: docs/agents.md), "
+            f"each on the same {len(dates)} shifts ({', '.join(dates)}) in SUMO traffic; risk "
+            "forecast by the ST-GCN fitted on Jan–Sep 2024 of the synthetic incident log; "
+            "each day's incidents replayed. Each cell: the mean over the shifts ± the "
+            "half-width of its 95 % Student-t interval."
+        ),
+        rows=mean_rows(rows, TABLE_KEYS),
+        columns=["policy"] + [METRIC_WORDS[k] for k in TABLE_KEYS],
+        figures=[("policies.png", f"metrics by policy: mean over {len(dates)} shifts, 95 % CI")]
+        + [(f"path_{p}.png", f"{p}: patrol path of {dates[0]} over the risk map") for p in names]
+        + [(str(curve.relative_to(out)), "Double DQN: reward per training shift")],
+        wide=["policies.png"],
+        notes=["episodes.csv and metrics.json hold every shift's numbers; run.json the "
+               "provenance."],
+    )  # fmt: skip
+
+
+def mean_rows(rows: list[dict[str, Any]], keys: list[str], *, pm: bool = True) -> list[dict]:
+    """One row per policy: each metric's mean over its shifts, as "mean ± CI" (``pm``) or a number.
+
+    The keys of a ``pm`` row are the metrics' names in words (the page's columns).
+    """
+    out = []
+    for name in dict.fromkeys(r["policy"] for r in rows):
+        mine = [r for r in rows if r["policy"] == name]
+        row: dict[str, Any] = {"policy": name}
+        for k in keys:
+            mean, half = mean_ci([float(r[k] or 0.0) for r in mine])
+            if pm:
+                row[METRIC_WORDS[k]] = (
+                    f"{mean:,.3g} ± {half:,.2g}"
+                    if abs(mean) < 1000
+                    else (f"{mean:,.0f} ± {half:,.0f}")
+                )
+            else:
+                row[k] = mean
+        out.append(row)
+    return out

@@ -1,4 +1,4 @@
-"""Pictures a person opens: the patrol path over the risk map, metric bars."""
+"""The patrol path over the risk map of one shift (the demo's and `patrol sim run`'s maps)."""
 
 from __future__ import annotations
 
@@ -13,21 +13,28 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
+from experiments.study_figures import PAGE_WIDTH_IN, STYLE  # noqa: E402
+
 
 def plot_patrol_map(
     env: Any, out: str | Path, *, title: str, trajectory: np.ndarray | None = None
 ) -> Path:
     """Edges coloured by the shift's mean risk, the patrol's path, stations and incidents."""
+    with plt.rc_context({**STYLE, "axes.grid": False}):
+        return _patrol_map(env, Path(out), title=title, trajectory=trajectory)
+
+
+def _patrol_map(env: Any, out: Path, *, title: str, trajectory: np.ndarray | None) -> Path:
     road = env.road
     risk = env.edge_risk_shift_mean()
-    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    fig, ax = plt.subplots(figsize=(PAGE_WIDTH_IN, PAGE_WIDTH_IN * 0.85))
     segs = list(road.shapes)
     pos = risk[risk > 0]
     norm = LogNorm(vmin=max(float(pos.min()), 1e-6), vmax=float(pos.max())) if pos.size else None
     lc = LineCollection(segs, cmap="inferno_r", norm=norm, linewidths=4.0, zorder=1)
     lc.set_array(np.maximum(risk, norm.vmin if norm and norm.vmin else 0.0))
     ax.add_collection(lc)
-    fig.colorbar(lc, ax=ax, shrink=0.7, label="risk: expected severity-weighted incidents / hour")
+    fig.colorbar(lc, ax=ax, shrink=0.7, label="risk: expected weighted incidents / hour")
     traj = env.trajectory() if trajectory is None else trajectory
     if len(traj) > 1:
         pts = traj[:, 1:3]
@@ -74,26 +81,9 @@ def plot_patrol_map(
     ax.set_xlabel("x (m, SUMO net coordinates)")
     ax.set_ylabel("y (m)")
     ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
+    ax.legend(loc="lower left", framealpha=0.85)
     fig.tight_layout()
-    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
-
-
-def plot_policy_bars(rows: list[dict[str, Any]], out: str | Path, *, keys: list[str]) -> Path:
-    """One panel per metric, one bar per policy."""
-    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.4), dpi=110)
-    names = [r["policy"] for r in rows]
-    for ax, key in zip(np.atleast_1d(axes), keys, strict=True):
-        vals = [float(r.get(key) or 0.0) for r in rows]
-        ax.bar(names, vals, color=plt.cm.tab10(np.arange(len(names))))
-        ax.set_title(key, fontsize=9)
-        ax.tick_params(axis="x", rotation=45, labelsize=8)
-    fig.tight_layout()
-    out = Path(out)
     fig.savefig(out)
     plt.close(fig)
     return out

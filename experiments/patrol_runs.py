@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,14 +43,22 @@ def run_policies(
     *,
     seeds: list[int],
     options: dict[str, Any] | None = None,
+    episode_options: Sequence[dict[str, Any]] | None = None,
     on_episode: Callable[[str, int, PatrolEnv], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every policy on the same seeded episodes (same dates, traffic and incidents)."""
+    """Every policy on the same seeded episodes (same dates, traffic and incidents).
+
+    ``episode_options[k]`` adds to ``options`` for episode k (e.g. its date).
+    """
+    if episode_options is not None and len(episode_options) != len(seeds):
+        msg = f"{len(episode_options)} episode_options for {len(seeds)} seeds: give one per seed"
+        raise ValueError(msg)
     rows = []
     bar = tqdm(total=len(policies) * len(seeds), desc="episodes", unit="shift")
     for policy in policies:
         for k, seed in enumerate(seeds):
-            m = run_episode(env, policy, seed=seed, options=options)
+            extra = episode_options[k] if episode_options is not None else {}
+            m = run_episode(env, policy, seed=seed, options={**(options or {}), **extra})
             rows.append({"policy": policy.name, "episode": k, "seed": seed, **m})
             if on_episode is not None:
                 on_episode(policy.name, k, env)

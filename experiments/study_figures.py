@@ -89,6 +89,15 @@ def policy_means(episodes: pd.DataFrame, by: list[str], metric: str) -> pd.DataF
     return pd.DataFrame(out)
 
 
+def curve_band(curve: pd.DataFrame, *, window: int) -> tuple[np.ndarray, ...]:
+    """(shift, mean, CI half-width) of one policy's curves.csv rows: each seed's reward
+    smoothed by a moving mean of ``window`` shifts, then the Student-t CI over seeds."""
+    wide = curve.pivot_table(index="shift", columns="seed", values="reward")
+    smooth = wide.rolling(window, min_periods=1).mean()
+    stats = [mean_ci(list(r.dropna())) for _, r in smooth.iterrows()]
+    return smooth.index.to_numpy(), np.array([m for m, _ in stats]), np.array([h for _, h in stats])
+
+
 def learning_curves(curves: pd.DataFrame, out: Path, *, window: int = 5) -> Path:
     """Reward per training shift, mean over seeds with its 95 % CI band; a panel per city."""
     scenarios = sorted(curves["scenario"].unique())
@@ -96,13 +105,9 @@ def learning_curves(curves: pd.DataFrame, out: Path, *, window: int = 5) -> Path
         fig, axes = _panels(len(scenarios), height=3.0)
         for ax, scen in zip(axes, scenarios, strict=True):
             for policy, g in curves[curves["scenario"] == scen].groupby("policy"):
-                wide = g.pivot_table(index="shift", columns="seed", values="reward")
-                smooth = wide.rolling(window, min_periods=1).mean()
-                stats = [mean_ci(list(r.dropna())) for _, r in smooth.iterrows()]
-                mean = np.array([m for m, _ in stats])
-                half = np.array([h for _, h in stats])
-                x = smooth.index.to_numpy()
-                line = ax.plot(x, mean, lw=1.4, label=f"{policy} ({wide.shape[1]} seeds)")[0]
+                x, mean, half = curve_band(g, window=window)
+                seeds = g["seed"].nunique()
+                line = ax.plot(x, mean, lw=1.4, label=f"{policy} ({seeds} seeds)")[0]
                 ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
             ax.set_title(scen)
             ax.set_xlabel("training shift")
@@ -154,6 +159,29 @@ def grouped_bars(
         ax.set_title(title)
         ax.legend(loc="best", ncols=min(len(bars), 4))
         ax.grid(axis="x", visible=False)
+        fig.tight_layout()
+        return _save(fig, out)
+
+
+def policy_bars(rows: list[dict], out: Path, *, keys: list[str]) -> Path:
+    """One panel per metric, one bar per policy: the mean over its episodes with a 95 % CI."""
+    df = pd.DataFrame(rows)
+    names = list(dict.fromkeys(df["policy"]))
+    colours = plt.get_cmap("tab10").colors
+    with plt.rc_context(STYLE):
+        cols = min(len(keys), 3)
+        fig, axes = plt.subplots(-(-len(keys) // cols), cols, squeeze=False,
+                                 figsize=(PAGE_WIDTH_IN, 2.4 * -(-len(keys) // cols)))  # fmt: skip
+        for ax in axes.flat[len(keys) :]:
+            ax.set_visible(False)
+        for ax, key in zip(axes.flat, keys, strict=False):
+            stats = [mean_ci([float(v) for v in df.loc[df["policy"] == n, key].fillna(0.0)])
+                     for n in names]  # fmt: skip
+            ax.bar(names, [m for m, _ in stats], yerr=[h for _, h in stats], capsize=3,
+                   color=colours[: len(names)])  # fmt: skip
+            ax.set_title(METRIC_WORDS.get(key, key))
+            ax.tick_params(axis="x", rotation=35)
+            ax.grid(axis="x", visible=False)
         fig.tight_layout()
         return _save(fig, out)
 

@@ -49,11 +49,11 @@ def interactive_map(
         if sel.empty:
             continue
         xs, ys = _lines(sel["shape"])
-        fig.add_trace(go.Scattergl(
+        fig.add_trace(go.Scatter(
             x=xs, y=ys, mode="lines", line={"color": RISK_COLOURS[b], "width": 2 + b * 0.6},
             name=f"roads, risk {edges_q[b]:.3g}–{edges_q[b + 1]:.3g}", hoverinfo="name",
         ))  # fmt: skip
-    fig.add_trace(go.Scattergl(
+    fig.add_trace(go.Scatter(
         x=path["x"], y=path["y"], mode="lines", line={"color": "#1f6feb", "width": 2},
         name=f"patrol path ({path['policy'].iloc[0]}, {path['date'].iloc[0]})",
         text=[f"{t:.2f} h into the shift" for t in path["t_h"]], hoverinfo="text+name",
@@ -64,7 +64,7 @@ def interactive_map(
         (incidents[caught], "incident intercepted",
          {"symbol": "star", "size": 13, "color": "lime", "line": {"color": "black", "width": 1}}),
     ):  # fmt: skip
-        fig.add_trace(go.Scattergl(
+        fig.add_trace(go.Scatter(
             x=sel["x"], y=sel["y"], mode="markers", marker=marker, name=f"{name} ({len(sel)})",
             text=[f"{t:.2f} h into the shift" for t in sel["t_h"]], hoverinfo="text+name",
         ))  # fmt: skip

@@ -47,8 +47,9 @@ def _episode_rows(rng: np.random.Generator) -> list[dict]:
     return rows
 
 
-def study_folder(runs_dir: Path, env, *, name: str = "study") -> Path:
-    """``runs_dir/experiments/<name>/``: CSVs, a recorded shift, summary.json; no figures yet."""
+def study_folder(runs_dir: Path, env=None, *, name: str = "study") -> Path:
+    """``runs_dir/experiments/<name>/``: CSVs, summary.json, no figures yet; with ``env``
+    (a PatrolEnv with incidents) one greedy shift of it recorded for the maps."""
     from agents.baselines import make_policy
 
     rng = np.random.default_rng(0)
@@ -78,8 +79,9 @@ def study_folder(runs_dir: Path, env, *, name: str = "study") -> Path:
          "risk": (z + 1) * (1.2 + np.sin((h - 20) / 24 * 2 * np.pi))}
         for city in CITIES for z in range(8) for h in range(24)
     ])  # fmt: skip
-    run_episode(env, make_policy("greedy", seed=0), seed=0)
-    record_episode(env, folder, scenario=CITIES[0], policy="greedy", run_seed=0)
+    if env is not None:
+        run_episode(env, make_policy("greedy", seed=0), seed=0)
+        record_episode(env, folder, scenario=CITIES[0], policy="greedy", run_seed=0)
     (folder / "table.md").write_text(
         "| policy | reward | risk covered / shift |\n|---|---|---|\n"
         + "".join(

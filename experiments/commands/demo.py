@@ -15,12 +15,15 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--build-dir", default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--shift", default=EnvConfig.shift, choices=list(SHIFTS))
+    p.add_argument("--shifts", type=int, default=None,
+                   help="shifts every policy is evaluated on, the page shows their mean ± CI "
+                   "(default: experiments.demo.EVAL_SHIFTS, 3)")  # fmt: skip
     p.add_argument("--rebuild", action="store_true", help="rebuild the scenario even if present")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from experiments.demo import run_demo
+    from experiments.demo import EVAL_SHIFTS, run_demo
 
     summary = run_demo(
         scenario=args.scenario,
@@ -28,6 +31,7 @@ def _run(args: argparse.Namespace) -> int:
         build_dir=args.build_dir,
         seed=args.seed,
         shift=args.shift,
+        shifts=args.shifts or EVAL_SHIFTS,
         rebuild=args.rebuild,
     )
     print(json.dumps(summary, indent=1, default=float))
