@@ -11,7 +11,7 @@ RUNS_DIR ?= runs
 STAMP    := $(VENV)/.installed
 
 .PHONY: setup run test test-slow smoke lint deadcode type format bench nets sim ingest risk explore \
-	forecast forecast-train nets-report nets-download clean train evaluate sweep
+	forecast forecast-train nets-report nets-download clean train evaluate sweep report browser
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -24,11 +24,22 @@ setup: $(STAMP)
 run: $(STAMP)
 	$(PATROL) demo run --scenario $(SCENARIO) --runs-dir $(RUNS_DIR) --seed $(firstword $(SEEDS))
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -m "not slow" -q
 
-test-slow: $(STAMP)
+test-slow: $(STAMP) browser
 	$(BIN)/python -m pytest -m slow -q
+
+# The report pages' browser tests drive Debian's chromium (docs/report.md): installed here
+# where missing and this user is root; otherwise those tests skip and say why.
+browser:
+	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null \
+		&& apt-get update -q && apt-get install -y -q chromium; } \
+		|| echo "chromium not installed: the browser tests will skip (apt-get install chromium as root)"
+
+# Every experiment folder under RUNS_DIR/experiments/ on one offline page (docs/report.md).
+report: $(STAMP)
+	$(PATROL) experiments report --runs-dir $(RUNS_DIR)
 
 smoke: $(STAMP)
 	$(BIN)/python -m pytest -m "realdata and not slow" -q
