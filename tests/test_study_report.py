@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -125,7 +126,7 @@ def test_report_gathers_figures_claims_and_provenance(report: tuple[Path, Path])
     assert "| study | PPO earns more reward than DDQN | t(9) = 18.27, p < 1e-4 |" in text
     assert "](study/figures/lorenz.png)" in text
     the_map = (index.parent / "study/maps/map_crossroads.html").read_text()
-    assert '<script src="http' not in the_map and "Plotly" in the_map
+    assert re.search(r"<script[^>]*\ssrc=", the_map) is None and "Plotly" in the_map  # inlined
 
 
 def test_report_opens_in_chromium(report: tuple[Path, Path], chromium: str) -> None:
