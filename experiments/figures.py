@@ -13,14 +13,14 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
-from experiments.study_figures import PAGE_WIDTH_IN, STYLE  # noqa: E402
+from experiments.study_figures import PAGE_WIDTH_IN, page_style  # noqa: E402
 
 
 def plot_patrol_map(
     env: Any, out: str | Path, *, title: str, trajectory: np.ndarray | None = None
 ) -> Path:
     """Edges coloured by the shift's mean risk, the patrol's path, stations and incidents."""
-    with plt.rc_context({**STYLE, "axes.grid": False}):
+    with page_style(**{"axes.grid": False}):
         return _patrol_map(env, Path(out), title=title, trajectory=trajectory)
 
 

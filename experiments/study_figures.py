@@ -10,7 +10,9 @@ sample), a heuristic's over the evaluation shifts, as in ``agents.results``.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
+from typing import Any, cast
 
 import matplotlib
 
@@ -18,14 +20,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from cycler import cycler  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
 from agents.results import mean_ci  # noqa: E402
 from experiments import study_files as sf  # noqa: E402
 
 FIGURES_SUBDIR = "figures"
+TAB10 = [plt.get_cmap("tab10")(i) for i in range(10)]
 PAGE_WIDTH_IN = 7.0  # a page's text width; figures are drawn at it, so 9 pt stays 9 pt
-STYLE = {
+STYLE: dict[str, Any] = {
     "figure.dpi": 150,
     "savefig.dpi": 150,
     "savefig.bbox": "tight",
@@ -39,7 +43,7 @@ STYLE = {
     "axes.spines.right": False,
     "axes.grid": True,
     "grid.alpha": 0.3,
-    "axes.prop_cycle": matplotlib.cycler(color=plt.get_cmap("tab10").colors),
+    "axes.prop_cycle": cycler(color=TAB10),
 }
 # the metrics' names in words (a figure never shows a column key)
 METRIC_WORDS = {
@@ -55,6 +59,11 @@ METRIC_WORDS = {
     "decisions": "decisions",
     "wall_s": "wall time (s)",
 }
+
+
+def page_style(**extra: Any) -> Any:
+    """The figures' one style as a context (``extra``: rcParams that one figure changes)."""
+    return plt.rc_context(cast(Any, {**STYLE, **extra}))
 
 
 def _save(fig: plt.Figure, out: Path) -> Path:
@@ -101,7 +110,7 @@ def curve_band(curve: pd.DataFrame, *, window: int) -> tuple[np.ndarray, ...]:
 def learning_curves(curves: pd.DataFrame, out: Path, *, window: int = 5) -> Path:
     """Reward per training shift, mean over seeds with its 95 % CI band; a panel per city."""
     scenarios = sorted(curves["scenario"].unique())
-    with plt.rc_context(STYLE):
+    with page_style():
         fig, axes = _panels(len(scenarios), height=3.0)
         for ax, scen in zip(axes, scenarios, strict=True):
             for policy, g in curves[curves["scenario"] == scen].groupby("policy"):
@@ -121,7 +130,7 @@ def noise_curves(episodes: pd.DataFrame, out: Path) -> Path:
     """Reward and risk covered against the telemetry noise level, per policy, with CIs."""
     metrics = ["reward", "risk_covered"]
     scenarios = sorted(episodes["scenario"].unique())
-    with plt.rc_context(STYLE):
+    with page_style():
         fig, axes = _panels(len(metrics) * len(scenarios), height=2.8)
         for i, (scen, metric) in enumerate((s, m) for s in scenarios for m in metrics):
             ax = axes[i]
@@ -147,7 +156,7 @@ def grouped_bars(
     groups = sorted(stats[group].astype(str).unique())
     bars = sorted(stats[bar].astype(str).unique())
     width = 0.8 / len(bars)
-    with plt.rc_context(STYLE):
+    with page_style():
         fig, ax = plt.subplots(figsize=(PAGE_WIDTH_IN, 3.2))
         for k, b in enumerate(bars):
             sub = stats[stats[bar].astype(str) == b]
@@ -167,8 +176,8 @@ def policy_bars(rows: list[dict], out: Path, *, keys: list[str]) -> Path:
     """One panel per metric, one bar per policy: the mean over its episodes with a 95 % CI."""
     df = pd.DataFrame(rows)
     names = list(dict.fromkeys(df["policy"]))
-    colours = plt.get_cmap("tab10").colors
-    with plt.rc_context(STYLE):
+    colours = TAB10
+    with page_style():
         cols = min(len(keys), 3)
         fig, axes = plt.subplots(-(-len(keys) // cols), cols, squeeze=False,
                                  figsize=(PAGE_WIDTH_IN, 2.4 * -(-len(keys) // cols)))  # fmt: skip
@@ -209,7 +218,7 @@ def lorenz_gini(points: np.ndarray) -> float:
 def lorenz_curves(fairness: pd.DataFrame, out: Path) -> Path:
     """Cumulative patrol against cumulative crime, zones by patrol/crime; a panel per zoning."""
     panels = sorted(fairness.groupby(["scenario", "zone_kind"]).groups)
-    with plt.rc_context(STYLE):
+    with page_style():
         fig, axes = _panels(len(panels), height=3.2)
         for ax, (scen, kind) in zip(axes, panels, strict=True):
             sub = fairness[(fairness["scenario"] == scen) & (fairness["zone_kind"] == kind)]
@@ -235,7 +244,7 @@ def lorenz_curves(fairness: pd.DataFrame, out: Path) -> Path:
 def zone_hour_heatmap(zone_hours: pd.DataFrame, out: Path, *, top: int = 30) -> Path:
     """Risk per zone and hour of day, the ``top`` riskiest zones; a panel per city."""
     scenarios = sorted(zone_hours["scenario"].unique())
-    with plt.rc_context({**STYLE, "axes.grid": False}):
+    with page_style(**{"axes.grid": False}):
         fig, axes = _panels(len(scenarios), height=4.2)
         for ax, scen in zip(axes, scenarios, strict=True):
             wide = zone_hours[zone_hours["scenario"] == scen].pivot_table(
@@ -272,7 +281,7 @@ def kde_patrol_map(
     segs = _segments(edges["shape"])
     xy = np.concatenate(segs)
     (x0, y0), (x1, y1) = xy.min(0), xy.max(0)
-    with plt.rc_context({**STYLE, "axes.grid": False}):
+    with page_style(**{"axes.grid": False}):
         fig, ax = plt.subplots(figsize=(PAGE_WIDTH_IN, PAGE_WIDTH_IN * 0.8))
         pts = incidents[["x", "y"]].drop_duplicates().to_numpy().T
         if pts.shape[1] >= 3:
@@ -360,9 +369,8 @@ def figures_for(folder: str | Path) -> list[sf.Figure]:
             title = f"{scen}: {policy} patrol, {date}, over the crime KDE"
             draw(f"patrol_map_{scen}.png", f"{scen}: crime density (KDE of the evaluated shifts' "
                  f"incidents) with the {policy} patrol path of {date}, its intercepted and missed "
-                 "incidents.", lambda p, s=scen, sh=shift, t=title: kde_patrol_map(
-                     edges[edges["scenario"] == s], sh, incidents[incidents["scenario"] == s],
-                     p, title=t))  # fmt: skip
+                 "incidents.", partial(kde_patrol_map, edges[edges["scenario"] == scen], shift,
+                                      incidents[incidents["scenario"] == scen], title=title))  # fmt: skip
     return figs
 
 
@@ -400,15 +408,15 @@ def _episode_figures(
         stats = policy_means(ev, ["evaluated", "trained"], "reward")
         draw("transfer.png", "Cross-city transfer: reward on the evaluation city of agents "
              "trained there (native) and on the other city (transferred, no retraining); "
-             "95 % CI over seeds.", lambda p: grouped_bars(
-                 stats, p, group="evaluated", bar="trained", ylabel=METRIC_WORDS["reward"],
-                 title="Native vs transferred agents"))  # fmt: skip
+             "95 % CI over seeds.", partial(
+                 grouped_bars, stats, group="evaluated", bar="trained",
+                 ylabel=METRIC_WORDS["reward"], title="Native vs transferred agents"))  # fmt: skip
     forecast = reference_rows(episodes, vary="forecaster")
     if forecast["forecaster"].nunique() > 1:
         for metric in ("intercepted", "risk_covered"):
             stats = policy_means(forecast, ["policy", "forecaster"], metric)
             draw(f"forecast_{metric}.png", f"Forecast to patrol: {METRIC_WORDS[metric]} per "
                  "policy with the risk of each forecaster, mean and 95 % CI.",
-                 lambda p, s=stats, m=metric: grouped_bars(
-                     s, p, group="policy", bar="forecaster", ylabel=METRIC_WORDS[m],
-                     title=f"{METRIC_WORDS[m].capitalize()} by forecaster"))  # fmt: skip
+                 partial(grouped_bars, stats, group="policy", bar="forecaster",
+                         ylabel=METRIC_WORDS[metric],
+                         title=f"{METRIC_WORDS[metric].capitalize()} by forecaster"))  # fmt: skip

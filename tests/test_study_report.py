@@ -16,6 +16,7 @@ from testkit import crossroads_scenario
 from agents.baselines import make_policy
 from experiments import study_files as sf
 from experiments.demo import mean_rows, write_demo_page
+from experiments.episode_record import record_zone_hours
 from experiments.figures import plot_patrol_map
 from experiments.patrol_runs import run_policies
 from experiments.study_figures import (
@@ -97,6 +98,21 @@ def test_figures_follow_what_the_csvs_vary(tmp_path: Path) -> None:
     ep[keep].to_csv(folder / sf.EPISODES_FILE, index=False)
     drawn = {Path(f.path).stem for f in figures_for(folder)}
     assert drawn == {"learning_curves", "lorenz", "zone_hours"}
+
+
+def test_zone_hours_are_the_risk_tables_mean_per_hour_of_day(tmp_path: Path) -> None:
+    from patrol_io.risk_tables import write_risk_table
+
+    hours = pd.date_range("2024-10-01", periods=48, freq="h", tz="America/New_York")
+    zr = pd.DataFrame({"zone_id": ["a"] * 48 + ["b"] * 48, "hour_start": list(hours) * 2,
+                       "risk": [float(i) for i in range(48)] + [1.0] * 48})  # fmt: skip
+    write_risk_table("zone_risk", zr, tmp_path / "zone_risk.parquet")
+    record_zone_hours(tmp_path / "zone_risk.parquet", tmp_path, scenario="x")
+    got = pd.read_csv(tmp_path / sf.ZONE_HOURS_FILE)
+    assert list(got.columns) == sf.ZONE_HOUR_COLUMNS and len(got) == 48
+    a = got[got["zone_id"] == "a"].set_index("hour")["risk"]
+    assert a[0] == 12.0 and a[23] == 35.0  # (h + (h + 24)) / 2, by local hour
+    assert (got.loc[got["zone_id"] == "b", "risk"] == 1.0).all()
 
 
 def test_learning_curve_band_is_the_ci_over_seeds() -> None:

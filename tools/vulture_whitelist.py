@@ -37,3 +37,12 @@ CORE_COLUMNS  # forecasting.incidents.schema: the core column names of incidents
 
 # Gymnasium entry point named by string in patrol_sim/__init__.py's registration.
 _.make_env  # patrol_sim.default_scenario.make_env
+
+# The experiment folder's contract (experiments/study_files.py): the runner of
+# `patrol experiments run` writes these columns and calls the recorders after its episodes.
+CURVE_COLUMNS
+EPISODE_KEYS
+FAIRNESS_COLUMNS
+experiment_dir
+record_episode
+record_zone_hours
