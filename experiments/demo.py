@@ -10,6 +10,7 @@ their means with 95 % CIs, maps, a bar chart and the learning curve under runs/d
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -197,6 +198,15 @@ def write_demo_page(
     )  # fmt: skip
 
 
+def plus_minus(mean: float, half: float) -> str:
+    """ "mean ± half", the half-width to 2 significant digits and the mean to the same place."""
+    if half <= 0:  # one shift, or identical shifts
+        places = 1 if abs(mean) >= 10 else 3
+    else:
+        places = max(0, 1 - math.floor(math.log10(half)))
+    return f"{mean:,.{places}f} ±\u00a0{half:,.{places}f}"  # a line breaks before the ±, not after
+
+
 def mean_rows(rows: list[dict[str, Any]], keys: list[str], *, pm: bool = True) -> list[dict]:
     """One row per policy: each metric's mean over its shifts, as "mean ± CI" (``pm``) or a number.
 
@@ -209,11 +219,7 @@ def mean_rows(rows: list[dict[str, Any]], keys: list[str], *, pm: bool = True) -
         for k in keys:
             mean, half = mean_ci([float(r[k] or 0.0) for r in mine])
             if pm:
-                row[METRIC_WORDS[k]] = (
-                    f"{mean:,.3g} ± {half:,.2g}"
-                    if abs(mean) < 1000
-                    else (f"{mean:,.0f} ± {half:,.0f}")
-                )
+                row[METRIC_WORDS[k]] = plus_minus(mean, half)
             else:
                 row[k] = mean
         out.append(row)

@@ -17,8 +17,9 @@ STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;color:#222;
 max-width:1180px;margin:2rem auto;padding:0 1rem}
 table{border-collapse:collapse;margin:1rem 0;font-size:.9rem;max-width:100%}
-th,td{border:1px solid #ccc;padding:.3rem .6rem;text-align:right;overflow-wrap:anywhere}
-th:first-child,td:first-child{text-align:left}
+th,td{border:1px solid #ccc;padding:.3rem .6rem;text-align:right;overflow-wrap:break-word}
+th:first-child,td:first-child{text-align:left;white-space:nowrap}
+td{font-variant-numeric:tabular-nums}
 th{background:#f3f3f3}
 .figs{display:grid;grid-template-columns:repeat(auto-fill,minmax(520px,1fr));gap:1rem}
 figure{margin:0}

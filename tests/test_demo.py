@@ -28,7 +28,7 @@ def test_demo_writes_metrics_maps_and_report(tmp_path: Path) -> None:
         assert (out / f"path_{policy}.png").stat().st_size > 10_000
     page = (out / "index.html").read_text()
     assert "path_greedy.png" in page and "<table>" in page and "http" not in page
-    assert "risk covered per shift" in page and " ± " in page
+    assert "risk covered per shift" in page and " ±\u00a0" in page
     seen = check_page(find_or_install_chromium(), out / "index.html")
     assert seen.errors == [] and len(seen.images) == 7 and all(seen.images.values())
     assert seen.too_wide == [] and seen.scroll_width <= seen.page_width

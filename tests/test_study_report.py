@@ -168,7 +168,7 @@ def test_demo_page_opens_in_chromium(shifts: dict, chromium: str, tmp_path: Path
     means = {r["policy"]: r for r in mean_rows(rows, ["reward"], pm=False)}
     random = [r["reward"] for r in rows if r["policy"] == "random"]
     assert len(random) == 3 and means["random"]["reward"] == pytest.approx(np.mean(random))
-    assert " ± " in html
+    assert " ±\u00a0" in html  # mean ± CI, kept on one line after the ±
     seen = check_page(chromium, page)
     assert seen.errors == []
     assert len(seen.images) == 4 and all(seen.images.values()), seen.images
