@@ -15,12 +15,11 @@ the tour over the horizon; what it gains is what looking ahead buys.
 It is a reference, not a proof of optimality: learners are reported as a share
 of it (docs/agents.md, "oracle-plan"). It neither scans nor dwells, and it does
 not know the incidents of the shift (the reward's interception credit is luck
-to it, as to every policy). ``compute_s`` is its planning time in the episode.
+to it, as to every policy). Its compute time is the episode row's ``wall_s``.
 """
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -48,7 +47,6 @@ class OraclePlanPolicy:
         self.beta = beta
         self.t0_s = t0_s
         self._path: list[int] = []
-        self.compute_s = 0.0
 
     def reset(self, env: Any) -> None:
         self._graph = TourGraph(
@@ -56,15 +54,12 @@ class OraclePlanPolicy:
         )
         self._w = env.reward_weights
         self._path = []
-        self.compute_s = 0.0
 
     def act(self, obs: dict[str, np.ndarray], env: Any) -> int:
         cur = env.current_edge()
         exits = env.exits()
         if len(self._path) < 2 or self._path[0] != cur:
-            t0 = time.perf_counter()
             self._path = self._plan(env, cur)
-            self.compute_s += time.perf_counter() - t0
         if len(self._path) < 2 or self._path[1] not in exits:
             self._path = []
             return 0  # nothing worth driving to: first exit, as the tour does

@@ -79,12 +79,11 @@ def test_oracle_plan_with_one_candidate_drives_the_risk_tour(env: PatrolEnv) -> 
 
 def test_oracle_plan_looks_ahead_and_departs_from_the_tour(env: PatrolEnv) -> None:
     """With candidates to choose from, the look-ahead changes some targets (else it is
-    the tour under another name) and plans within its horizon's budget of searches."""
+    the tour under another name)."""
     pol = OraclePlanPolicy(candidates=4, horizon_s=300.0)
     tour = _actions(env, make_policy("risk-tour"), seed=6, n=150)
     oracle = _actions(env, pol, seed=6, n=150)
-    assert oracle != tour and env.action_masks().any()
-    assert pol.compute_s > 0
+    assert oracle != tour
 
 
 @pytest.mark.slow

@@ -48,3 +48,11 @@ _.experiment
 _.scenarios
 _.maps
 read_summary
+# The experiment folder's contract (experiments/study_files.py): the runner of
+# `patrol experiments run` writes these columns and calls the recorders after its episodes.
+CURVE_COLUMNS
+EPISODE_KEYS
+FAIRNESS_COLUMNS
+experiment_dir
+record_episode
+record_zone_hours
