@@ -3,7 +3,11 @@
 Each stage lists the modules under :mod:`experiments.commands` that add its
 verbs: every module exposes ``register(verbs)``, where ``verbs`` is the
 stage's sub-parser collection, and sets ``func`` on each verb it adds. Stages
-and verbs can so be added without touching each other.
+and verbs can so be added without touching each other. A command module
+imports at its top only what ``register`` needs (argparse, constants of light
+modules) and the rest in its verbs' functions, so `patrol --help` and a
+refused command answer before torch, SUMO or geopandas load
+(tests/test_cli_imports.py).
 """
 
 from __future__ import annotations
@@ -53,8 +57,8 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     wanted = _stage_requested(argv)
     for name, (help_text, modules) in STAGES.items():
         stage = stages.add_parser(name, help=help_text, description=help_text)
-        if wanted is not None and name != wanted:
-            continue  # only import what this call needs (torch is slow to import)
+        if name != wanted:
+            continue  # only the requested stage's modules: `patrol --help` imports none
         verbs = stage.add_subparsers(dest="verb", metavar="<verb>", required=True)
         for module_name in modules:
             try:

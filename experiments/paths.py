@@ -6,7 +6,6 @@ import os
 from pathlib import Path
 
 from patrol_io.data_dir import resolve_data_dir
-from patrol_io.scenario_file import SCENARIO_FILE, is_built
 from sumo_nets.recipes import scenario_folder
 
 
@@ -26,6 +25,10 @@ def resolve_scenario(
     name_or_dir: str | os.PathLike[str], build: str | os.PathLike[str] | None = None
 ) -> Path:
     """A built scenario folder from a folder path or a scenario name (build/scenarios/<name>)."""
+    # here, not at the top: scenario_file loads the risk tables' pandas, and every CLI call
+    # imports this module
+    from patrol_io.scenario_file import SCENARIO_FILE, is_built
+
     p = Path(name_or_dir)
     folder = p if is_built(p) else scenario_dir(str(name_or_dir), build)
     if not is_built(folder):

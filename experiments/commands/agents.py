@@ -24,16 +24,16 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from agents.config import CONFIG_CLASSES, TrainConfig, config_from_dict, load_config
-from agents.episodes import EpisodeSet
 from experiments.paths import resolve_scenario
-from experiments.patrol_runs import write_rows
 from experiments.runinfo import write_run_info
-from patrol_io.scenario_file import risk_table_paths, scenario_file
+
+if TYPE_CHECKING:  # the verbs import what they run: `patrol agents --help` loads no torch
+    from agents.episodes import EpisodeSet
 
 SWEEP_HEURISTICS = ("risk-tour", "idleness", "greedy", "fixed-loop", "random")
 # what a sweep's output depends on: a rerun with other values would mix two studies
@@ -179,6 +179,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from agents.evaluate import evaluate
+    from experiments.patrol_runs import write_rows
 
     # a terminated evaluation unwinds (and stops its worker pool) instead of orphaning it
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
@@ -219,6 +220,8 @@ def _checkpoint_files(policies: list[str]) -> list[Path]:
 
 def _saved_episode_set(path: str, sdir: Path, traffic: str | None) -> EpisodeSet:
     """A saved episode set of this scenario, its traffic mode overridden when asked."""
+    from agents.episodes import EpisodeSet
+
     episodes = EpisodeSet.load(path)
     if episodes.scenario != sdir.name:
         raise ValueError(f"{path} is an episode set of {episodes.scenario!r}, not {sdir.name!r}")
@@ -238,6 +241,8 @@ def new_episode_set(
     incidents_file: str | None = None,
 ) -> EpisodeSet:
     """A new set of held-out episodes, in full traffic unless told (`evaluate` and the sweep)."""
+    from agents.episodes import EpisodeSet
+
     env: dict[str, Any] = {"traffic": traffic or "micro"}
     if incidents_file:
         env |= {"incidents": "replay", "incidents_file": str(Path(incidents_file))}
@@ -246,6 +251,8 @@ def new_episode_set(
 
 def _scenario_inputs(sdir: Path) -> list[Path]:
     """What a run reads of the scenario: its scenario.yaml and risk tables (hashed)."""
+    from patrol_io.scenario_file import risk_table_paths, scenario_file
+
     return [scenario_file(sdir), *risk_table_paths(sdir).values()]
 
 
@@ -373,6 +380,8 @@ def _sweep_episode_set(
     args: argparse.Namespace, sdir: Path, out: Path, cfg: TrainConfig
 ) -> EpisodeSet:
     """The sweep's one episode set: kept from an earlier run, copied from --episode-set, or drawn."""
+    from agents.episodes import EpisodeSet
+
     path = out / "episode_set.json"
     if args.episode_set:
         episodes = _saved_episode_set(args.episode_set, sdir, args.traffic)

@@ -13,10 +13,7 @@ from typing import Any
 
 from experiments.paths import data_dir as resolve_data_dir
 from experiments.runinfo import write_run_info
-from forecasting.incidents.synthetic import SynthParams
-from forecasting.space.snap import DEFAULT_BANDWIDTH_M, DEFAULT_MAX_SNAP_M
-from forecasting.space.zones import DEFAULT_H3_RES
-from patrol_io.scenario_file import scenario_file
+from forecasting.space.defaults import DEFAULT_BANDWIDTH_M, DEFAULT_H3_RES, DEFAULT_MAX_SNAP_M
 
 
 def _bbox(text: str) -> tuple[float, float, float, float]:
@@ -99,6 +96,7 @@ def _snap(args: argparse.Namespace) -> int:
 
 def _risk(args: argparse.Namespace) -> int:
     from forecasting.pipeline import risk_from_incidents
+    from patrol_io.scenario_file import scenario_file
     from sumo_nets.zone_polys import refresh_zone_polygons
 
     res = risk_from_incidents(
@@ -175,7 +173,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--end", required=True, help="last local date (inclusive)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
-        "--timezone", default=None, help=f"default: the scenario's, else {SynthParams.timezone}"
+        "--timezone", default=None, help="default: the scenario's, else America/New_York (SynthParams)"
     )
     p.add_argument("--mean-daily", type=float, default=None, help="expected incidents per day")
     p.add_argument("--branching", type=float, default=None, help="Hawkes branching ratio (<1)")

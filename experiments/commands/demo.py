@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from patrol_sim.env import SHIFTS, EnvConfig
+from patrol_io.shifts import SHIFTS
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -14,20 +14,21 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--build-dir", default=None)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shift", default=EnvConfig.shift, choices=list(SHIFTS))
+    p.add_argument("--shift", default=None, choices=list(SHIFTS), help="default: EnvConfig's")
     p.add_argument("--rebuild", action="store_true", help="rebuild the scenario even if present")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from experiments.demo import run_demo
+    from patrol_sim.env import EnvConfig
 
     summary = run_demo(
         scenario=args.scenario,
         runs_dir=args.runs_dir,
         build_dir=args.build_dir,
         seed=args.seed,
-        shift=args.shift,
+        shift=args.shift or EnvConfig.shift,
         rebuild=args.rebuild,
     )
     print(json.dumps(summary, indent=1, default=float))

@@ -12,8 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from forecasting.models.stgcn import GRAPH_CONVS, STGCNConfig
-from forecasting.models.train import LOSSES, TrainConfig
+from forecasting.models.configs import GRAPH_CONVS, LOSSES, STGCNConfig, TrainConfig
 
 MODEL_NAMES = (
     "stgcn",

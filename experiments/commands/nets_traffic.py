@@ -7,7 +7,7 @@ import json
 import time
 
 from experiments.paths import resolve_scenario
-from patrol_sim.traffic import SHIFT_WINDOWS, record_traffic
+from patrol_io.shifts import SHIFTS
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -18,7 +18,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
         "inputs' hashes; the env's traffic='replay' refuses a missing or stale recording.",
     )
     p.add_argument("--scenario", required=True, help="built scenario name or folder")
-    p.add_argument("--shift", nargs="+", default=list(SHIFT_WINDOWS), choices=list(SHIFT_WINDOWS))
+    p.add_argument("--shift", nargs="+", default=list(SHIFTS), choices=list(SHIFTS))
     p.add_argument("--period", type=int, default=300, help="recording interval, s")
     p.add_argument("--seed", type=int, default=0, help="SUMO seed of the recording run")
     p.add_argument(
@@ -30,6 +30,8 @@ def register(verbs: argparse._SubParsersAction) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from patrol_sim.traffic import record_traffic
+
     t0 = time.perf_counter()
     sdir = resolve_scenario(args.scenario, args.build_dir)
     meta = record_traffic(

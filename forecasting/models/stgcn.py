@@ -19,53 +19,12 @@ where and when to depart from it.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import Any
-
 import numpy as np
 import scipy.sparse as sp
 import torch
 from torch import nn
 
-GRAPH_CONVS = ("cheb", "first_order")
-
-
-@dataclass
-class STGCNConfig:
-    in_channels: int  # per-hour input features
-    static_features: int  # per-zone static features (broadcast over time)
-    horizon: int = 24  # hours forecast
-    input_steps: int = 14  # time steps of history fed in (forecasting/models/train.py: days)
-    temporal_channels: int = 16  # Yu et al. use 64; 16 trains in minutes on 2 CPU cores
-    spatial_channels: int = 8  # Yu et al. use 16
-    kt: int = 3  # temporal kernel
-    blocks: int = 2
-    graph_conv: str = "cheb"  # "cheb" | "first_order"
-    cheb_k: int = 3  # Chebyshev order (terms T_0 .. T_{K-1})
-    dropout: float = 0.2
-    residual_blocks: int = 4  # departures from the baseline per block of the horizon (24: hourly)
-    base_components: int = 4  # classic rate estimators the baseline blends (train.py)
-    network: bool = True  # False: the learned blend alone (the ablation of the ST-Conv blocks)
-
-    def __post_init__(self) -> None:
-        problems = []
-        if self.graph_conv not in GRAPH_CONVS:
-            problems.append(f"graph_conv {self.graph_conv!r} not in {GRAPH_CONVS}")
-        remaining = self.input_steps - 2 * self.blocks * (self.kt - 1)
-        if remaining < 1:
-            problems.append(
-                f"input_steps={self.input_steps} is too short for {self.blocks} blocks "
-                f"with kt={self.kt}: need more than {2 * self.blocks * (self.kt - 1)}"
-            )
-        if not 1 <= self.residual_blocks <= self.horizon:
-            problems.append(f"residual_blocks={self.residual_blocks} not in [1, {self.horizon}]")
-        if self.cheb_k < 1:
-            problems.append(f"cheb_k={self.cheb_k} must be >= 1")
-        if problems:
-            raise ValueError("STGCNConfig: " + "; ".join(problems))
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+from forecasting.models.configs import STGCNConfig
 
 
 def graph_operator(adjacency: sp.spmatrix, kind: str = "cheb") -> torch.Tensor:

@@ -36,39 +36,11 @@ from forecasting.models.baselines import (
     target_array,
     zone_areas_km2,
 )
+from forecasting.models.configs import TrainConfig
 from forecasting.models.stgcn import STGCN, STGCNConfig, graph_operator
 from forecasting.space.tensors import HourlyTensor
 
-LOSSES = ("poisson", "negbin")
 CHECKPOINT_FORMAT = 1
-
-
-@dataclass
-class TrainConfig:
-    epochs: int = 80  # the study's default
-    lr: float = 1e-3  # the study's default
-    batch_size: int = 8  # ~23 steps per epoch on 185 training days
-    samples_per_epoch: int | None = None  # random training origins per epoch (None: all)
-    origin_hour: int | None = 0  # train on origins at this local hour, as evaluated (None: all)
-    patience: int | None = 15  # epochs without validation improvement; None: run all epochs
-    validation_days: int = 30
-    warmup_days: int = 28  # first origins need this much history for the trailing features
-    loss: str = "poisson"  # "poisson" | "negbin"
-    weight_decay: float = 1e-4
-    early_stopping: str = "loss"  # "loss" (validation NLL) | "pai5" (−PAI at 5 % of area)
-    blend_lr_factor: float = 30.0  # learning rate of the baseline blend's weights ÷ lr
-    seed: int = 0
-    threads: int = 1  # 2 threads on a shared 2-core box ran 20x slower (OpenMP spinning)
-    target: str = "severity"
-
-    def __post_init__(self) -> None:
-        problems = []
-        if self.loss not in LOSSES:
-            problems.append(f"loss {self.loss!r} not in {LOSSES}")
-        if self.early_stopping not in ("loss", "pai5"):
-            problems.append(f"early_stopping {self.early_stopping!r} not in ('loss', 'pai5')")
-        if problems:
-            raise ValueError("TrainConfig: " + "; ".join(problems))
 
 
 @dataclass

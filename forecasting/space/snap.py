@@ -16,17 +16,10 @@ import pandas as pd
 import shapely
 from scipy.spatial import cKDTree
 
+from forecasting.space.defaults import DEFAULT_BANDWIDTH_M, DEFAULT_MAX_SNAP_M
 from forecasting.space.net_geometry import EdgeSamples, NetGeometry, sample_edges
 from forecasting.space.zones import Zones
 
-# An incident farther than this from every drivable edge is counted as
-# ``too_far`` and not snapped: MPD/SPD locations are block centroids on the
-# street centreline, so a real block point lies within a few metres of a road;
-# 60 m allows for wide avenues, medians and divided carriageways.
-DEFAULT_MAX_SNAP_M = 60.0
-# Gaussian KDE bandwidth along the roads (metres). Small: locations are block
-# centroids and crime repeats at exactly those points (docs/risk.md).
-DEFAULT_BANDWIDTH_M = 25.0
 # Mixing weight of road length in an edge's share, so an edge with no history is
 # not invisible to the patrol: share = (1 - a) * kde + a * length.
 DEFAULT_LENGTH_PRIOR = 0.05

@@ -22,9 +22,8 @@ import shapely
 import shapely.geometry
 
 from forecasting.incidents.ingest.seattle import OUTSIDE_BEAT
+from forecasting.space.defaults import DEFAULT_H3_RES
 from forecasting.space.net_geometry import NetGeometry, sample_edges
-
-DEFAULT_H3_RES = 9  # ≈ 0.105 km² cells, edge ≈ 200 m: a few blocks each
 
 # city -> level -> (file under data_dir, property holding the zone label)
 ADMIN_LAYERS: dict[str, dict[str, tuple[str, str]]] = {
