@@ -28,7 +28,9 @@ try:
     code = main(sys.argv[2:])
 except SystemExit as exc:
     code = exc.code
-print(json.dumps({"code": code, "heavy": sorted(m for m in heavy if m in sys.modules)}))
+commands = sorted(m for m in sys.modules if m.startswith("experiments.commands."))
+print(json.dumps({"code": code, "heavy": sorted(m for m in heavy if m in sys.modules),
+                  "commands": commands}))
 """
 
 
@@ -44,13 +46,14 @@ def _cli(*argv: str) -> dict:
 
 def test_top_level_help_imports_no_command_module() -> None:
     res = _cli("--help")
-    assert res == {"code": 0, "heavy": []}
+    assert res == {"code": 0, "heavy": [], "commands": []}
 
 
 @pytest.mark.parametrize("stage", sorted(STAGES))
 def test_stage_help_imports_nothing_heavy(stage: str) -> None:
     res = _cli(stage, "--help")
-    assert res == {"code": 0, "heavy": []}
+    assert (res["code"], res["heavy"]) == (0, [])
+    assert res["commands"] == sorted(STAGES[stage][1])  # only the stage's own modules
 
 
 @pytest.mark.parametrize(
@@ -63,4 +66,4 @@ def test_stage_help_imports_nothing_heavy(stage: str) -> None:
 )
 def test_refused_command_imports_nothing_heavy(argv: tuple[str, ...]) -> None:
     res = _cli(*argv)
-    assert res == {"code": 2, "heavy": []}
+    assert (res["code"], res["heavy"]) == (2, [])
