@@ -49,13 +49,20 @@ class Policy(Protocol):
 
 
 class RandomPolicy:
+    """A uniformly random valid action, drawn from a stream of (seed, the episode's seed).
+
+    Re-seeded at each episode's reset, so an episode's walk is the same whichever
+    episodes ran before it in this instance (a set of 1 or of 20, any worker).
+    """
+
     name = "random"
 
     def __init__(self, seed: int = 0) -> None:
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
 
     def reset(self, env: PatrolView) -> None:
-        pass
+        self.rng = np.random.default_rng([self.seed, env.sumo_seed])
 
     def act(self, obs: dict[str, np.ndarray], env: PatrolView) -> int:
         valid = np.flatnonzero(np.asarray(obs["action_mask"], dtype=bool))

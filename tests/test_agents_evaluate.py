@@ -218,3 +218,19 @@ def test_a_saved_episode_set_of_another_scenario_is_refused(tmp_path: Path) -> N
         _saved_episode_set(str(path), tmp_path / "synthetic", None)
     here = _saved_episode_set(str(path), tmp_path / "seattle-downtown", "micro")
     assert here.env["traffic"] == "micro" and here.episodes[0].date == "2021-12-25"
+
+
+def test_random_policy_walk_depends_on_its_episode_only(
+    synthetic_build: Path, quiet: PatrolEnv
+) -> None:
+    """The random heuristic's row of an episode is the same in a set of 1 or of 3."""
+    three = EpisodeSet.draw(synthetic_build, n=3, seed=11, env={"traffic": "none"})
+    walker = make_policy("random", seed=4)
+    in_three = [play(quiet, walker, three, k) for k in range(3)][2]
+    alone = play(quiet, make_policy("random", seed=4), three, 2)
+    strip = ("wall_s",)
+    assert {k: v for k, v in in_three.items() if k not in strip} == {
+        k: v for k, v in alone.items() if k not in strip
+    }
+    other_seed = play(quiet, make_policy("random", seed=5), three, 2)
+    assert other_seed["km"] != alone["km"]  # the policy's seed still picks the walk
