@@ -204,8 +204,10 @@ def load_scenario(path: str | Path, *, check_reachability: bool = True) -> Scena
             problems.append(f"{yaml_path}: risk.{key} missing")
         elif not risk[key].exists():
             problems.append(
-                f"{risk[key]}: risk table missing; run the risk stage (make run builds it) "
-                "or write a table in the format of docs/risk.md"
+                f"{risk[key]}: risk table missing; make the risk tables with `patrol data risk "
+                f"--scenario-dir {root} --incidents INCIDENTS.parquet --fit-start D --fit-end D` "
+                "(or add the city in one go with `patrol city add`, docs/networks.md), or write "
+                "them in the format of docs/risk.md"
             )
     incidents = root / doc["incidents"] if doc.get("incidents") else None
     if incidents is not None and not incidents.exists():

@@ -94,6 +94,7 @@ def test_train_in_replay_and_refuse_a_missing_recording(
         assert res.returncode == 2, res.stderr[-2000:]
         assert expected in res.stderr and "patrol nets traffic" in res.stderr
         assert "Traceback" not in res.stderr
+        assert not (tmp_path / "refused").exists()  # a refused run leaves no folder behind
     assert load_config("ddqn").env.traffic == "replay"
     with pytest.raises(ConfigError, match="env.traffic must be one of"):
         load_config("ddqn", overrides=["env.traffic=meso"])
@@ -199,3 +200,17 @@ def test_checkpoint_with_another_layout_is_refused(tiny_ddqn: Path, synthetic_bu
     finally:
         wider.close()
         paper.close()
+
+
+def test_training_without_risk_tables_is_refused_naming_the_risk_command(
+    synthetic_copy: Path, tmp_path: Path
+) -> None:
+    """No risk tables: refused before any run folder exists, naming `patrol data risk`."""
+    (synthetic_copy / "risk" / "edge_risk.parquet").unlink()
+    run = tmp_path / "refused"
+    res = subprocess.run(_train(synthetic_copy, run, "ddqn", *TINY["ddqn"]), capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert "edge_risk.parquet: risk table missing" in res.stderr
+    assert "patrol data risk --scenario-dir" in res.stderr and "patrol city add" in res.stderr
+    assert not run.exists()

@@ -141,7 +141,7 @@ def train_config(
 
 
 def _train(args: argparse.Namespace) -> int:
-    from agents.train import train
+    from agents.train import check_training_env, train
     from agents.training import resume_state
 
     cfg = train_config(args.algo, path=args.config, sets=args.set, seed=args.seed,
@@ -168,6 +168,7 @@ def _train(args: argparse.Namespace) -> int:
                 f"{run_dir} already holds a run: pass --resume to continue it or another --run-dir"
             )
             raise ValueError(msg)
+    check_training_env(cfg)  # a refused training leaves no run folder behind
     write_run_info(
         run_dir / "resumed" if args.resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
         inputs=_scenario_inputs(sdir),
