@@ -3,7 +3,8 @@
 A trained algorithm's uncertainty is over independently trained seeds: each
 seed's mean over the (paired) evaluation episodes is one sample, and the CI is
 Student's t over those seeds, as the study reports. A heuristic has no
-training seed: its CI is over the evaluation episodes.
+training seed, and one trained seed shows no spread between seeds: their CI is
+over the evaluation episodes. Each row says which (``ci_over``).
 """
 
 from __future__ import annotations
@@ -58,6 +59,13 @@ class Summary:
     seeds: int  # 0 for a heuristic
     episodes: int
     stats: dict[str, tuple[float, float]]
+    ci_over: str  # "seeds" (two or more trained seeds) or "episodes"
+
+    @property
+    def ci_label(self) -> str:
+        """What the row's CI is over, with its sample size: ``3 seeds``, ``20 episodes``."""
+        n = self.seeds if self.ci_over == "seeds" else self.episodes
+        return f"{n} {self.ci_over}"
 
 
 def summarise(rows: list[dict[str, str]], *, episodes: int | None = None) -> list[Summary]:
@@ -76,12 +84,17 @@ def summarise(rows: list[dict[str, str]], *, episodes: int | None = None) -> lis
     for algo, by_unit in groups.items():
         trained = bool(_SEEDED.match(next(iter(by_unit.values()))[0]["policy"]))
         n_rows = sum(map(len, by_unit.values()))
+        seeds = len(by_unit) if trained else 0
+        # one sample per seed (its episode mean); one seed alone: one sample per episode
+        samples = (
+            list(by_unit.values()) if seeds != 1 else [[r] for rs in by_unit.values() for r in rs]
+        )
         stats = {
-            key: mean_ci([float(np.mean([float(r[key]) for r in rs])) for rs in by_unit.values()])
+            key: mean_ci([float(np.mean([float(r[key]) for r in rs])) for rs in samples])
             for key, _ in TABLE_METRICS
         }
-        seeds = len(by_unit) if trained else 0
-        lines.append(Summary(algo, seeds, n_rows // (seeds or 1), stats))
+        ci_over = "seeds" if seeds >= 2 else "episodes"
+        lines.append(Summary(algo, seeds, n_rows // (seeds or 1), stats, ci_over))
     lines.sort(key=lambda ln: -ln.stats["reward"][0])
     return lines
 
@@ -90,15 +103,17 @@ def result_table(eval_dirs: list[Path], out: Path, *, episodes: int | None = Non
     """Write ``table.md`` and ``table.csv`` (mean and CI half-width per metric)."""
     lines = summarise(read_rows(eval_dirs), episodes=episodes)
     out.mkdir(parents=True, exist_ok=True)
-    head = ["policy", "seeds", "episodes", *[label for _, label in TABLE_METRICS]]
+    head = ["policy", "seeds", "episodes", "CI over", *[label for _, label in TABLE_METRICS]]
     md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for ln in lines:
-        cells = [ln.policy, str(ln.seeds or "—"), str(ln.episodes)]
+        cells = [ln.policy, str(ln.seeds or "—"), str(ln.episodes), ln.ci_label]
         cells += [_pm(*ln.stats[k]) for k, _ in TABLE_METRICS]
         md.append("| " + " | ".join(cells) + " |")
     note = (
-        "\nMean ± 95 % CI. Trained agents: over independently trained seeds (each seed's "
-        "mean over the paired evaluation episodes); heuristics: over the episodes.\n"
+        '\nMean ± 95 % CI (Student t) over what the row\'s "CI over" names: a trained '
+        "algorithm's independently trained seeds (each seed's mean over the paired evaluation "
+        "episodes) when it has two or more; else the evaluation episodes (a heuristic, seeds "
+        "—, or a single trained seed, whose CI shows the episodes' spread, not the seeds').\n"
     )
     md_path = out / "table.md"
     md_path.write_text("\n".join(md) + "\n" + note)
@@ -106,10 +121,10 @@ def result_table(eval_dirs: list[Path], out: Path, *, episodes: int | None = Non
     with csv_path.open("w", newline="") as fh:
         w = csv.writer(fh)
         cols = [f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]
-        w.writerow(["policy", "seeds", "episodes", *cols])
+        w.writerow(["policy", "seeds", "episodes", "ci_over", *cols])
         for ln in lines:
             values = [x for k, _ in TABLE_METRICS for x in ln.stats[k]]
-            w.writerow([ln.policy, ln.seeds, ln.episodes, *values])
+            w.writerow([ln.policy, ln.seeds, ln.episodes, ln.ci_over, *values])
     return [md_path, csv_path]
 
 
@@ -118,12 +133,19 @@ PAIRED_METRICS = ("reward", "risk_covered", "intercepted")
 
 @dataclass
 class Paired:
-    """``a`` − ``b`` on the episodes both drove: mean ± 95 % CI half-width and paired-t p."""
+    """``a`` − ``b`` on the episodes both drove: mean ± 95 % CI half-width, p and its test.
+
+    The paired t-test is undefined when the difference is the same on every
+    episode (no spread: t = 0/0 or ±∞, and scipy says nan). Then: ``identical``
+    when it is zero (p = 1, the policies did the same), else the exact two-sided
+    sign test, p = 2 · 2⁻ⁿ (all n episodes fell on one side), ``sign``.
+    """
 
     a: str
     b: str
     episodes: int
     diff: dict[str, tuple[float, float, float]]  # metric -> (mean, half-width, p)
+    test: dict[str, str]  # metric -> "t" | "sign" | "identical"
 
 
 def per_episode(rows: list[dict[str, str]], policy: str, key: str) -> dict[int, float]:
@@ -140,18 +162,23 @@ def per_episode(rows: list[dict[str, str]], policy: str, key: str) -> dict[int, 
 
 def paired(rows: list[dict[str, str]], a: str, b: str, *, episodes: int | None = None) -> Paired:
     """Paired comparison of two policies over their common episodes (per-episode seed means)."""
-    diff = {}
+    diff, test = {}, {}
     n = 0
     for key in PAIRED_METRICS:
         va, vb = per_episode(rows, a, key), per_episode(rows, b, key)
         common = sorted(k for k in va.keys() & vb.keys() if episodes is None or k < episodes)
         if len(common) < 2:
             raise ValueError(f"{a} and {b} share {len(common)} episodes: too few to pair")
-        d = [va[k] - vb[k] for k in common]
-        mean, half = mean_ci(d)
-        p = float(stats.ttest_rel([va[k] for k in common], [vb[k] for k in common]).pvalue)
-        diff[key], n = (mean, half, p), len(common)
-    return Paired(a, b, n, diff)
+        d = np.array([va[k] - vb[k] for k in common])
+        mean, half = mean_ci(list(d))
+        n = len(common)
+        if np.all(d == d[0]):  # no spread: the t-test is undefined
+            p, test[key] = (1.0, "identical") if d[0] == 0 else (2.0 * 0.5**n, "sign")
+        else:
+            p = float(stats.ttest_rel([va[k] for k in common], [vb[k] for k in common]).pvalue)
+            test[key] = "t"
+        diff[key] = (mean, half, p)
+    return Paired(a, b, n, diff, test)
 
 
 def paired_table(rows: list[dict[str, str]], pairs: list[tuple[str, str]], out: Path,
@@ -162,16 +189,24 @@ def paired_table(rows: list[dict[str, str]], pairs: list[tuple[str, str]], out: 
     for a, b in pairs:
         c = paired(rows, a, b, episodes=episodes)
         cells = [f"{a} − {b}", str(c.episodes)]
-        cells += [f"{_pm(m, h)} (p = {p:.2g})" for m, h, p in (c.diff[k] for k in PAIRED_METRICS)]
+        cells += [_paired_cell(*c.diff[k], c.test[k]) for k in PAIRED_METRICS]
         md.append("| " + " | ".join(cells) + " |")
     note = (
         "\nPaired over the episodes both policies drove: per episode, an algorithm's value is "
-        "the mean over its trained seeds; difference ± 95 % CI (Student t), p of the paired t-test.\n"
+        "the mean over its trained seeds; difference ± 95 % CI (Student t), p of the paired "
+        't-test. A difference that is the same on every episode has no t-test: "identical" '
+        "when it is 0, else p of the exact sign test (2 · 2⁻ⁿ over n episodes).\n"
     )
     path = out / "paired.md"
     out.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(md) + "\n" + note)
     return path
+
+
+def _paired_cell(mean: float, half: float, p: float, test: str) -> str:
+    if test == "identical":
+        return "identical"
+    return f"{_pm(mean, half)} (p = {p:.2g}{', sign test' if test == 'sign' else ''})"
 
 
 def _pm(mean: float, half: float) -> str:

@@ -54,10 +54,54 @@ def test_table_command_writes_markdown_and_csv(tmp_path: Path) -> None:
                          timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr[-2000:]
     md = (out / "table.md").read_text().splitlines()
-    assert md[2].startswith("| ddqn | 3 | 2 | 12.5 ± ")  # best reward first
-    assert md[3].startswith("| idleness | — | 2 | 6.000 ± ")
+    assert md[2].startswith("| ddqn | 3 | 2 | 3 seeds | 12.5 ± ")  # best reward first
+    assert md[3].startswith("| idleness | — | 2 | 2 episodes | 6.000 ± ")
     with (out / "table.csv").open() as fh:
-        assert [r["policy"] for r in csv.DictReader(fh)] == ["ddqn", "idleness"]
+        rows = list(csv.DictReader(fh))
+    assert [(r["policy"], r["ci_over"]) for r in rows] == [
+        ("ddqn", "seeds"),
+        ("idleness", "episodes"),
+    ]
+
+
+def test_a_single_trained_seed_has_its_ci_over_episodes_and_says_so(tmp_path: Path) -> None:
+    """One seed has no spread between seeds: the row's CI is over its episodes, labelled so."""
+    rows = [r for r in _rows() if r["policy"] in ("ddqn-seed1", "idleness")]
+    ddqn = {ln.policy: ln for ln in summarise(rows)}["ddqn"]
+    assert (ddqn.seeds, ddqn.episodes, ddqn.ci_over, ddqn.ci_label) == (1, 2, "episodes",
+                                                                       "2 episodes")  # fmt: skip
+    mean, half = ddqn.stats["reward"]  # episodes 12, 13
+    assert mean == pytest.approx(12.5)
+    assert half == pytest.approx(stats.t.ppf(0.975, 1) * 0.5**0.5 / 2**0.5)
+    folder = _write(tmp_path / "eval", rows)
+    res = subprocess.run([sys.executable, "-m", "experiments.cli", "agents", "table", "--eval",
+                          str(folder), "--out", str(tmp_path / "t")], capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    md = (tmp_path / "t" / "table.md").read_text()
+    assert "| ddqn | 1 | 2 | 2 episodes | 12.5 ± 6.4 |" in md
+    assert "a single trained seed" in md
+
+
+def test_a_constant_paired_difference_is_identical_or_a_sign_test(tmp_path: Path) -> None:
+    """No spread in the differences: no nan p; "identical" for 0, the exact sign test else."""
+    rows = [{"policy": p, "episode": str(k), "reward": str(r + k), "risk_covered": str(k),
+             "intercepted": str(k)}
+            for p, r in (("fixed-loop", 3.0), ("greedy", 5.0)) for k in range(4)]  # fmt: skip
+    c = paired(rows, "greedy", "fixed-loop")
+    assert c.test == {"reward": "sign", "risk_covered": "identical", "intercepted": "identical"}
+    assert c.diff["reward"] == (2.0, 0.0, pytest.approx(2 * 0.5**4))
+    assert c.diff["risk_covered"] == (0.0, 0.0, 1.0)
+    folder = _write(tmp_path / "eval", rows)
+    res = subprocess.run([sys.executable, "-m", "experiments.cli", "agents", "table", "--eval",
+                          str(folder), "--out", str(tmp_path / "t"), "--compare",
+                          "greedy:fixed-loop"], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    line = next(ln for ln in (tmp_path / "t" / "paired.md").read_text().splitlines()
+                if ln.startswith("| greedy − fixed-loop"))  # fmt: skip
+    assert line == ("| greedy − fixed-loop | 4 | 2.000 ± 0.000 (p = 0.12, sign test) "
+                    "| identical | identical |")  # fmt: skip
+    assert "nan" not in (tmp_path / "t" / "paired.md").read_text()
 
 
 def test_paired_comparison_averages_seeds_per_episode(tmp_path: Path) -> None:

@@ -173,7 +173,9 @@ def register(verbs: argparse._SubParsersAction) -> None:
     p.add_argument("--end", required=True, help="last local date (inclusive)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
-        "--timezone", default=None, help="default: the scenario's, else America/New_York (SynthParams)"
+        "--timezone",
+        default=None,
+        help="default: the scenario's, else America/New_York (SynthParams)",
     )
     p.add_argument("--mean-daily", type=float, default=None, help="expected incidents per day")
     p.add_argument("--branching", type=float, default=None, help="Hawkes branching ratio (<1)")
