@@ -24,6 +24,7 @@ from patrol_io.sumo_home import binary, run_tool, sumo_home
 from patrol_io.vehicle import PATROL_VCLASS
 from sumo_nets import prune
 from sumo_nets.assemble import assemble_scenario
+from sumo_nets.city_settings import city_settings
 
 Bbox = tuple[float, float, float, float]  # west, south, east, north (lon/lat, WGS84)
 
@@ -260,21 +261,33 @@ def build_from_file(
     data_dir: Path | None = None,
     seed: int = 0,
     recipe: dict[str, Any] | None = None,
+    city: str | None = None,
+    tz: str | None = None,
+    dates: str | None = None,
 ) -> Path:
     """Ad-hoc build of any OSM extract into ``out_dir``; return the scenario.yaml path.
 
     ``recipe`` gives the optional settings of a shipped recipe (city,
     timezone, date window, traffic, stations); an ad-hoc build uses the
-    defaults documented in docs/networks.md.
+    defaults documented in docs/networks.md, and takes its time zone and dates
+    from ``tz``/``dates``, the ``city`` preset or the extract's location
+    (:func:`sumo_nets.city_settings.city_settings`), checked before netconvert runs.
     """
     recipe = dict(recipe or {})
     box = parse_bbox(bbox)
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     net_file = out / f"{name}.net.xml"
+    clock_note: list[str] = []
     with tempfile.TemporaryDirectory(prefix="patrol-osm-") as tmp:
         osm_xml = Path(tmp) / "source.osm"
         summary = read_osm(osm_path, bbox=box, xml_out=osm_xml)
+        if "timezone" not in recipe:
+            area = box or summary.data_bbox
+            centre = None if area is None else ((area[0] + area[2]) / 2, (area[1] + area[3]) / 2)
+            settings = city_settings(name=name, centre=centre, city=city, tz=tz, dates=dates)
+            recipe.update(settings.recipe_keys())
+            clock_note.append(settings.describe() + ".")
         netconvert_osm(osm_xml, net_file, bbox=box, extra=recipe.get("netconvert_extra", ()))
         scc = prune.prune_to_largest_scc(
             net_file,
@@ -295,10 +308,12 @@ def build_from_file(
             "licence": "© OpenStreetMap contributors, ODbL 1.0 (opendatacommons.org/licenses/odbl)",
         }
     ]
+    flags = [("--bbox", ",".join(str(v) for v in box) if box else None), ("--city", city),
+             ("--tz", tz), ("--dates", dates)]  # fmt: skip
     build_cmd = recipe.get(
         "build_command",
         f"patrol nets build-osm --osm {rel_source} --name {name}"
-        + (f" --bbox {','.join(str(v) for v in box)}" if box else ""),
+        + "".join(f" {flag}={value}" for flag, value in flags if value),
     )
     return assemble_scenario(
         out,
@@ -317,6 +332,7 @@ def build_from_file(
             "netconvert "
             + " ".join(NETCONVERT_OSM_OPTIONS)
             + (f" --keep-edges.in-geo-boundary {','.join(str(v) for v in box)}" if box else ""),
+            *clock_note,
         ],
         build_command=build_cmd,
     )

@@ -26,6 +26,11 @@ class RecipeError(ValueError):
     """A scenario recipe is missing or malformed."""
 
 
+# `nets build-osm --city NAME`: the shipped recipe whose city, time zone and date window
+# (the one its crime data covers) an ad-hoc build of that city takes
+CITY_PRESETS = {"dc": "dc-downtown", "seattle": "seattle-downtown"}
+
+
 def available_recipes() -> list[str]:
     return sorted(p.parent.name for p in RECIPES_DIR.glob("*/recipe.yaml"))
 

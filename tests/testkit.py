@@ -230,3 +230,30 @@ def grid_tensor(
         zone_lat=lat0 + rows * dlat,
         zone_lon=lon0 + cols * dlon,
     )
+
+
+def grid_osm(path: Path, *, lon0: float, lat0: float, n: int = 4, block_m: float = 150.0) -> Path:
+    """A tiny OSM XML extract: an n × n grid of two-way residential streets from (lon0, lat0).
+
+    What `patrol nets build-osm` and `patrol city add` read, made in the test, so the
+    whole OSM path runs without the shared data.
+    """
+    dlat = block_m / 111_320.0
+    dlon = block_m / (111_320.0 * np.cos(np.radians(lat0)))
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6" generator="testkit">']
+    node = {}
+    for i in range(n):
+        for j in range(n):
+            node[i, j] = 1 + i * n + j
+            lines.append(f'  <node id="{node[i, j]}" version="1" lat="{lat0 + j * dlat:.7f}" '
+                         f'lon="{lon0 + i * dlon:.7f}"/>')  # fmt: skip
+    way = 1000
+    for k in range(n):
+        for refs in ([node[k, j] for j in range(n)], [node[i, k] for i in range(n)]):
+            way += 1
+            nds = "".join(f'<nd ref="{r}"/>' for r in refs)
+            lines.append(f'  <way id="{way}" version="1">{nds}<tag k="highway" v="residential"/>'
+                         f'<tag k="name" v="Street {way}"/></way>')  # fmt: skip
+    lines.append("</osm>")
+    path.write_text("\n".join(lines) + "\n")
+    return path

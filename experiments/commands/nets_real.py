@@ -1,8 +1,10 @@
 """`patrol nets download | report | build-osm`: real-city networks.
 
 - ``download --bbox W,S,E,N --out FILE``: OSM roads of a box from Overpass.
-- ``build-osm --osm FILE --name N [--bbox W,S,E,N]``: an ad-hoc scenario from
-  any OSM extract (``patrol nets build`` builds the shipped recipes).
+- ``build-osm --osm FILE --name N [--bbox W,S,E,N] [--city dc|seattle] [--tz ZONE]
+  [--dates START:END]``: an ad-hoc scenario from any OSM extract (``patrol nets
+  build`` builds the shipped recipes); the time zone from --tz, the city preset or
+  the extract's location, never a silent UTC.
 - ``report --scenario N``: network report (junctions, edges, km, one-way
   share, connectivity, traffic-count fit) and a PNG of the network with its
   traffic, into a run folder.
@@ -15,6 +17,7 @@ import time
 from pathlib import Path
 
 from experiments.paths import data_dir, resolve_scenario, scenario_dir
+from sumo_nets.recipes import CITY_PRESETS
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -34,6 +37,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
     b.add_argument("--osm", required=True, help=".osm, .osm.gz, .osm.bz2 or .osm.pbf")
     b.add_argument("--name", required=True, help="scenario name (folder under build/scenarios)")
     b.add_argument("--bbox", default=None, help="W,S,E,N in degrees (--bbox=W,S,E,N if W < 0)")
+    add_clock_args(b)
     b.add_argument("--build-dir", default=None, help="default: build/")
     b.add_argument("--data-dir", default=None)
     b.add_argument("--seed", type=int, default=0)
@@ -44,6 +48,18 @@ def register(verbs: argparse._SubParsersAction) -> None:
     r.add_argument("--build-dir", default=None, help="default: build/")
     r.add_argument("--runs-dir", default="runs")
     r.set_defaults(func=_report)
+
+
+def add_clock_args(p: argparse.ArgumentParser) -> None:
+    """--city, --tz, --dates: a build's time zone and date window (sumo_nets.city_settings)."""
+    p.add_argument("--city", default=None, choices=sorted(CITY_PRESETS),
+                   help="preset: that city's time zone and date window (its shipped recipe's)")  # fmt: skip
+    p.add_argument("--tz", default=None, metavar="ZONE",
+                   help="IANA time zone (default: the --city preset's, else found from the "
+                   "extract's location)")  # fmt: skip
+    p.add_argument("--dates", default=None, metavar="START:END",
+                   help="inclusive local dates of the episodes and risk tables (default: the "
+                   "--city preset's, else 2024-01-01:2024-12-31)")  # fmt: skip
 
 
 def _download(args: argparse.Namespace) -> int:
@@ -73,9 +89,21 @@ def _build_osm(args: argparse.Namespace) -> int:
         out_dir=scenario_dir(args.name, args.build_dir),
         data_dir=data_dir(args.data_dir),
         seed=args.seed,
+        city=args.city,
+        tz=args.tz,
+        dates=args.dates,
     )
-    print(f"built {path.parent} in {time.perf_counter() - t0:.1f} s")
+    print(f"built {path.parent} in {time.perf_counter() - t0:.1f} s: {clock_line(path)}")
     return 0
+
+
+def clock_line(scenario_yaml: Path) -> str:
+    """The built scenario's time zone and date window, as the user should check them."""
+    from patrol_io.scenario_file import read_scenario_file
+
+    doc = read_scenario_file(scenario_yaml)
+    w = doc["date_window"]
+    return f"time zone {doc['timezone']}, dates {w['start']}..{w['end']}"
 
 
 def _report(args: argparse.Namespace) -> int:
