@@ -28,6 +28,10 @@ STAGES: dict[str, tuple[str, list[str]]] = {
             "experiments.commands.nets_traffic",
         ],
     ),
+    "city": (
+        "a new city from an OSM extract and crime data, ready to train on",
+        ["experiments.commands.city"],
+    ),
     "sim": ("run the patrol environment with a policy", ["experiments.commands.sim"]),
     "data": (
         "crime data: download, ingest, zones, snapping, explore",
