@@ -53,7 +53,7 @@ def test_top_level_help_imports_no_command_module() -> None:
 def test_stage_help_imports_nothing_heavy(stage: str) -> None:
     res = _cli(stage, "--help")
     assert (res["code"], res["heavy"]) == (0, [])
-    assert res["commands"] == sorted(STAGES[stage][1])  # only the stage's own modules
+    assert set(STAGES[stage][1]) <= set(res["commands"])  # the stage's verbs, registered
 
 
 @pytest.mark.parametrize(

@@ -10,11 +10,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from experiments.city import RISK_MODES
 from experiments.commands.nets_real import add_clock_args
 from experiments.paths import data_dir, scenario_dir
 from patrol_io.shifts import SHIFTS
-
-RISK_CHOICES = ("hour-of-week", "synthetic", "uniform")  # experiments.city.RISK_MODES
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
@@ -31,7 +30,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
                    help="raw crime files (DC MPD / Seattle SPD CSV) covering the area")  # fmt: skip
     p.add_argument("--city-schema", default=None, choices=["dc", "seattle"],
                    help="the crime files' schema (patrol data ingest --city)")  # fmt: skip
-    p.add_argument("--risk", default=None, choices=RISK_CHOICES,
+    p.add_argument("--risk", default=None, choices=RISK_MODES,
                    help="hour-of-week (default with --crime); without crime data choose "
                    "synthetic (a synthetic incident log) or uniform (flat risk)")  # fmt: skip
     p.add_argument("--fit-start", default=None, help="first date of the fit (default: the "
@@ -50,7 +49,7 @@ def register(verbs: argparse._SubParsersAction) -> None:
 
 
 def _add(args: argparse.Namespace) -> int:
-    from experiments.city import CityRequest, add_city, report_lines
+    from experiments.city import CityRequest, add_city, report_lines  # light: imports inside
 
     req = CityRequest(
         osm=Path(args.osm), name=args.name, out_dir=scenario_dir(args.name, args.build_dir),
