@@ -148,13 +148,14 @@ def _risk(req: CityRequest, sdir: Path, mode: str) -> dict[str, Any]:
 
 
 def _fit_range(req: CityRequest, window_start: dt.date) -> tuple[str, str]:
-    """``--fit-start/--fit-end``, else the 365 days before the scenario's window."""
+    """``--fit-start/--fit-end``, else the year before the scenario's window."""
     if (req.fit_start is None) != (req.fit_end is None):
         raise CityError("give both --fit-start and --fit-end, or neither (the year before)")
     if req.fit_start is not None and req.fit_end is not None:
         return req.fit_start, req.fit_end
-    last = window_start - dt.timedelta(days=1)
-    return (last - dt.timedelta(days=364)).isoformat(), last.isoformat()
+    day = min(window_start.day, 28) if window_start.month == 2 else window_start.day  # 29 Feb
+    first = window_start.replace(year=window_start.year - 1, day=day)
+    return first.isoformat(), (window_start - dt.timedelta(days=1)).isoformat()
 
 
 def _risk_tables(
@@ -165,9 +166,10 @@ def _risk_tables(
     from sumo_nets.zone_polys import refresh_zone_polygons
 
     res = risk_from_incidents(sdir, incidents, fit_start=fit_start, fit_end=fit_end)
-    refresh_zone_polygons(sdir, written=res.paths["zone_risk"])
     snapped = int(res.summary["snap"].get("snapped", 0))
     if res.summary["fit"]["incidents"] == 0 or snapped == 0:
+        for path in res.paths.values():  # tables of no incident would read as a quiet city
+            path.unlink(missing_ok=True)
         msg = (
             f"{incidents}: {res.summary['fit']['incidents']} incidents in the fit dates "
             f"{fit_start}..{fit_end}, {snapped} of all within "
@@ -176,6 +178,7 @@ def _risk_tables(
             "years, or choose a fallback explicitly with --risk synthetic or --risk uniform"
         )
         raise CityError(msg)
+    refresh_zone_polygons(sdir, written=res.paths["zone_risk"])
     return res.summary
 
 

@@ -118,7 +118,25 @@ def test_northgate_with_real_crime_from_osm_to_the_result_table(data: Path, tmp_
     report = json.loads((folder / "city_report.json").read_text())
     assert report["timezone"] == "America/Los_Angeles"
     assert report["date_window"] == {"start": "2021-01-01", "end": "2021-12-31"}
+    assert report["risk"]["fit"]["start"].startswith("2020-01-01")  # the year before 2021
     assert report["risk"]["fit"]["incidents"] > 10_000  # the whole city's 2020 incidents
     assert report["risk"]["incidents_snapped"] > 100  # those on Northgate's roads
     rows = _train_evaluate_table(folder, tmp_path / "runs", episodes=2)
     assert {r["policy"] for r in rows} == {"ddqn", "idleness", "risk-tour"}
+
+
+@pytest.mark.realdata
+def test_crime_data_that_misses_the_area_is_refused_naming_the_fallbacks(
+    data: Path, tmp_path: Path
+) -> None:
+    """Seattle's incidents for a grid in Spokane: none on its roads, so no risk from them."""
+    crime = need(data, SPD_2020)
+    osm = grid_osm(tmp_path / "spokane.osm", lon0=-117.420, lat0=47.660)
+    res = _patrol("city", "add", "--osm", str(osm), "--name", "spokane", "--crime", str(crime),
+                  "--city-schema", "seattle", "--dates", "2021-01-01:2021-01-31",
+                  "--data-dir", str(data), "--build-dir", str(tmp_path / "build"))  # fmt: skip
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert "0 of all within 60 m of the roads" in res.stderr
+    assert "--risk synthetic or --risk uniform" in res.stderr and "Traceback" not in res.stderr
+    risk = tmp_path / "build/scenarios/spokane/risk"
+    assert not list(risk.glob("*_risk.parquet"))  # no tables of no incident left behind
