@@ -33,8 +33,9 @@ def resolve_scenario(
     folder = p if is_built(p) else scenario_dir(str(name_or_dir), build)
     if not is_built(folder):
         msg = (
-            f"no built scenario at {folder} ({SCENARIO_FILE} missing): run "
-            f"`patrol nets build --scenario {p.name}` first"
+            f"no built scenario at {folder} ({SCENARIO_FILE} missing): build it first, "
+            f"`patrol nets build --scenario {p.name}` for a shipped recipe, or "
+            f"`patrol city add --osm FILE --name {p.name} …` for a city from an OSM extract"
         )
         raise FileNotFoundError(msg)
     return folder

@@ -27,26 +27,10 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import scipy.sparse as sp
 
+from patrol_io.risk_names import COLUMNS, KEYS, RiskTableError
+from patrol_io.risk_names import table_path as table_path  # the one writer's callers import it here
+
 WINDOW_TAIL_HOURS = 8
-
-KEYS = {"zone_risk": "zone_id", "edge_zone": "edge_id", "edge_risk": "edge_id"}
-COLUMNS = {
-    "zone_risk": ("zone_id", "hour_start", "risk"),
-    "edge_zone": ("edge_id", "zone_id", "share"),
-    "edge_risk": ("edge_id", "hour_start", "risk"),
-}
-
-
-def table_path(folder: str | Path, kind: str) -> Path:
-    """Where table ``kind`` goes in a risk folder: ``<folder>/<kind>.parquet``."""
-    if kind not in COLUMNS:
-        msg = f"unknown risk table {kind!r}: one of {sorted(COLUMNS)}"
-        raise RiskTableError(msg)
-    return Path(folder) / f"{kind}.parquet"
-
-
-class RiskTableError(ValueError):
-    """A risk table that cannot be made or used (the message names the table and what to do)."""
 
 
 def _arrow_type(column: str, tz: str | None) -> pa.DataType:

@@ -12,7 +12,7 @@ from typing import Any
 
 import yaml
 
-from patrol_io.risk_tables import COLUMNS, table_path
+from patrol_io.risk_names import COLUMNS, table_path
 
 SCENARIO_FILE = "scenario.yaml"
 SCHEMA_VERSION = 1
@@ -41,8 +41,9 @@ def read_scenario_file(path: str | Path, *, required: tuple[str, ...] = ()) -> d
     path = scenario_file(path)
     if not path.exists():
         msg = (
-            f"{path}: no {SCENARIO_FILE} here. Build the scenario first "
-            "(`patrol nets build --scenario NAME`) or point to a built scenario folder."
+            f"{path}: no {SCENARIO_FILE} here. Build the scenario first (`patrol nets build "
+            "--scenario NAME`, or `patrol city add --osm FILE --name NAME …` for any city) or "
+            "point to a built scenario folder."
         )
         raise ScenarioError(msg)
     try:

@@ -62,6 +62,8 @@ def test_stage_help_imports_nothing_heavy(stage: str) -> None:
         ("agents", "train"),  # --algo missing
         ("nets", "build-osm", "--osm", "x.osm"),  # --name missing
         ("forecast", "train", "--bogus"),
+        ("agents", "train", "--algo", "ddqn", "--scenario", "nowhere"),  # not built
+        ("city", "add", "--osm", "x.osm", "--name", "x"),  # no crime data, no --risk
     ],
 )
 def test_refused_command_imports_nothing_heavy(argv: tuple[str, ...]) -> None:

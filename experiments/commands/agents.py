@@ -142,7 +142,6 @@ def train_config(
 
 def _train(args: argparse.Namespace) -> int:
     from agents.train import check_training_env, train
-    from agents.training import resume_state
 
     cfg = train_config(args.algo, path=args.config, sets=args.set, seed=args.seed,
                        shifts=args.shifts, workers=args.workers)  # fmt: skip
@@ -152,6 +151,8 @@ def _train(args: argparse.Namespace) -> int:
         args.run_dir or Path(args.runs_dir) / "agents" / sdir.name / f"{args.algo}-seed{cfg.seed}"
     )
     if args.resume:
+        from agents.training import resume_state  # torch: only when a run is resumed
+
         state, _ = resume_state(run_dir, args.algo)
         saved = config_from_dict(state["config"])
         # the budget may be extended on resume; anything else must be the run's own
