@@ -258,7 +258,7 @@ def assemble_scenario(
     spec = ScenarioSpec(
         name=name,
         city=str(recipe.get("city", name)),
-        timezone=str(recipe.get("timezone", "UTC")),
+        timezone=_timezone(recipe, name),
         net_file=net_file.name,
         route_files=[routes.name],
         start_edges=start_edges,
@@ -277,6 +277,17 @@ def assemble_scenario(
         ),
     )
     return write_scenario(out, spec)
+
+
+def _timezone(recipe: dict[str, Any], name: str) -> str:
+    """The recipe's time zone; none is an error, never UTC by default (shifts are local)."""
+    if not recipe.get("timezone"):
+        msg = (
+            f"scenario {name}: no time zone: give the recipe a `timezone:` (an IANA name), or "
+            "build with `patrol nets build-osm --tz ZONE | --city dc|seattle`"
+        )
+        raise ValueError(msg)
+    return str(recipe["timezone"])
 
 
 def _sim_options(traffic: dict[str, Any]) -> dict[str, Any]:
