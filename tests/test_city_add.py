@@ -59,6 +59,8 @@ def test_no_crime_data_is_refused_and_a_fallback_is_explicit(
     assert 0.1 < risk["top10pct_edges_risk_share"] < 1.0 and risk["edges_with_risk"] == 48
     assert report["traffic"]["recorded"]["EVENING"]["vehicle_hours"] > 0
     assert "16 junctions" in out and "next: patrol agents train" in out
+    run = json.loads((folder / "risk" / "run.json").read_text())  # provenance, as data risk's
+    assert str(tiny_osm) in run["inputs_sha256"]
     # trainable as the configs train: in replay traffic, on the shift recorded
     cfg = load_config("ddqn", overrides=[f"env.scenario={folder}", "env.shift=EVENING"])
     check_training_env(cfg)

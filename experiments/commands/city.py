@@ -13,6 +13,7 @@ from pathlib import Path
 from experiments.city import RISK_MODES
 from experiments.commands.nets_real import add_clock_args
 from experiments.paths import data_dir, scenario_dir
+from experiments.runinfo import write_run_info
 from patrol_io.shifts import SHIFTS
 
 
@@ -60,6 +61,10 @@ def _add(args: argparse.Namespace) -> int:
     )  # fmt: skip
     req.risk_mode()  # refuse a bad combination before anything is built
     report = add_city(req)
+    risk_dir = Path(report["folder"]) / "risk"  # as `patrol data risk` does: its provenance
+    write_run_info(risk_dir, config={k: v for k, v in vars(args).items() if k != "func"},
+                   seed=args.seed, inputs=[req.osm, *req.crime],
+                   extra={"city_report": report})  # fmt: skip
     for line in report_lines(report):
         print(line)
     return 0
