@@ -58,7 +58,7 @@ def resumed_config(run_dir: Path, algo: str, asked: TrainConfig) -> TrainConfig:
 
 def train_run(cfg: TrainConfig, sdir: Path, run_dir: Path, *, resume: bool = False) -> Path:
     """Train ``cfg`` on the scenario folder into ``run_dir`` (or resume it); the ``policy.pt``."""
-    from agents.train import train
+    from agents.train import check_training_env, train
 
     if resume:
         cfg = resumed_config(run_dir, cfg.algo, cfg)
@@ -69,6 +69,7 @@ def train_run(cfg: TrainConfig, sdir: Path, run_dir: Path, *, resume: bool = Fal
                 f"{run_dir} already holds a run: pass --resume to continue it or another --run-dir"
             )
             raise ValueError(msg)
+    check_training_env(cfg)  # a refused training leaves no run folder behind
     write_run_info(
         run_dir / "resumed" if resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
         inputs=scenario_inputs(sdir),
