@@ -14,12 +14,13 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.config import TrainConfig, config_from_dict, load_config
-from agents.episodes import EpisodeSet
-from experiments.patrol_runs import write_rows
 from experiments.runinfo import write_run_info
+
+if TYPE_CHECKING:  # loaded by the functions that use them: a refused `agents train` loads no SUMO
+    from agents.episodes import EpisodeSet
 from patrol_io.scenario_file import risk_table_paths, scenario_file
 
 
@@ -94,6 +95,7 @@ def evaluate_run(
     """Every policy on the episode set into ``out`` (episodes.csv, metrics.json, run.json),
     the rows written after every episode; ``config`` is what run.json records."""
     from agents.evaluate import evaluate
+    from experiments.patrol_runs import write_rows
 
     out.mkdir(parents=True, exist_ok=True)
     episodes.save(out / "episode_set.json")
@@ -134,6 +136,8 @@ def checkpoint_files(policies: list[str]) -> list[Path]:
 
 def saved_episode_set(path: str | Path, sdir: Path, traffic: str | None) -> EpisodeSet:
     """A saved episode set of this scenario, its traffic mode overridden when asked."""
+    from agents.episodes import EpisodeSet
+
     episodes = EpisodeSet.load(path)
     if episodes.scenario != sdir.name:
         raise ValueError(f"{path} is an episode set of {episodes.scenario!r}, not {sdir.name!r}")
@@ -156,6 +160,8 @@ def new_episode_set(
     env: dict[str, Any] = {"traffic": traffic or "micro"}
     if incidents_file:
         env |= {"incidents": "replay", "incidents_file": str(Path(incidents_file))}
+    from agents.episodes import EpisodeSet
+
     return EpisodeSet.draw(sdir, n=n, seed=seed, shift=shift, holdout_days=holdout_days, env=env)
 
 

@@ -33,7 +33,8 @@ import yaml
 
 from experiments import sweep
 from experiments.study_files import EXPERIMENTS_SUBDIR
-from experiments.sweep_run import SWEEP_HEURISTICS, SweepSettings
+from experiments.sweep import SWEEP_HEURISTICS
+from experiments.sweep_run import SweepSettings
 
 ANALYSES = ("compare", "baselines", "cross-city", "noise")
 TRAFFIC_MODES = ("micro", "replay", "none")

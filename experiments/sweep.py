@@ -42,6 +42,10 @@ from typing import Any
 PATROL = ["-m", "experiments.cli"]  # after the interpreter that runs the unit
 
 
+# the heuristics a sweep evaluates beside its learners (here, light: the CLI's help reads it)
+SWEEP_HEURISTICS = ("risk-tour", "idleness", "greedy", "fixed-loop", "random")
+
+
 class RayNotInstalledError(ValueError):
     """``--ray`` without the ray package."""
 

@@ -23,8 +23,8 @@ from agents.episodes import EpisodeSet
 from experiments import sweep
 from experiments.agent_runs import new_episode_set, saved_episode_set, scenario_inputs, train_config
 from experiments.runinfo import write_run_info
+from experiments.sweep import SWEEP_HEURISTICS
 
-SWEEP_HEURISTICS = ("risk-tour", "idleness", "greedy", "fixed-loop", "random")
 # what a sweep's output depends on: a rerun with other values would mix two studies
 SWEEP_FIXED = ("scenario", "set", "shifts", "episodes", "seed", "traffic", "incidents_file")
 

@@ -26,7 +26,7 @@ from typing import Any
 
 from agents.config import CONFIG_CLASSES
 from experiments.paths import resolve_scenario
-from experiments.sweep_run import SWEEP_HEURISTICS
+from experiments.sweep import SWEEP_HEURISTICS
 
 
 def register(verbs: argparse._SubParsersAction) -> None:
