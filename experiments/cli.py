@@ -35,12 +35,11 @@ STAGES: dict[str, tuple[str, list[str]]] = {
         ["experiments.commands.agents"],
     ),
     "experiments": (
-        "the study's experiments as configs: run, list (docs/experiments.md)",
-        ["experiments.commands.experiments"],
+        "the study's experiments as configs: run, list, report (docs/experiments.md)",
+        ["experiments.commands.experiments", "experiments.commands.report"],
     ),
     "demo": ("the embedded end-to-end demo (make run)", ["experiments.commands.demo"]),
     "bench": ("benchmarks: runs/bench/<name>.json", ["experiments.commands.bench"]),
-    "experiments": ("the study's experiments and their report", ["experiments.commands.report"]),
 }
 
 
