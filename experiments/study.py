@@ -5,7 +5,9 @@ every unit that is not finished (locally, ``jobs`` at a time, or on Ray: the
 sweep's own machinery, so a killed run, re-run, finishes the rest), then
 gathers what the units wrote into ``RUNS_DIR/experiments/<name>/``
 (``experiments.study_files``): ``curves.csv``, ``episodes.csv``, the tables and
-``summary.json`` (``experiments.study_tables``), with ``run.json`` and ``config.yaml``.
+``summary.json`` (``experiments.study_tables``), with ``run.json`` and ``config.yaml``;
+then replays one evaluation shift per city for the maps (``experiments.study_replay``)
+and draws the folder's figures and maps (``experiments.study_figures``, ``study_maps``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from experiments import study_config, study_tables, sweep
+from experiments import study_config, study_replay, study_tables, sweep
 from experiments.patrol_runs import EPISODE_COLUMNS
 from experiments.runinfo import write_run_info
 from experiments.study_config import Expansion, StudyConfig
@@ -93,6 +95,9 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
                    say: sweep.Report = print) -> tuple[list[str], Path | None]:  # fmt: skip
     """Run (or finish) the experiment; (lines saying what ran, its folder or None if a unit
     failed: rerunning the same command finishes it)."""
+    from experiments.study_figures import figures_for  # matplotlib: only where figures are drawn
+    from experiments.study_maps import maps_for
+
     t0 = time.perf_counter()
     cfg = study_config.load(name)
     p = plan(cfg, budget, runs_dir=runs_dir, build_dir=build_dir, jobs=jobs, ray=ray)
@@ -109,13 +114,17 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     _write_csv(folder / CURVES_FILE, CURVE_COLUMNS, curves)
     tables, claims, notes = study_tables.analyse(cfg, budget, episodes, folder)
     b = p.expansion.budget
+    evaluated = {c.scenario: (p.sweeps[c.scenario], c.eval_traffic) for c in b.cities}
+    notes += study_replay.record_shifts(folder, evaluated, episodes, cfg.algos,
+                                        anything_ran=any(o.status == "ran" for o in outcomes))  # fmt: skip
+    figures, maps = figures_for(folder), maps_for(folder)
     summary = Summary(
         experiment=cfg.name, title=cfg.title, budget=budget,
         command=_command(name, budget, runs_dir, jobs, ray), seeds=p.expansion.seeds,
         scenarios=[c.scenario for c in b.cities], dates=_dates(p),
         traffic={c.scenario: f"train {c.train_traffic}, evaluate {c.eval_traffic}"
                  for c in b.cities},
-        wall_s=time.perf_counter() - t0, tables=tables, figures=[], claims=claims,
+        wall_s=time.perf_counter() - t0, tables=tables, figures=figures, maps=maps, claims=claims,
         notes=[*cfg.notes, *notes],
     )  # fmt: skip
     write_summary(folder, summary)

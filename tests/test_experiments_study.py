@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -155,7 +156,7 @@ def test_an_experiment_writes_its_folder(tiny) -> None:
     folder = runs / "experiments" / "tiny"
     s = read_summary(folder)
     assert (s.experiment, s.budget, s.seeds, s.scenarios) == ("tiny", "quick", [0], ["synthetic"])
-    assert s.tables == ["table.md"] and s.figures == []
+    assert s.tables == ["table.md"]
     assert s.traffic == {"synthetic": "train none, evaluate none"}
     assert s.dates["synthetic"]["held_out"] == ["2024-10-22", "2024-10-28"]
     assert set(s.dates["synthetic"]["eval"]) <= {f"2024-10-{d}" for d in range(22, 29)}
@@ -182,6 +183,55 @@ def test_an_experiment_writes_its_folder(tiny) -> None:
     assert "## synthetic" in (folder / "table.md").read_text()
     assert json.loads((folder / "run.json").read_text())["inputs_sha256"]
     assert "sweep: 2 units: 2 ran, 0 skipped, 0 failed" in stdout
+
+
+def test_an_experiment_draws_its_figures_and_maps_from_a_replayed_shift(tiny) -> None:
+    """The summary lists figures and maps that are in the folder; the map's shift is episode 0
+    of the evaluation replayed with the learner and the risk tour (the same incidents)."""
+    _, runs, _, _ = tiny
+    folder = runs / "experiments" / "tiny"
+    s = read_summary(folder)
+    assert [f.path for f in s.figures] == [
+        "figures/learning_curves.png", "figures/zone_hours.png",
+        "figures/patrol_map_synthetic.png"]  # fmt: skip
+    for f in s.figures:
+        assert (folder / f.path).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f.path
+    assert [m.path for m in s.maps] == ["maps/map_synthetic.html"]
+    assert "plotly" in (folder / s.maps[0].path).read_text()
+    assert "ddqn patrol" in s.maps[0].caption
+    assert any(n.startswith("maps: synthetic, episode 0 ") for n in s.notes), s.notes
+    with (folder / "episodes.csv").open() as fh:
+        (evaluated,) = [r for r in csv.DictReader(fh) if r["episode"] == "0"]
+    with (folder / "paths.csv").open() as fh:
+        paths = list(csv.DictReader(fh))
+    assert {(r["policy"], r["run_seed"], r["date"]) for r in paths} == {
+        ("ddqn", "0", evaluated["date"]), ("risk-tour", "0", evaluated["date"])}  # fmt: skip
+    with (folder / "incidents.csv").open() as fh:
+        incidents = list(csv.DictReader(fh))
+    for policy in ("ddqn", "risk-tour"):
+        assert sum(r["policy"] == policy for r in incidents) == int(evaluated["incidents"])
+    caught = sum(r["policy"] == "ddqn" and r["intercepted"] == "True" for r in incidents)
+    assert caught == int(evaluated["intercepted"])  # the evaluated episode, replayed
+    with (folder / "zone_hours.csv").open() as fh:
+        hours = {(r["zone_id"], r["hour"]) for r in csv.DictReader(fh)}
+    assert len(hours) == 24 * len({z for z, _ in hours})
+
+
+def test_a_rerun_that_runs_no_unit_keeps_the_recorded_shifts(tiny, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    config, done, build, _ = tiny
+    runs = tmp_path / "runs"
+    shutil.copytree(done, runs)  # copy2: the checkpoints stay older than their evaluations
+    folder = runs / "experiments" / "tiny"
+    recorded = (folder / "paths.csv").stat().st_mtime_ns
+    assert main(_run(config, runs, build)) == 0
+    assert "sweep: 2 units: 0 ran, 2 skipped, 0 failed" in capsys.readouterr().out
+    assert (folder / "paths.csv").stat().st_mtime_ns == recorded
+    s = read_summary(folder)
+    assert "maps: the recorded shifts are kept (no unit ran since they were recorded)" in s.notes
+    assert [f.path for f in s.figures] == [
+        f.path for f in read_summary(done / "experiments/tiny").figures
+    ]
 
 
 @pytest.mark.slow
