@@ -320,15 +320,16 @@ def kde_patrol_map(
 def map_shift(paths: pd.DataFrame, episodes: pd.DataFrame | None, scenario: str) -> pd.DataFrame:
     """The recorded shift of one city to draw: the best-rewarded learner's, else any policy's.
 
-    A learner is a policy with more than one run seed in episodes.csv.
+    A recorded shift's policy is an ``algo`` of episodes.csv (``ddqn``, ``risk-tour``); a
+    learner is one with a run seed there (a heuristic's is empty).
     """
     rec = paths[paths["scenario"] == scenario]
     policies = list(dict.fromkeys(rec["policy"]))
     if episodes is not None and not episodes.empty:
         ev = episodes[episodes["scenario"] == scenario]
-        seeds = ev.groupby("policy")["run_seed"].nunique()
-        learned = [p for p in policies if seeds.get(p, 0) > 1] or policies
-        reward = ev[ev["policy"].isin(learned)].groupby("policy")["reward"].mean()
+        seeded = set(ev.loc[ev["run_seed"].notna(), "algo"])
+        learned = [p for p in policies if p in seeded] or policies
+        reward = ev[ev["algo"].isin(learned)].groupby("algo")["reward"].mean()
         policies = list(reward.sort_values(ascending=False).index) or policies
     first = rec[rec["policy"] == policies[0]].iloc[0]
     return rec[(rec["policy"] == first["policy"]) & (rec["run_seed"] == first["run_seed"])
