@@ -117,6 +117,7 @@ build/scenarios/synthetic/scenario.yaml: $(STAMP)
 
 paper-quick: build/scenarios/synthetic/scenario.yaml
 	for e in $(EXPERIMENTS); do $(PATROL) experiments run $$e --budget quick --jobs 2 --runs-dir $(RUNS_DIR) $(RAY_FLAG) || exit 1; done
+	$(PATROL) experiments report --runs-dir $(RUNS_DIR)
 
 paper: $(STAMP)
 	for e in $(EXPERIMENTS); do $(PATROL) experiments run $$e --budget paper --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(RAY_FLAG) || exit 1; done
