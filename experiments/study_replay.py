@@ -84,6 +84,6 @@ def record_shifts(folder: Path, cities: dict[str, tuple[PreparedSweep, str]],
     notes = []
     for city, (sweep, traffic) in cities.items():
         drawn = record_city(folder, sweep, traffic, best_learner(episodes, city, algos))
-        notes.append(f"maps: {city}, episode {EPISODE} of the evaluation set in {traffic} "
-                     f"traffic, replayed with {' and '.join(drawn)}")  # fmt: skip
+        notes.append(f"maps: {city}, episode {EPISODE} of the evaluation set (traffic mode "
+                     f"{traffic}), replayed with {' and '.join(drawn)}")  # fmt: skip
     return notes
