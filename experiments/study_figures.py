@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from cycler import cycler  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from agents.results import mean_ci  # noqa: E402
 from experiments import study_files as sf  # noqa: E402
@@ -108,20 +109,31 @@ def curve_band(curve: pd.DataFrame, *, window: int) -> tuple[np.ndarray, ...]:
 
 
 def learning_curves(curves: pd.DataFrame, out: Path, *, window: int = 5) -> Path:
-    """Reward per training shift, mean over seeds with its 95 % CI band; a panel per city."""
+    """Reward per training shift per algorithm, mean over its seeds (the ``seed`` column)
+    with the 95 % CI band; a panel per city."""
     scenarios = sorted(curves["scenario"].unique())
     with page_style():
         fig, axes = _panels(len(scenarios), height=3.0)
         for ax, scen in zip(axes, scenarios, strict=True):
-            for policy, g in curves[curves["scenario"] == scen].groupby("policy"):
+            groups = list(curves[curves["scenario"] == scen].groupby("algo"))
+            for k, (algo, g) in enumerate(groups):
                 x, mean, half = curve_band(g, window=window)
                 seeds = g["seed"].nunique()
-                line = ax.plot(x, mean, lw=1.4, label=f"{policy} ({seeds} seeds)")[0]
+                label = f"{algo} ({seeds} seed{'s' if seeds > 1 else ''})"
+                if len(x) < 2:  # one training shift (the quick budget): points side by side
+                    dodge = 0.1 * (k - (len(groups) - 1) / 2)
+                    ax.errorbar(x + dodge, mean, yerr=half, fmt="o", capsize=3, label=label)
+                    continue
+                line = ax.plot(x, mean, lw=1.4, label=label)[0]
                 ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
             ax.set_title(scen)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            if len(x) < 2:
+                ax.set_xticks(x)
+                ax.set_xlim(x[0] - 0.5, x[0] + 0.5)
             ax.set_xlabel("training shift")
             ax.set_ylabel(f"reward (moving mean of {window})")
-            ax.legend(loc="lower right")
+            ax.legend(loc="best")
         fig.tight_layout()
         return _save(fig, out)
 
