@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -78,12 +79,22 @@ def _gather(folder: Path, out: Path) -> Experiment:
         summary=summary,
         run=_run_info(folder),
         tables=[
-            (f"{rel}/{t}", (folder / t).read_text()) for t in summary.tables if t not in missing
+            (f"{rel}/{t}", _embedded((folder / t).read_text(), summary.title))
+            for t in summary.tables
+            if t not in missing
         ],  # fmt: skip
         figures=[sf.Figure(f"{rel}/{f.path}", f.caption) for f in present],
         maps=[sf.Figure(f"{rel}/{m.path}", m.caption) for m in maps if m.path not in missing],
         missing=missing,
     )
+
+
+def _embedded(table: str, title: str) -> str:
+    """A table.md under its experiment's heading: without its ``# <title>`` line (the page
+    heads the experiment with it), its own headings one level down."""
+    first, _, rest = table.partition("\n")
+    body = rest.lstrip("\n") if first.strip() == f"# {title}" else table
+    return re.sub(r"^(#+) ", r"#\1 ", body, flags=re.MULTILINE)
 
 
 def _merge(drawn: list[sf.Figure], listed: list[sf.Figure]) -> list[sf.Figure]:
