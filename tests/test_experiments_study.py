@@ -199,7 +199,6 @@ def test_an_experiment_draws_its_figures_and_maps_from_a_replayed_shift(tiny) ->
     assert [m.path for m in s.maps] == ["maps/map_synthetic.html"]
     assert "plotly" in (folder / s.maps[0].path).read_text()
     assert "ddqn patrol" in s.maps[0].caption
-    assert any(n.startswith("maps: synthetic, episode 0 ") for n in s.notes), s.notes
     with (folder / "episodes.csv").open() as fh:
         (evaluated,) = [r for r in csv.DictReader(fh) if r["episode"] == "0"]
     with (folder / "paths.csv").open() as fh:
@@ -215,6 +214,7 @@ def test_an_experiment_draws_its_figures_and_maps_from_a_replayed_shift(tiny) ->
     with (folder / "zone_hours.csv").open() as fh:
         hours = {(r["zone_id"], r["hour"]) for r in csv.DictReader(fh)}
     assert len(hours) == 24 * len({z for z, _ in hours})
+    assert any(n.startswith("maps: synthetic, episode 0 ") for n in s.notes), s.notes
 
 
 def test_a_rerun_that_runs_no_unit_keeps_the_recorded_shifts(tiny, tmp_path: Path,
