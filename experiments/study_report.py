@@ -26,9 +26,9 @@ REPORT_STYLE = (
     + """
 body{max-width:1180px;margin:2rem auto;padding:0 1rem;line-height:1.4}
 table{max-width:100%}
-th,td{overflow-wrap:anywhere}
+th,td{overflow-wrap:break-word}
 figure{display:block;margin:1rem 0}
-figure img{max-width:100%;height:auto}
+figure img{width:auto;max-width:100%;height:auto}
 iframe{width:100%;height:760px;border:1px solid #ddd}
 table.claims th,table.claims td{text-align:left}
 .agrees{background:#e5f5e0}.disagrees{background:#fde0dd}.not-comparable{background:#f0f0f0}
