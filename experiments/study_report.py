@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -25,9 +26,9 @@ REPORT_STYLE = (
     + """
 body{max-width:1180px;margin:2rem auto;padding:0 1rem;line-height:1.4}
 table{max-width:100%}
-th,td{overflow-wrap:anywhere}
+th,td{overflow-wrap:break-word}
 figure{display:block;margin:1rem 0}
-figure img{max-width:100%;height:auto}
+figure img{width:auto;max-width:100%;height:auto}
 iframe{width:100%;height:760px;border:1px solid #ddd}
 table.claims th,table.claims td{text-align:left}
 .agrees{background:#e5f5e0}.disagrees{background:#fde0dd}.not-comparable{background:#f0f0f0}
@@ -78,12 +79,22 @@ def _gather(folder: Path, out: Path) -> Experiment:
         summary=summary,
         run=_run_info(folder),
         tables=[
-            (f"{rel}/{t}", (folder / t).read_text()) for t in summary.tables if t not in missing
+            (f"{rel}/{t}", _embedded((folder / t).read_text(), summary.title))
+            for t in summary.tables
+            if t not in missing
         ],  # fmt: skip
         figures=[sf.Figure(f"{rel}/{f.path}", f.caption) for f in present],
         maps=[sf.Figure(f"{rel}/{m.path}", m.caption) for m in maps if m.path not in missing],
         missing=missing,
     )
+
+
+def _embedded(table: str, title: str) -> str:
+    """A table.md under its experiment's heading: without its ``# <title>`` line (the page
+    heads the experiment with it), its own headings one level down."""
+    first, _, rest = table.partition("\n")
+    body = rest.lstrip("\n") if first.strip() == f"# {title}" else table
+    return re.sub(r"^(#+) ", r"#\1 ", body, flags=re.MULTILINE)
 
 
 def _merge(drawn: list[sf.Figure], listed: list[sf.Figure]) -> list[sf.Figure]:
