@@ -26,7 +26,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from agents.oracle import OraclePlanPolicy
-from agents.tour import TourGraph, risk_reference, target_scores
+from agents.tour import TargetTour, TourGraph, risk_reference, target_scores
 from patrol_sim.reach import successor_arcs
 
 
@@ -175,7 +175,7 @@ class FixedLoopPolicy:
         return 2 * exits.index(nxt) if nxt in exits else 0
 
 
-class RiskTourPolicy:
+class RiskTourPolicy(TargetTour):
     """Repeatedly drive the cheapest path to the best target under a risk-discounted cost.
 
     Edge cost (what entering edge e costs): c_e = τ_e(t) · exp(−β · ρ_e(t) / ρ_ref), τ_e
@@ -209,17 +209,6 @@ class RiskTourPolicy:
         )
         target = int(np.argmax(score))
         return search.path(target) if score[target] > 0 else []
-
-    def act(self, obs: dict[str, np.ndarray], env: PatrolView) -> int:
-        cur = env.current_edge()
-        exits = env.exits()
-        if len(self._path) < 2 or self._path[0] != cur:
-            self._path = self._plan(env, cur)
-        if len(self._path) < 2 or self._path[1] not in exits:
-            self._path = []
-            return 0  # nothing worth driving to (no risk anywhere): first exit
-        self._path = self._path[1:]
-        return 2 * exits.index(self._path[0])
 
 
 POLICIES: dict[str, Callable[..., Policy]] = {

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.tour import Search, TourGraph, risk_reference, target_scores
+from agents.tour import Search, TargetTour, TourGraph, risk_reference, target_scores
 
 
-class OraclePlanPolicy:
+class OraclePlanPolicy(TargetTour):
     name = "oracle-plan"
 
     def __init__(
@@ -54,17 +54,6 @@ class OraclePlanPolicy:
         )
         self._w = env.reward_weights
         self._path = []
-
-    def act(self, obs: dict[str, np.ndarray], env: Any) -> int:
-        cur = env.current_edge()
-        exits = env.exits()
-        if len(self._path) < 2 or self._path[0] != cur:
-            self._path = self._plan(env, cur)
-        if len(self._path) < 2 or self._path[1] not in exits:
-            self._path = []
-            return 0  # nothing worth driving to: first exit, as the tour does
-        self._path = self._path[1:]
-        return 2 * exits.index(self._path[0])
 
     # ------------------------------------------------------------------ planning
     def _hour(self, t: float) -> int:

@@ -12,6 +12,7 @@ there along its cheapest path: ρ_e · min(I_e, I_cap) / (T_e + t0).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -81,3 +82,26 @@ def target_scores(
     score = np.where(np.isfinite(drive), value / (drive + t0_s), -np.inf)
     score[search.source] = -np.inf
     return score
+
+
+class TargetTour:
+    """Drive a planned path to a target; plan again on arrival or when pushed off it.
+
+    The risk tour and ``oracle-plan`` differ only in ``_plan`` (how the target is chosen).
+    """
+
+    _path: list[int]
+
+    def _plan(self, env: Any, cur: int) -> list[int]:
+        raise NotImplementedError
+
+    def act(self, obs: dict[str, np.ndarray], env: Any) -> int:
+        cur = env.current_edge()
+        exits = env.exits()
+        if len(self._path) < 2 or self._path[0] != cur:
+            self._path = self._plan(env, cur)
+        if len(self._path) < 2 or self._path[1] not in exits:
+            self._path = []
+            return 0  # nothing worth driving to (no risk anywhere): first exit
+        self._path = self._path[1:]
+        return 2 * exits.index(self._path[0])
