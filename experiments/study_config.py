@@ -126,6 +126,7 @@ def load(name_or_path: str | Path) -> StudyConfig:
 
 
 def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
+    from agents.baselines import POLICIES
     from agents.config import CONFIG_CLASSES
 
     def need(cond: bool, what: str) -> None:
@@ -136,8 +137,8 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
     need(analysis in ANALYSES, f"analysis {analysis!r} is not one of {ANALYSES}")
     algos = tuple(raw.pop("algos", []))
     need(set(algos) <= set(CONFIG_CLASSES), f"algos {list(algos)}: of {sorted(CONFIG_CLASSES)}")
-    heuristics = tuple(raw.pop("heuristics", SWEEP_HEURISTICS))
-    need(set(heuristics) <= set(SWEEP_HEURISTICS), f"heuristics: of {SWEEP_HEURISTICS}")
+    heuristics = tuple(raw.pop("heuristics", SWEEP_HEURISTICS))  # oracle-plan may join them
+    need(set(heuristics) <= set(POLICIES), f"heuristics {list(heuristics)}: of {sorted(POLICIES)}")
     compare = []
     for item in raw.pop("compare", []):
         a, sep, b = str(item).partition(":")

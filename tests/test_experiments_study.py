@@ -119,6 +119,11 @@ def test_a_malformed_config_is_refused_by_name(tmp_path: Path) -> None:
     bad.write_text(TINY.replace("algos: [ddqn]", "algos: [ddqn, sarsa]"))
     with pytest.raises(study_config.StudyConfigError, match=r"bad.yaml: algos \['ddqn', 'sarsa'\]"):
         study_config.load(bad)
+    bad.write_text(TINY.replace("heuristics: []", "heuristics: [oracle-plan, patrol-car]"))
+    with pytest.raises(study_config.StudyConfigError, match=r"heuristics \['oracle-plan', 'patr"):
+        study_config.load(bad)
+    bad.write_text(TINY.replace("heuristics: []", "heuristics: [oracle-plan, risk-tour]"))
+    assert study_config.load(bad).heuristics == ("oracle-plan", "risk-tour")  # the yardstick
     bad.write_text(TINY.replace("eval: none", "eval: fast"))
     with pytest.raises(study_config.StudyConfigError, match="city synthetic: traffic of"):
         study_config.load(bad)
