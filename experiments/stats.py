@@ -8,7 +8,7 @@
   R_transfer ÷ R_native beside it.
 - :func:`lorenz` and :func:`gini_policing_index`: zones sorted by patrol share ÷
   crime share, cumulative patrol against cumulative crime, GPI = 1 − 2·area
-  (DESIGN.md, "Fairness"); 0 when patrol is proportional to crime.
+  (docs/experiments.md, "Statistics"); 0 when patrol is proportional to crime.
 
 Mean ± Student-t CI over seeds is ``agents.results.mean_ci``, reused here.
 """
