@@ -81,8 +81,14 @@ def load_policy(spec: str, *, seed: int = 0, act: str = "auto") -> Policy:
     return LearnedPolicy(path, name=label or None, act=act)
 
 
+# what a row of :func:`play` carries beside its metrics (the evaluation writes them apart)
+EDGE_SECONDS = "edge_seconds"  # {edge id: seconds the patrol spent on it}, edges with time only
+INCIDENT_POINTS = "incident_points"  # [(x, y, severity)] of the episode's incidents, net metres
+
+
 def play(env: Any, policy: Policy, episodes: EpisodeSet, k: int) -> dict[str, Any]:
-    """Episode ``k`` of the set with ``policy``: the row of metrics.
+    """Episode ``k`` of the set with ``policy``: the row of metrics, with where the patrol
+    spent its time (:data:`EDGE_SECONDS`) and where the incidents were (:data:`INCIDENT_POINTS`).
 
     With ``sumo_output`` set on the env, the episode's SUMO files are
     ``<sumo_output>/<policy>/<k>.fcd.xml`` and ``.tripinfo.xml``, and the row names them.
@@ -94,9 +100,13 @@ def play(env: Any, policy: Policy, episodes: EpisodeSet, k: int) -> dict[str, An
     policy.reset(env)
     while "episode" not in info:
         obs, _, _, _, info = env.step(policy.act(obs, env))
+    seconds, inc = env.edge_seconds(), env.incidents
     return {
         "policy": policy.name, "episode": k, "seed": ep.seed, **info["episode"],
         "wall_s": time.perf_counter() - t0,
+        EDGE_SECONDS: {env.road.ids[j]: float(seconds[j]) for j in np.flatnonzero(seconds)},
+        INCIDENT_POINTS: [(float(x), float(y), float(w))
+                          for x, y, w in zip(inc.x, inc.y, inc.severity, strict=True)],
     }  # fmt: skip
 
 

@@ -92,16 +92,26 @@ def evaluate_run(
     config: dict[str, Any],
     on_row: Callable[[dict[str, Any]], None] = lambda row: None,
 ) -> Path:
-    """Every policy on the episode set into ``out`` (episodes.csv, metrics.json, run.json),
-    the rows written after every episode; ``config`` is what run.json records."""
-    from agents.evaluate import evaluate
-    from experiments.patrol_runs import write_rows
+    """Every policy on the episode set into ``out`` (episodes.csv, metrics.json, run.json, and
+    edge_time.csv, episode_incidents.csv: ``experiments.patrol_runs``), the rows written after
+    every episode; ``config`` is what run.json records."""
+    from agents.evaluate import EDGE_SECONDS, INCIDENT_POINTS, evaluate
+    from experiments.patrol_runs import (
+        EDGE_TIME_FILE,
+        EPISODE_INCIDENTS_FILE,
+        append_places,
+        write_rows,
+    )
 
     out.mkdir(parents=True, exist_ok=True)
     episodes.save(out / "episode_set.json")
+    for name in (EDGE_TIME_FILE, EPISODE_INCIDENTS_FILE):  # a rerun starts them over
+        (out / name).unlink(missing_ok=True)
     rows = []
     for row in evaluate(policies, episodes, sdir, n=n, workers=workers, seed=seed, act=act,
                         env_overrides=env_overrides):  # fmt: skip
+        append_places(row["policy"], row["episode"], row.pop(EDGE_SECONDS),
+                      row.pop(INCIDENT_POINTS), out)  # fmt: skip
         rows.append(row)
         write_rows(rows, out)  # after every episode: a stopped evaluation keeps what it did
         on_row(row)

@@ -7,12 +7,13 @@ import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
-from agents.baselines import Policy
-from patrol_sim.env import PatrolEnv
+if TYPE_CHECKING:  # light: the sweep reads the evaluation folder's file names from here
+    from agents.baselines import Policy
+    from patrol_sim.env import PatrolEnv
 
 EPISODE_COLUMNS = [
     "policy", "episode", "seed", "date", "shift", "reward", "risk_covered", "risk_covered_per_km",
@@ -20,6 +21,14 @@ EPISODE_COLUMNS = [
     "refuels", "first_hotspot_min", "decisions", "dwells", "scans", "invalid_actions", "teleports",
     "reinsertions", "stuck_events", "ran_dry", "sim_hours", "wall_s",
 ]  # fmt: skip
+
+
+# where each evaluated episode's patrol spent its time and where its incidents were (the
+# fairness experiment's inputs), one file each beside episodes.csv: written by evaluate_run
+EDGE_TIME_FILE = "edge_time.csv"
+EDGE_TIME_COLUMNS = ["policy", "episode", "edge_id", "seconds"]
+EPISODE_INCIDENTS_FILE = "episode_incidents.csv"
+EPISODE_INCIDENT_COLUMNS = ["policy", "episode", "x", "y", "severity"]
 
 
 def run_episode(
@@ -78,3 +87,26 @@ def write_rows(rows: list[dict[str, Any]], out_dir: Path) -> tuple[Path, Path]:
     json_path = out_dir / "metrics.json"
     json_path.write_text(json.dumps(rows, indent=2, default=float))
     return csv_path, json_path
+
+
+def append_places(
+    policy: str, episode: int, edge_seconds: dict[str, float],
+    incident_points: list[tuple[float, float, float]], out_dir: Path,
+) -> None:  # fmt: skip
+    """Append one episode's seconds per edge and incident points to the evaluation folder
+    (the header on creation): an evaluation starting over removes the files first."""
+    key = {"policy": policy, "episode": episode}
+    for name, columns, rows in (
+        (EDGE_TIME_FILE, EDGE_TIME_COLUMNS,
+         [{**key, "edge_id": e, "seconds": round(s, 3)} for e, s in edge_seconds.items()]),
+        (EPISODE_INCIDENTS_FILE, EPISODE_INCIDENT_COLUMNS,
+         [{**key, "x": round(x, 2), "y": round(y, 2), "severity": w}
+          for x, y, w in incident_points]),
+    ):  # fmt: skip
+        path = out_dir / name
+        new = not path.is_file()
+        with path.open("a", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=columns)
+            if new:
+                w.writeheader()
+            w.writerows(rows)

@@ -39,6 +39,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from experiments.patrol_runs import EDGE_TIME_FILE
+
 PATROL = ["-m", "experiments.cli"]  # after the interpreter that runs the unit
 
 
@@ -83,6 +85,8 @@ class Unit:
             return None  # missing, or cut by a kill while being written
         if got != self.rows:
             return None  # a stopped evaluation writes its rows as it goes
+        if not (self.folder / EDGE_TIME_FILE).is_file():
+            return None  # evaluated before the patrol's time per edge was recorded
         if self.policy and not (
             self.policy.is_file() and self.policy.stat().st_mtime_ns <= metrics.stat().st_mtime_ns
         ):

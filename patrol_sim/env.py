@@ -1077,6 +1077,20 @@ class PatrolEnv(gym.Env):
         del s["first_hotspot_s"]
         return s
 
+    def edge_seconds(self) -> np.ndarray:
+        """[E] seconds of the episode so far the patrol was booked on each edge.
+
+        From each edge's entry (``visits``) to the next entry: a junction's internal
+        lanes, a dwell, a refuel stop and a wait to be reinserted count to the edge the
+        patrol is on; an edge crossed within one step gets 0 s. They sum to the time since
+        the shift began (``sim_hours``): where the patrol spent its shift, for fairness."""
+        out = np.zeros(self.road.n_edges)
+        if self.visits:
+            times = np.fromiter((t for t, _ in self.visits), float, len(self.visits))
+            edges = np.fromiter((j for _, j in self.visits), np.int64, len(self.visits))
+            np.add.at(out, edges, np.diff(np.append(times, self.t)))
+        return out
+
     def trajectory(self) -> np.ndarray:
         """[N, 3] (sim time, x, y) in net coordinates, sampled every record_every_s."""
         return np.asarray(self._traj, dtype=float).reshape(-1, 3)
