@@ -9,6 +9,7 @@
 - :func:`lorenz` and :func:`gini_policing_index`: zones sorted by patrol share ÷
   crime share, cumulative patrol against cumulative crime, GPI = 1 − 2·area
   (docs/experiments.md, "Statistics"); 0 when patrol is proportional to crime.
+- :func:`gini`: the plain Gini of patrol time across zones or edges, crime aside.
 
 Mean ± Student-t CI over seeds is ``agents.results.mean_ci``, reused here.
 """
@@ -27,6 +28,7 @@ __all__ = [
     "PairedTest",
     "Retention",
     "bootstrap_ci",
+    "gini",
     "gini_policing_index",
     "lorenz",
     "mean_ci",
@@ -175,3 +177,16 @@ def gini_policing_index(crime: np.ndarray | list[float], patrol: np.ndarray | li
     when the patrol's time goes where little crime is."""
     x, y = lorenz(crime, patrol)
     return float(1.0 - 2.0 * np.trapezoid(y, x))
+
+
+def gini(values: np.ndarray | list[float]) -> float:
+    """The plain Gini coefficient of non-negative amounts (patrol time per zone or per edge):
+    mean absolute difference ÷ twice the mean, Σ|xᵢ − xⱼ| ÷ (2 n² x̄). 0 when every unit gets
+    the same, (n − 1) ÷ n when one gets everything. It ignores crime: the other reading of
+    "Gini policing index" (docs/experiments.md, "Fairness")."""
+    x = np.sort(np.asarray(values, dtype=float))
+    if x.ndim != 1 or x.size == 0 or (x < 0).any() or x.sum() <= 0:
+        raise ValueError(f"a Gini needs non-negative amounts, not all zero, not {x}")
+    n = x.size
+    # Σ_i Σ_j |x_i − x_j| = 2 Σ_i (2i − n − 1) x_(i), i = 1…n over the sorted amounts
+    return float(np.sum((2 * np.arange(1, n + 1) - n - 1) * x) / (n * x.sum()))

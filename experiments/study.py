@@ -112,7 +112,9 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     curves = collect_curves(p)
     _write_csv(folder / EPISODES_FILE, [*EPISODE_KEYS, *EPISODE_COLUMNS], episodes)
     _write_csv(folder / CURVES_FILE, CURVE_COLUMNS, curves)
-    tables, claims, notes = study_tables.analyse(cfg, budget, episodes, folder)
+    notes = record_fairness(p, folder) if cfg.analysis == "fairness" else []
+    tables, claims, more = study_tables.analyse(cfg, budget, episodes, folder)
+    notes += more
     b = p.expansion.budget
     evaluated = {c.scenario: (p.sweeps[c.scenario], c.eval_traffic) for c in b.cities}
     notes += study_replay.record_shifts(folder, evaluated, episodes, cfg.algos,
@@ -171,6 +173,41 @@ def collect_episodes(p: Plan) -> list[dict[str, Any]]:
             if algo in wanted:
                 rows.append({**keys, "algo": algo, "run_seed": seed, **r})
     return rows
+
+
+def record_fairness(p: Plan, folder: Path) -> list[str]:
+    """fairness.csv and gpi.csv from every native evaluation's patrol time per edge and
+    incident points (``experiments.study_fairness``); the notes on each city's zones."""
+    import pandas as pd
+
+    from experiments import study_fairness
+    from experiments.patrol_runs import EDGE_TIME_FILE, EPISODE_INCIDENTS_FILE
+    from experiments.study_files import FAIRNESS_FILE, GPI_FILE
+    from patrol_io.data_dir import resolve_data_dir
+
+    cfg = p.expansion.config
+    wanted = set(cfg.algos) | set(cfg.heuristics)
+    for name in (FAIRNESS_FILE, GPI_FILE):
+        (folder / name).unlink(missing_ok=True)
+    notes = []
+    for city, s in p.sweeps.items():
+        times, points = [], []
+        for u in s.units:
+            if u.is_train:
+                continue
+            t = pd.read_csv(u.folder / EDGE_TIME_FILE, dtype={"edge_id": str, "policy": str})
+            seeded = t["policy"].str.extract(_SEEDED.pattern)
+            t["algo"] = seeded["algo"].fillna(t["policy"])
+            t["run_seed"] = seeded["seed"].fillna("")
+            times.append(t[t["algo"].isin(wanted)])
+            points.append(pd.read_csv(u.folder / EPISODE_INCIDENTS_FILE))
+        edge_time = pd.concat(times, ignore_index=True)
+        inc = pd.concat(points, ignore_index=True)
+        # every policy replays the same incidents of an episode: one policy's are the shift's
+        inc = inc[inc["policy"] == inc.groupby("episode")["policy"].transform("first")]
+        notes += study_fairness.write_city(folder, s.settings.scenario, city, edge_time, inc,
+                                           resolve_data_dir())  # fmt: skip
+    return notes
 
 
 def collect_curves(p: Plan) -> list[dict[str, Any]]:

@@ -36,7 +36,7 @@ from experiments.study_files import EXPERIMENTS_SUBDIR
 from experiments.sweep import SWEEP_HEURISTICS
 from experiments.sweep_run import SweepSettings
 
-ANALYSES = ("compare", "baselines", "cross-city", "noise")
+ANALYSES = ("compare", "baselines", "cross-city", "noise", "fairness")
 TRAFFIC_MODES = ("micro", "replay", "none")
 SWEEPS_SUBDIR = "_sweeps"
 

@@ -239,7 +239,7 @@ def lorenz_curves(fairness: pd.DataFrame, out: Path) -> Path:
                 pts = lorenz_points(shares["crime_share"].to_numpy(),
                                     shares["patrol_share"].to_numpy())  # fmt: skip
                 ax.plot(
-                    pts[:, 0], pts[:, 1], lw=1.3, label=f"{policy} (Gini {lorenz_gini(pts):.2f})"
+                    pts[:, 0], pts[:, 1], lw=1.3, label=f"{policy} (GPI {lorenz_gini(pts):.2f})"
                 )
             ax.plot([0, 1], [0, 1], color="grey", ls="--", lw=0.8, label="patrol ∝ crime")
             ax.set_aspect("equal")
@@ -365,10 +365,13 @@ def figures_for(folder: str | Path) -> list[sf.Figure]:
     if episodes is not None:
         _episode_figures(episodes, draw)
     fairness = sf.read_rows(folder, sf.FAIRNESS_FILE)
-    if fairness is not None:
+    if fairness is not None and fairness["low_income"].isna().any():
+        layers = fairness[fairness["low_income"].isna()]  # the GPI's layers, not the income ones
         draw("lorenz.png", "Lorenz curves: zones sorted by patrol share ÷ crime share, "
-             "cumulative patrol against cumulative crime (mean shares over seeds); Gini = "
-             "1 − 2 × the area under the curve.", lambda p: lorenz_curves(fairness, p))  # fmt: skip
+             "cumulative patrol against cumulative crime (each zone's shares averaged over "
+             "seeds and shifts); GPI = 1 − 2 × the area under the curve, 0 on the diagonal "
+             "(patrol in proportion to crime): the legend's is the averaged curve's, the "
+             "table's the mean of each shift's.", lambda p: lorenz_curves(layers, p))  # fmt: skip
     zone_hours = sf.read_rows(folder, sf.ZONE_HOURS_FILE)
     if zone_hours is not None:
         draw("zone_hours.png", "Forecast risk per zone and hour of day (mean over the "

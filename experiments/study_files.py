@@ -11,7 +11,9 @@ report can redraw every one from them.
 - ``curves.csv`` (:data:`CURVE_COLUMNS`): reward per training shift of every trained run.
 - ``episodes.csv`` (:data:`EPISODE_KEYS` + the evaluation columns of
   ``experiments.patrol_runs.EPISODE_COLUMNS``): one row per evaluated (policy, episode).
-- ``fairness.csv`` (:data:`FAIRNESS_COLUMNS`): crime and patrol share per zone.
+- ``fairness.csv`` (:data:`FAIRNESS_COLUMNS`): patrol time and crime per zone per
+  evaluated episode; ``gpi.csv`` (:data:`GPI_COLUMNS`): the Gini policing index's readings
+  per episode (``experiments.study_fairness``).
 - ``table.md`` / ``table.csv``: the experiment's result table.
 - ``edges.csv`` (:data:`EDGE_COLUMNS`), ``paths.csv`` (:data:`PATH_COLUMNS`),
   ``incidents.csv`` (:data:`INCIDENT_COLUMNS`): one evaluated shift per (scenario,
@@ -45,10 +47,21 @@ CURVE_COLUMNS = ["scenario", "policy", "algo", "seed", "shift", "reward"]
 # telemetry every agent trains with, not noiseless) and the source of the risk it saw
 # ("scenario": the scenario's own risk tables)
 EPISODE_KEYS = ["trained_on", "scenario", "traffic", "noise", "forecaster", "algo", "run_seed"]
-# one row per (policy, run seed, zone): Lorenz curves and the Gini policing index
+GPI_FILE = "gpi.csv"
+# one row per (scenario, zone layer, policy, run seed, episode, zone): the patrol's seconds in
+# the zone and the evaluated shifts' crime there (pooled over the shifts), each as a share;
+# low_income: True/False on an income layer (DC block groups, Seattle tracts), "" elsewhere
 FAIRNESS_COLUMNS = [
-    "scenario", "policy", "run_seed", "zone_kind", "zone_id", "crime_share", "patrol_share",
-    "low_income",
+    "scenario", "policy", "algo", "run_seed", "episode", "zone_kind", "zone_id", "patrol_s",
+    "patrol_share", "crime", "crime_share", "low_income",
+]  # fmt: skip
+# one row per (scenario, zone layer, policy, run seed, episode): the GPI's readings
+# (experiments.study_fairness.GPI_MEASURES) and, on an income layer, the patrol share minus
+# the crime share in its low-income zones; crime_from: "incidents" (the evaluated shifts')
+# or "risk" (the scenario's edge risk, where the shifts hold no incident)
+GPI_COLUMNS = [
+    "scenario", "policy", "algo", "run_seed", "episode", "zone_kind", "crime_from", "gpi_lorenz",
+    "gini_zones", "gini_edges", "low_income_gap",
 ]  # fmt: skip
 
 # the map of one evaluated shift: roads (shape: "x y;x y;…" in the net's metres), the

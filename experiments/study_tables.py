@@ -8,7 +8,9 @@ city (and noise level, and training city); then what the analysis adds:
   (per shift, a learner's value is the mean over its seeds), ``experiments.stats.paired_t``;
 - ``cross-city``: retention per algorithm and direction, with the naive ratio;
 - ``noise``: each policy's reward at the highest noise level minus its reward at
-  level 1 (the telemetry it trained with), paired over the shifts.
+  level 1 (the telemetry it trained with), paired over the shifts;
+- ``fairness``: the Gini policing index per zone layer and the low-income gap
+  (``experiments.study_fairness``, from gpi.csv and fairness.csv).
 
 A claim of the study is only judged ("agrees" / "disagrees") at the ``paper``
 budget; a smaller budget's numbers are "not comparable".
@@ -57,6 +59,10 @@ def analyse(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
         md += _cross_city(cfg, budget, rows, claims, notes)
     elif cfg.analysis == "noise":
         md += _noise(cfg, budget, rows, claims)
+    elif cfg.analysis == "fairness":
+        from experiments.study_fairness import tables  # geopandas: only where it is measured
+
+        md += tables(cfg, budget, folder, claims)
     (folder / TABLE_MD).write_text("\n".join(md) + "\n")
     cols = [*group, "policy", "seeds", "episodes",
             *[f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]]  # fmt: skip

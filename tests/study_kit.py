@@ -68,8 +68,9 @@ def study_folder(runs_dir: Path, env=None, *, name: str = "study") -> Path:
                   [{c: r.get(c, 0) for c in sf.EPISODE_KEYS + EPISODE_COLUMNS} for r in episodes])  # fmt: skip
     crime = rng.dirichlet(np.ones(8))
     fairness = [
-        {"scenario": city, "policy": p, "run_seed": 0, "zone_kind": "ward", "zone_id": f"W{z + 1}",
-         "crime_share": crime[z], "patrol_share": share, "low_income": z < 3}
+        {"scenario": city, "policy": p, "algo": p, "run_seed": 0, "episode": 0, "zone_kind": "ward",
+         "zone_id": f"W{z + 1}", "patrol_s": 28_800 * share, "patrol_share": share,
+         "crime": 100 * crime[z], "crime_share": crime[z], "low_income": ""}
         for city in CITIES for p in LEARNERS + HEURISTICS
         for z, share in enumerate(rng.dirichlet(crime * (5 if p == "ppo" else 1.5) + 0.1))
     ]  # fmt: skip
