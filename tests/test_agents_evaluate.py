@@ -63,6 +63,26 @@ def test_evaluation_is_paired(synthetic_build: Path, tmp_path: Path, quiet: Patr
     assert by_policy["random"] == by_policy["idleness"]
     assert len(set(by_policy["random"])) == 2  # two different episodes
     assert (out / "episode_set.json").is_file() and (out / "run.json").is_file()
+    # where each patrol spent its shift: its seconds per edge sum to the shift's length
+    with (out / "edge_time.csv").open() as fh:
+        times = list(csv.DictReader(fh))
+    for r in rows:
+        spent = [float(t["seconds"]) for t in times
+                 if (t["policy"], t["episode"]) == (r["policy"], r["episode"])]  # fmt: skip
+        assert sum(spent) == pytest.approx(3600 * float(r["sim_hours"]), abs=1e-3 * len(spent))
+        assert min(spent) > 0 and len(spent) > 10
+    with (out / "episode_incidents.csv").open() as fh:
+        points = list(csv.DictReader(fh))
+    for r in rows:  # the incidents the episode replayed, the same for both policies
+        mine = [
+            (p["x"], p["y"])
+            for p in points
+            if (p["policy"], p["episode"]) == (r["policy"], r["episode"])
+        ]
+        assert len(mine) == int(r["incidents"]) > 0
+        other = "idleness" if r["policy"] == "random" else "random"
+        assert mine == [(p["x"], p["y"]) for p in points
+                        if (p["policy"], p["episode"]) == (other, r["episode"])]  # fmt: skip
     # the saved set replays the very same episodes, in this process too
     saved = EpisodeSet.load(out / "episode_set.json")
     assert [r["date"] for r in rows[:2]] == [e.date for e in saved.episodes]  # held-out dates

@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from experiments.stats import bootstrap_ci, gini_policing_index, lorenz, paired_t, retention
+from experiments.stats import (
+    bootstrap_ci,
+    gini,
+    gini_policing_index,
+    lorenz,
+    paired_t,
+    retention,
+)
 
 
 def test_paired_t_matches_the_hand_computed_test() -> None:
@@ -77,3 +84,13 @@ def test_gpi_and_lorenz_curve_by_hand() -> None:
     assert gini_policing_index([1, 1, 0], [1, 1, 2]) == pytest.approx(0.5)
     with pytest.raises(ValueError, match="some crime and some patrol"):
         lorenz([0, 0], [1, 1])
+
+
+def test_plain_gini_by_hand() -> None:
+    """Σ|xᵢ − xⱼ| ÷ (2 n² x̄): all on one of four, (n − 1) ÷ n; 1, 2, 3, 4: 20 ÷ 80."""
+    assert gini([0, 0, 0, 7]) == pytest.approx(0.75)
+    assert gini([4, 1, 3, 2]) == pytest.approx(0.25)  # order does not matter
+    assert gini([5, 5, 5]) == pytest.approx(0.0)
+    assert gini([0] * 90 + [3] * 10) == pytest.approx(0.9)  # equal time on k of n: 1 − k/n
+    with pytest.raises(ValueError, match="non-negative amounts"):
+        gini([0, 0])
