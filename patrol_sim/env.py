@@ -1083,10 +1083,12 @@ class PatrolEnv(gym.Env):
         From each edge's entry (``visits``) to the next entry: a junction's internal
         lanes, a dwell, a refuel stop and a wait to be reinserted count to the edge the
         patrol is on; an edge crossed within one step gets 0 s. They sum to the time since
-        the shift began (``sim_hours``): where the patrol spent its shift, for fairness."""
+        the shift began (``sim_hours``): where the patrol spent its shift, for fairness. The
+        step(s) SUMO takes to insert the patrol count to its start edge."""
         out = np.zeros(self.road.n_edges)
         if self.visits:
             times = np.fromiter((t for t, _ in self.visits), float, len(self.visits))
+            times[0] = self.t0  # the first entry is booked once the insertion has stepped
             edges = np.fromiter((j for _, j in self.visits), np.int64, len(self.visits))
             np.add.at(out, edges, np.diff(np.append(times, self.t)))
         return out
