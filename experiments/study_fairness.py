@@ -64,10 +64,6 @@ class ZoneLayer:
     source: str
     low_income: frozenset[str] | None = None  # None: a layer the GPI is measured over
 
-    @property
-    def is_income(self) -> bool:
-        return self.low_income is not None
-
 
 def _need(df: pd.DataFrame, path: Path, columns: list[str]) -> None:
     missing = [c for c in columns if c not in df.columns]
@@ -84,8 +80,9 @@ def _file(data_dir: Path, rel: str) -> Path:
     return path
 
 
-def _polygons(kind: str, gdf: Any, id_col: str) -> Any:
-    """A Zones of ``gdf``'s polygons, one per id (multi-part units dissolved)."""
+def _layer(kind: str, gdf: Any, id_col: str, source: str,
+           low: frozenset[str] | None = None) -> ZoneLayer:  # fmt: skip
+    """A layer of ``gdf``'s polygons, one zone per ``id_col`` value (multi-part units dissolved)."""
     import shapely
 
     from forecasting.space.zones import Zones
@@ -94,7 +91,8 @@ def _polygons(kind: str, gdf: Any, id_col: str) -> Any:
     gdf = gdf.assign(zone_id=gdf[id_col].astype(str).str.strip())[["zone_id", "geometry"]]
     gdf = gdf.dissolve(by="zone_id", as_index=False)
     gdf["geometry"] = shapely.make_valid(gdf.geometry.to_numpy())
-    return Zones(kind=kind, gdf=gdf.sort_values("zone_id").reset_index(drop=True))
+    zones = Zones(kind=kind, gdf=gdf.sort_values("zone_id").reset_index(drop=True))
+    return ZoneLayer(kind, zones, source, low)
 
 
 def dc_layers(data_dir: Path) -> list[ZoneLayer]:
@@ -116,14 +114,10 @@ def dc_layers(data_dir: Path) -> list[ZoneLayer]:
     cut = float(by_geoid.quantile(LOW_QUANTILE))
     low = frozenset(by_geoid.index[by_geoid <= cut])
     groups = groups[groups["GEOID"].astype(str).isin(by_geoid.index)]
+    rule = f"HD01_VD01 ≤ ${cut:,.0f}, the bottom quartile"
     return [
-        ZoneLayer("ward", _polygons("ward", wards, "WARD"), DC_WARDS),
-        ZoneLayer(
-            "block_group",
-            _polygons("block_group", groups, "GEOID"),
-            f"{DC_BLOCK_GROUPS} + {DC_INCOME} (HD01_VD01 ≤ ${cut:,.0f}, the bottom quartile)",
-            low,
-        ),
+        _layer("ward", wards, "WARD", DC_WARDS),
+        _layer("block_group", groups, "GEOID", f"{DC_BLOCK_GROUPS} + {DC_INCOME} ({rule})", low),
     ]
 
 
@@ -141,15 +135,11 @@ def seattle_layers(data_dir: Path) -> list[ZoneLayer]:
     need = pd.to_numeric(tracts["COMPOSITE_PERCENTILE"], errors="coerce")
     cut = float(need.quantile(1 - LOW_QUANTILE))
     low = frozenset(tracts.loc[need >= cut, "GEOID"].astype(str).str.strip())
+    rule = f"COMPOSITE_PERCENTILE ≥ {cut:.2f}, the top quartile"
     return [
-        ZoneLayer("precinct", _polygons("precinct", beats, "first_precinct"), SEATTLE_BEATS),
-        ZoneLayer("mcpp", _polygons("mcpp", mcpp, "NEIGHBORHOOD"), SEATTLE_MCPP),
-        ZoneLayer(
-            "tract",
-            _polygons("tract", tracts, "GEOID"),
-            f"{SEATTLE_RSEI} (COMPOSITE_PERCENTILE ≥ {cut:.2f}, the top quartile)",
-            low,
-        ),
+        _layer("precinct", beats, "first_precinct", SEATTLE_BEATS),
+        _layer("mcpp", mcpp, "NEIGHBORHOOD", SEATTLE_MCPP),
+        _layer("tract", tracts, "GEOID", f"{SEATTLE_RSEI} ({rule})", low),
     ]
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from experiments import stats
 from experiments.study_fairness import (
@@ -110,7 +111,7 @@ def test_without_incidents_crime_is_the_scenarios_edge_risk(synthetic_build: Pat
 @pytest.mark.realdata
 def test_dc_income_layer_is_the_bottom_quartile_of_block_groups(data: Path) -> None:
     wards, groups = dc_layers(data)
-    assert wards.zones.zone_ids == [str(i) for i in range(1, 9)] and not wards.is_income
+    assert wards.zones.zone_ids == [str(i) for i in range(1, 9)] and wards.low_income is None
     income = pd.read_csv(data / "dc/socioeconomic/dc_acs2016_median_hh_income_by_blockgroup.csv",
                          dtype=str, skiprows=[1])  # fmt: skip
     top_coded = income["HD01_VD01"] == "250,000+"  # ACS's top code: the richest, kept
@@ -122,7 +123,8 @@ def test_dc_income_layer_is_the_bottom_quartile_of_block_groups(data: Path) -> N
     poorest = income.loc[value.idxmin(), "GEO.id2"]
     richest = income.loc[value.idxmax(), "GEO.id2"]
     assert poorest in groups.low_income and richest not in groups.low_income
-    assert top_coded.sum() == 5 and not set(income.loc[top_coded, "GEO.id2"]) & groups.low_income
+    richest5 = set(income.loc[top_coded, "GEO.id2"])
+    assert len(richest5) == 5 and richest5 <= set(groups.zones.zone_ids) - groups.low_income
 
 
 @pytest.mark.realdata
@@ -182,30 +184,21 @@ def test_seattle_downtown_edges_in_precincts_mcpp_and_tracts(seattle_downtown: P
     assert tracts.low_income is not None and geo.edge_zones(tracts).nunique() >= 5
 
 
-TINY = """
-title: tiny fairness
-analysis: fairness
-algos: [ddqn]
-heuristics: [risk-tour]
-claims:
-  - claim: "DDQN's Gini policing index is 0.26"
-    study: "0.26"
-    check: {measure: gpi_lorenz, algo: ddqn, value: 0.26}
-budgets:
-  quick:
-    seeds: 1
-    shifts: 1
-    episodes: 2
-    cities:
-      synthetic: {train: none, eval: none}
-"""
+# one learner trained one shift and the risk tour, two held-out shifts of the synthetic city
+TINY = {
+    "title": "tiny fairness", "analysis": "fairness", "algos": ["ddqn"], "heuristics": ["risk-tour"],
+    "claims": [{"claim": "DDQN's Gini policing index is 0.26", "study": "0.26",
+                "check": {"measure": "gpi_lorenz", "algo": "ddqn", "value": 0.26}}],
+    "budgets": {"quick": {"seeds": 1, "shifts": 1, "episodes": 2,
+                          "cities": {"synthetic": {"train": "none", "eval": "none"}}}},
+}  # fmt: skip
 
 
 @pytest.mark.slow
 def test_the_fairness_experiment_writes_its_table_and_lorenz_figure(synthetic_build: Path,
                                                                     tmp_path: Path) -> None:  # fmt: skip
     config, runs = tmp_path / "tiny-fairness.yaml", tmp_path / "runs"
-    config.write_text(TINY)
+    config.write_text(yaml.safe_dump(TINY))
     res = subprocess.run([*PATROL, "experiments", "run", str(config), "--runs-dir", str(runs),
                           "--build-dir", str(synthetic_build.parent.parent), "--jobs", "2"],
                          capture_output=True, text=True, timeout=900)  # fmt: skip
