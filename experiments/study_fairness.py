@@ -324,8 +324,8 @@ def tables(cfg: Any, budget: str, folder: Path, claims: list[sf.Claim]) -> list[
         for algo, a in sorted(g.groupby("algo"), key=lambda kv: order.get(str(kv[0]), 99)):
             md.append(f"| {scen} | {kind} | {a['crime_from'].iloc[0]} | {algo} | {len(a)} | "
                       + " | ".join(_cell(a[m]) for m in GPI_MEASURES) + " |")  # fmt: skip
-            for m in GPI_MEASURES:
-                found[(m, str(algo), f"{scen} {kind}")] = a[m]
+            for m in GPI_MEASURES:  # the Gini across edges is the city's, whatever the layer
+                found[(m, str(algo), scen if m == "gini_edges" else f"{scen} {kind}")] = a[m]
     md += ["", "## Patrol share minus crime share in the low-income zones", "",
            "| city | zones | policy | samples | patrol share | crime share | patrol − crime |",
            "|---|---|---|---|---|---|---|"]  # fmt: skip
