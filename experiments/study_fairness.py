@@ -41,6 +41,9 @@ DC_INCOME = "dc/socioeconomic/dc_acs2016_median_hh_income_by_blockgroup.csv"
 SEATTLE_BEATS = "seattle/boundaries/seattle_police_beats_2018-present.geojson"
 SEATTLE_MCPP = "seattle/boundaries/seattle_mcpp_boundaries.geojson"
 SEATTLE_RSEI = "seattle/socioeconomic/seattle_race_social_equity_index_by_tract.geojson"
+# an incident counts as the net's where it lies within this of the hull of its edges (the
+# interception radius is 40 m): a zone's crime is the crime the patrol could reach
+NET_AREA_BUFFER_M = 50.0
 LOW_QUANTILE = 0.25  # low income: the city's bottom quarter (RSEI: the top quarter of need)
 # the GPI's readings, each per (policy, run seed, episode) and zone layer:
 GPI_MEASURES = {
@@ -187,6 +190,7 @@ class CityGeometry:
     edge_ids: list[str]
     to_lonlat: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
     midpoints: tuple[np.ndarray, np.ndarray]  # lon, lat of each edge's midpoint
+    area: Any  # shapely polygon, net metres: the net's drivable edges' hull, buffered
 
     @classmethod
     def read(cls, sdir: Path) -> CityGeometry:
@@ -196,7 +200,15 @@ class CityGeometry:
         net = read_net(sdir / str(read_scenario_file(sdir, required=("net",))["net"]))
         x, y = net.edge_midpoints_xy()
         return cls(net.edges["edge_id"].astype(str).tolist(), net.xy_to_lonlat,
-                   net.xy_to_lonlat(x, y))  # fmt: skip
+                   net.xy_to_lonlat(x, y), net.area_polygon_xy(buffer_m=NET_AREA_BUFFER_M))  # fmt: skip
+
+    def on_net(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Which points lie in the net's area (the replay reads the whole city's incidents)."""
+        import shapely
+
+        return np.asarray(
+            shapely.contains_xy(self.area, np.asarray(x, float), np.asarray(y, float))
+        )
 
     def edge_zones(self, layer: ZoneLayer) -> pd.Series:
         """edge id -> zone id of its midpoint (None: in no zone of the layer)."""
@@ -237,12 +249,17 @@ def city_fairness(
     ``edge_time``: algo, run_seed, episode, edge_id, seconds (the evaluations' rows);
     ``incidents``: episode, x, y, one row per incident of each evaluated shift."""
     geo = CityGeometry.read(sdir)
+    seen = len(incidents)
+    incidents = incidents[geo.on_net(incidents["x"].to_numpy(), incidents["y"].to_numpy())]
     keys = ["algo", "run_seed", "episode"]
     samples = {k: g for k, g in edge_time.groupby(keys, sort=True)}
     all_edges = pd.Index(geo.edge_ids)
     fair_rows: list[dict[str, Any]] = []
     gpi: dict[tuple, dict[str, Any]] = {}
-    notes: list[str] = []
+    notes = [
+        f"{scenario}: {len(incidents)} of the shifts' {seen} incidents lie in the net's area "
+        f"(the hull of its edges + {NET_AREA_BUFFER_M:g} m): the crime counted"
+    ]
     for key, g in samples.items():  # the plain Gini over every edge does not need zones
         per_edge = g.groupby("edge_id")["seconds"].sum().reindex(all_edges, fill_value=0.0)
         for layer in layers:
