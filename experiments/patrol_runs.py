@@ -15,8 +15,8 @@ from agents.baselines import Policy
 from patrol_sim.env import PatrolEnv
 
 EPISODE_COLUMNS = [
-    "policy", "episode", "seed", "date", "shift", "reward", "risk_covered", "risk_covered_per_km",
-    "intercepted", "incidents", "idleness_top_avg_min", "idleness_top_worst_min", "km", "fuel_l",
+    "policy", "episode", "seed", "date", "shift", "reward", "risk_covered", "scored_risk_covered",
+    "risk_covered_per_km", "intercepted", "incidents", "idleness_top_avg_min", "idleness_top_worst_min", "km", "fuel_l",
     "refuels", "first_hotspot_min", "decisions", "dwells", "scans", "invalid_actions", "teleports",
     "reinsertions", "stuck_events", "ran_dry", "sim_hours", "wall_s",
 ]  # fmt: skip

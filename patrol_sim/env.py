@@ -35,6 +35,7 @@ import pandas as pd
 from gymnasium import spaces
 from traci import constants as tc
 
+from patrol_io.risk_names import table_path
 from patrol_io.scenario_file import scenario_file
 from patrol_sim.idleness import IdlenessTracker
 from patrol_sim.incidents import (
@@ -45,7 +46,7 @@ from patrol_sim.incidents import (
 )
 from patrol_sim.network import RoadNetwork
 from patrol_sim.reach import ReachFeatures
-from patrol_sim.reward import RewardWeights, StepAccount
+from patrol_sim.reward import RewardWeights, StepAccount, coverage
 from patrol_sim.risk import HourlyRisk, RiskTableError
 from patrol_sim.scenario import Scenario, load_scenario
 from patrol_sim.sumo_backend import SumoBackend, episode_sumo_args
@@ -101,6 +102,12 @@ class EnvConfig:
     intercept_window_s: float = 900.0
     incidents: str = "auto"  # auto (replay if there is a file) | replay | sample | none
     incidents_file: str | None = None  # overrides the scenario's incidents file (held-out data)
+    # a risk folder (edge_risk.parquet, zone_risk.parquet for obs "paper") that replaces the
+    # scenario's tables: another forecast steering the same scenario (forecast-to-patrol)
+    risk_dir: str | None = None
+    # a risk folder under which the metric scored_risk_covered is measured (the same formula as
+    # risk_covered); None: the risk the policy sees. The policy and the reward never read it
+    score_risk_dir: str | None = None
     refuel_threshold: float = 0.15  # tank share that sends the patrol to a station
     refuel_time_s: float = 300.0
     # micro: the scenario's background traffic, simulated (the reference); replay: its
@@ -178,8 +185,16 @@ class PatrolEnv(gym.Env):
             raise ValueError(msg)
         self.K = cfg.k_slots
         self.n_actions = 2 * (self.K + 1)
+        tables = self._risk_tables(cfg.risk_dir)
         self.edge_risk = HourlyRisk.from_parquet(
-            sc.risk["edge_risk"], "edge_id", known=self.road.index
+            tables["edge_risk"], "edge_id", known=self.road.index
+        )
+        self.score_risk = (
+            HourlyRisk.from_parquet(
+                self._risk_tables(cfg.score_risk_dir)["edge_risk"], "edge_id", known=self.road.index
+            )
+            if cfg.score_risk_dir
+            else None
         )
         nz = self.edge_risk.risk[self.edge_risk.risk > 0]
         self.risk_scale = float(np.quantile(nz, 0.99)) if nz.size else 1.0
@@ -190,11 +205,11 @@ class PatrolEnv(gym.Env):
         )
         self.zone_risk: HourlyRisk | None = None
         if cfg.obs_mode == "paper":
-            if "zone_risk" not in sc.risk:
+            if "zone_risk" not in tables:
                 raise RiskTableError(
                     f"{scenario_file(sc.root)}: obs_mode 'paper' needs risk.zone_risk"
                 )
-            self.zone_risk = HourlyRisk.from_parquet(sc.risk["zone_risk"], "zone_id")
+            self.zone_risk = HourlyRisk.from_parquet(tables["zone_risk"], "zone_id")
             znz = self.zone_risk.risk[self.zone_risk.risk > 0]
             self.zone_scale = float(np.quantile(znz, 0.99)) if znz.size else 1.0
         self.dates = [dt.date.fromisoformat(d) for d in cfg.dates] if cfg.dates else sc.dates()
@@ -235,6 +250,12 @@ class PatrolEnv(gym.Env):
             Mode.REFUELING: self._step_refueling,
         }
         self._mode_handlers = tuple(handlers[m] for m in Mode)  # indexed by the mode's value
+
+    def _risk_tables(self, folder: str | None) -> dict[str, Path]:
+        """The risk tables of ``folder`` (``<kind>.parquet``), or the scenario's own (None)."""
+        if folder is None:
+            return dict(self.scenario.risk)
+        return {k: table_path(folder, k) for k in ("edge_risk", "zone_risk")}
 
     # ------------------------------------------------------------------ spaces
     def _obs_dim(self) -> int:
@@ -297,6 +318,11 @@ class PatrolEnv(gym.Env):
         what = f"the {shift} shift of {date.isoformat()}"
         rows = self.edge_risk.hour_rows(epoch0, n_hours, what=what)
         self.risk_hours = self.edge_risk.risk[rows]  # [H, E]
+        self.score_hours = (  # what scored_risk_covered measures: the policy never reads it
+            self.score_risk.risk[self.score_risk.hour_rows(epoch0, n_hours, what=what)]
+            if self.score_risk is not None
+            else self.risk_hours
+        )
         if self.zone_risk is not None:
             self.zone_hours = self.zone_risk.risk[
                 self.zone_risk.hour_rows(epoch0, n_hours, what=what)
@@ -343,6 +369,7 @@ class PatrolEnv(gym.Env):
             "fuel_l": 0.0,
             "refuels": 0,
             "risk_covered": 0.0,
+            "scored_risk_covered": 0.0,
             "intercepted": 0,
             "intercepted_severity": 0.0,
             "invalid_actions": 0,
@@ -828,6 +855,9 @@ class PatrolEnv(gym.Env):
         before = acct.covered
         acct.traversal(self.cfg.reward, risk, idle)
         self.stats["risk_covered"] += float(acct.covered - before)
+        self.stats["scored_risk_covered"] += coverage(
+            self.cfg.reward, float(self.score_hours[h, j]), idle
+        )
         self.visits.append((self.t, j))
         if self.stats["first_hotspot_s"] is None and self._is_top[j]:
             self.stats["first_hotspot_s"] = self.t - self.t0
@@ -837,14 +867,16 @@ class PatrolEnv(gym.Env):
         if self.mode != Mode.DWELLING:
             return
         # ρ of each hour the dwell spans, for the part of the dwell in it (hours from t0)
-        watched, a, last = 0.0, self._dwell_started, len(self.risk_hours) - 1
+        watched, scored, a, last = 0.0, 0.0, self._dwell_started, len(self.risk_hours) - 1
         while a < self.t:
             h = min(int((a - self.t0) // 3600), last)
             b = self.t if h == last else min(self.t, self.t0 + 3600.0 * (h + 1))
             watched += float(self.risk_hours[h, self.cur]) * (b - a) / 3600.0
+            scored += float(self.score_hours[h, self.cur]) * (b - a) / 3600.0
             a = b
         acct.covered += watched
         self.stats["risk_covered"] += float(watched)
+        self.stats["scored_risk_covered"] += scored
         self.idle.visit(self.cur, self.t)
         self._dwell_started = self.t
 

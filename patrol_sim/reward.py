@@ -29,6 +29,11 @@ class RewardWeights:
     dry: float = 50.0
 
 
+def coverage(w: RewardWeights, risk_per_h: float, idle_s: float) -> float:
+    """Risk covered by entering an edge: the risk that accumulated unwatched on it."""
+    return risk_per_h * min(idle_s, w.idle_cap_s) / 3600.0
+
+
 @dataclass
 class StepAccount:
     """What happened during one macro step, for the reward and the metrics."""
@@ -51,6 +56,6 @@ class StepAccount:
         )
 
     def traversal(self, w: RewardWeights, risk_per_h: float, idle_s: float) -> None:
-        self.covered += risk_per_h * min(idle_s, w.idle_cap_s) / 3600.0
+        self.covered += coverage(w, risk_per_h, idle_s)
         if idle_s < w.revisit_window_s:
             self.revisit += 1.0 - idle_s / w.revisit_window_s
