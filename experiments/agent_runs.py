@@ -107,9 +107,19 @@ def evaluate_run(
         on_row(row)
     write_run_info(
         out, config=config, seed=seed,
-        inputs=[*scenario_inputs(sdir), out / "episode_set.json", *checkpoint_files(policies)],
+        inputs=[*scenario_inputs(sdir), out / "episode_set.json", *env_inputs(episodes.env),
+                *checkpoint_files(policies)],
     )  # fmt: skip
     return out / "episodes.csv"
+
+
+def env_inputs(env: dict[str, Any]) -> list[Path]:
+    """The files an episode set's env settings read besides the scenario's: the risk tables
+    that steer (``risk_dir``) and score (``score_risk_dir``), the incidents replayed."""
+    from patrol_io.risk_names import table_path
+
+    found = [table_path(env[k], "edge_risk") for k in ("risk_dir", "score_risk_dir") if env.get(k)]
+    return found + ([Path(env["incidents_file"])] if env.get("incidents_file") else [])
 
 
 def noise_overrides(noise: float | None) -> dict[str, Any]:

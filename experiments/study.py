@@ -82,7 +82,32 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
                                                      other.city.scenario):  # fmt: skip
                     keys = _keys(other.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
                     extra.append((u, keys))
+        if cfg.analysis == "forecast-to-patrol":
+            extra += _forecast_plan(cfg, budget, s, p, runs_dir)
     return Plan(exp, sweeps, extra)
+
+
+def _forecast_plan(cfg: StudyConfig, budget: str, s: study_config.CitySweep, p: PreparedSweep,
+                   runs_dir: Path) -> list[tuple[sweep.Unit, dict[str, Any]]]:  # fmt: skip
+    """Each source's risk tables for the city (made once), its episode set and its units."""
+    from agents.episodes import split_dates
+    from experiments import study_forecasts as sfc
+    from experiments.paths import data_dir
+
+    settings = cfg.forecast_settings(budget)
+    _, held_out = split_dates(p.settings.scenario, cfg.holdout_days)
+    key = settings.key(held_out)
+    folder = sfc.forecast_dir(runs_dir, s.city.scenario, key)
+    tables = sfc.make_sources(p.settings.scenario, settings, held_out=held_out, folder=folder,
+                              data_dir=data_dir(None))  # fmt: skip
+    out = []
+    for source, u in sfc.forecast_units(p.units, sources=settings.sources, steer=settings.steer,
+                                        out=p.out, prefix=f"{s.key}/", tag=key):  # fmt: skip
+        sfc.source_episode_set(p.out / "episode_set.json", tables[source], tables[sfc.ORACLE],
+                               sfc.incidents_file(folder), u.folder.parent / "episode_set.json")  # fmt: skip
+        keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
+        out.append((u, {**keys, "forecaster": source}))
+    return out
 
 
 def _keys(trained_on: str, scenario: str, traffic: str, noise: float) -> dict[str, Any]:
@@ -158,7 +183,7 @@ def _dates(p: Plan) -> dict[str, Any]:
 def collect_episodes(p: Plan) -> list[dict[str, Any]]:
     """Every evaluation row of the experiment's policies, with the keys that tell them apart."""
     cfg = p.expansion.config
-    wanted = set(cfg.algos) | set(cfg.heuristics)
+    wanted = set(cfg.algos) | set(cfg.heuristics) | set(cfg.forecast.get("steer", []))
     sources: list[tuple[sweep.Unit, dict[str, Any]]] = []
     for s in p.expansion.sweeps:
         keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
@@ -215,10 +240,25 @@ def status(cfg: StudyConfig, budget: str, *, runs_dir: Path,
             for city, there in base.items():
                 if city != s.city.scenario:
                     units += study_config.transfer_units(there, here, out, "", city)
+        if cfg.analysis == "forecast-to-patrol":
+            units += _forecast_status_units(cfg, budget, s, here)
     done = sum(u.finished() is not None for u in units)
     folder = experiment_dir(runs_dir, cfg.name)
     word = "summary written" if (folder / "summary.json").is_file() else "no summary yet"
     return done, len(units), word
+
+
+def _forecast_status_units(cfg: StudyConfig, budget: str, s: study_config.CitySweep,
+                           base: list[sweep.Unit]) -> list[sweep.Unit]:  # fmt: skip
+    """forecast-to-patrol's units of one city, named as the run names them (nothing made)."""
+    from agents.episodes import split_dates
+    from experiments.study_forecasts import forecast_units
+
+    settings = cfg.forecast_settings(budget)
+    _, held_out = split_dates(s.settings.scenario, cfg.holdout_days)
+    return [u for _, u in forecast_units(base, sources=settings.sources, steer=settings.steer,
+                                         out=s.settings.out or Path(), prefix="",
+                                         tag=settings.key(held_out))]  # fmt: skip
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:

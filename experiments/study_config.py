@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -36,7 +36,10 @@ from experiments.study_files import EXPERIMENTS_SUBDIR
 from experiments.sweep import SWEEP_HEURISTICS
 from experiments.sweep_run import SweepSettings
 
-ANALYSES = ("compare", "baselines", "cross-city", "noise")
+if TYPE_CHECKING:
+    from experiments.study_forecasts import ForecastSettings
+
+ANALYSES = ("compare", "baselines", "cross-city", "noise", "forecast-to-patrol")
 TRAFFIC_MODES = ("micro", "replay", "none")
 SWEEPS_SUBDIR = "_sweeps"
 
@@ -60,6 +63,7 @@ class Budget:
     episodes: int
     cities: tuple[City, ...]
     noise: tuple[float, ...] = ()  # the noise levels at this budget (default: the config's)
+    stgcn_epochs: int = 80  # forecast-to-patrol: the ST-GCN's training epochs at this budget
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,18 @@ class StudyConfig:
     sets: tuple[str, ...] = ()
     claims: tuple[Claim, ...] = ()
     notes: tuple[str, ...] = ()
+    forecast: dict[str, Any] = field(default_factory=dict)  # forecast-to-patrol's sources
     path: Path = Path()
+
+    def forecast_settings(self, budget: str) -> ForecastSettings:
+        """forecast-to-patrol: its sources, steered heuristics and cities, at ``budget``."""
+        from experiments.study_forecasts import CityData, ForecastSettings
+
+        f = self.forecast
+        cities = {name: CityData(str(c["history_start"]), tuple(c.get("incidents", [])))
+                  for name, c in dict(f.get("cities", {})).items()}  # fmt: skip
+        return ForecastSettings(tuple(f["sources"]), tuple(f.get("steer", [])), cities,
+                                stgcn_epochs=self.budget(budget).stgcn_epochs)  # fmt: skip
 
     def noise_levels(self, budget: str) -> tuple[float, ...]:
         """The telemetry noise levels evaluated at ``budget`` (1: as the agents trained)."""
@@ -156,7 +171,8 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
             cities.append(city)
         budgets[bname] = Budget(bname, int(b.pop("seeds")), int(b.pop("shifts")),
                                 int(b.pop("episodes")), tuple(cities),
-                                tuple(float(x) for x in b.pop("noise", [])))  # fmt: skip
+                                tuple(float(x) for x in b.pop("noise", [])),
+                                int(b.pop("stgcn_epochs", 80)))  # fmt: skip
         need(not b, f"budget {bname}: unknown keys {sorted(b)}")
         need(budgets[bname].seeds >= 1 and budgets[bname].episodes >= 1,
              f"budget {bname}: at least one seed and one episode")  # fmt: skip
@@ -168,13 +184,40 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
         noise=tuple(float(x) for x in raw.pop("noise", [])),
         obs_mode=raw.pop("obs_mode", "local"), shift=raw.pop("shift", "EVENING"),
         holdout_days=int(raw.pop("holdout_days", 7)), sets=tuple(raw.pop("set", [])),
-        claims=claims, notes=tuple(raw.pop("notes", [])), path=path,
+        claims=claims, notes=tuple(raw.pop("notes", [])), forecast=dict(raw.pop("forecast", {})),
+        path=path,
     )  # fmt: skip
     need(not raw, f"unknown keys {sorted(raw)}")
+    if analysis == "forecast-to-patrol":
+        _check_forecast(cfg, need)
     need(analysis != "noise" or bool(cfg.noise), "a noise experiment needs noise levels")
     need(analysis != "cross-city" or all(len(b.cities) >= 1 for b in budgets.values()),
          "a cross-city experiment needs cities")  # fmt: skip
     return cfg
+
+
+def _check_forecast(cfg: StudyConfig, need: Any) -> None:
+    """A forecast-to-patrol config: known sources (uniform and the oracle among them), steered
+    heuristics, and an incident history for every city of every budget."""
+    from agents.baselines import POLICIES
+    from experiments.study_forecasts import ORACLE, SOURCES, UNIFORM
+
+    f = cfg.forecast
+    sources = list(f.get("sources", []))
+    need(set(sources) <= set(SOURCES), f"forecast.sources {sources}: of {list(SOURCES)}")
+    need({ORACLE, UNIFORM} <= set(sources),
+         "forecast.sources needs uniform and oracle (the margin is measured between them)")  # fmt: skip
+    steer = list(f.get("steer", []))
+    need(set(steer) <= set(POLICIES), f"forecast.steer {steer}: of {sorted(POLICIES)}")
+    need(bool(steer or cfg.algos), "forecast-to-patrol needs a steered heuristic or a learner")
+    cities = dict(f.get("cities", {}))
+    for b in cfg.budgets.values():
+        for c in b.cities:
+            need(c.scenario in cities and "history_start" in (cities[c.scenario] or {}),
+                 f"forecast.cities.{c.scenario}: its history_start (and, for a real city, "
+                 "its incident files) are missing")  # fmt: skip
+    unknown = {k for c in cities.values() for k in c} - {"history_start", "incidents"}
+    need(not unknown, f"forecast.cities: unknown keys {sorted(unknown)}")
 
 
 @dataclass

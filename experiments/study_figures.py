@@ -61,6 +61,11 @@ METRIC_WORDS = {
     "wall_s": "wall time (s)",
 }
 
+# forecast-to-patrol: the scored metric in words, the sources from no forecast to the oracle
+FORECAST_WORDS = {"intercepted": "held-out incidents intercepted",
+                  "scored_risk_covered": "risk covered (oracle-scored)"}  # fmt: skip
+SOURCE_ORDER = ["uniform", "hour_of_week", "long_term", "stgcn", "oracle"]
+
 
 def page_style(**extra: Any) -> Any:
     """The figures' one style as a context (``extra``: rcParams that one figure changes)."""
@@ -162,11 +167,14 @@ def noise_curves(episodes: pd.DataFrame, out: Path) -> Path:
 
 
 def grouped_bars(
-    stats: pd.DataFrame, out: Path, *, group: str, bar: str, ylabel: str, title: str
+    stats: pd.DataFrame, out: Path, *, group: str, bar: str, ylabel: str, title: str,
+    order: list[str] | None = None,
 ) -> Path:
-    """Bars with 95 % CI whiskers: one cluster per ``group`` value, one bar per ``bar`` value."""
+    """Bars with 95 % CI whiskers: one cluster per ``group`` value, one bar per ``bar`` value
+    (in ``order``, then alphabetically)."""
     groups = sorted(stats[group].astype(str).unique())
-    bars = sorted(stats[bar].astype(str).unique())
+    present = set(stats[bar].astype(str))
+    bars = [b for b in order or [] if b in present] + sorted(present - set(order or []))
     width = 0.8 / len(bars)
     with page_style():
         fig, ax = plt.subplots(figsize=(PAGE_WIDTH_IN, 3.2))
@@ -425,11 +433,16 @@ def _episode_figures(
                  grouped_bars, stats, group="evaluated", bar="trained",
                  ylabel=METRIC_WORDS["reward"], title="Native vs transferred agents"))  # fmt: skip
     forecast = reference_rows(episodes, vary="forecaster")
+    if (forecast["forecaster"] != "scenario").any():  # the sweep's own rows are not a source
+        forecast = forecast[forecast["forecaster"] != "scenario"]
     if forecast["forecaster"].nunique() > 1:
-        for metric in ("intercepted", "risk_covered"):
-            stats = policy_means(forecast, ["policy", "forecaster"], metric)
-            draw(f"forecast_{metric}.png", f"Forecast to patrol: {METRIC_WORDS[metric]} per "
-                 "policy with the risk of each forecaster, mean and 95 % CI.",
-                 partial(grouped_bars, stats, group="policy", bar="forecaster",
-                         ylabel=METRIC_WORDS[metric],
-                         title=f"{METRIC_WORDS[metric].capitalize()} by forecaster"))  # fmt: skip
+        scored = "scored_risk_covered" in forecast and (forecast["forecaster"] == "oracle").any()
+        for name, metric in (("intercepted", "intercepted"),
+                             ("risk_covered", "scored_risk_covered" if scored else "risk_covered")):
+            words = (FORECAST_WORDS if scored else METRIC_WORDS)[metric]
+            stats = policy_means(forecast, ["algo", "forecaster"], metric)
+            draw(f"forecast_{name}.png", f"Forecast to patrol: {words} per policy, steered by "
+                 "each source's risk on the same held-out shifts; mean and 95 % CI (over seeds "
+                 "for learners, over shifts for heuristics).",
+                 partial(grouped_bars, stats, group="algo", bar="forecaster", ylabel=words,
+                         title=f"{words.capitalize()} by risk source", order=SOURCE_ORDER))  # fmt: skip

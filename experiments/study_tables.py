@@ -8,7 +8,11 @@ city (and noise level, and training city); then what the analysis adds:
   (per shift, a learner's value is the mean over its seeds), ``experiments.stats.paired_t``;
 - ``cross-city``: retention per algorithm and direction, with the naive ratio;
 - ``noise``: each policy's reward at the highest noise level minus its reward at
-  level 1 (the telemetry it trained with), paired over the shifts.
+  level 1 (the telemetry it trained with), paired over the shifts;
+- ``forecast-to-patrol``: per city, the steered heuristics and the best learner with
+  each forecast's risk: the held-out incidents intercepted and the risk covered as the
+  oracle measures it, and each source's share of the oracle's margin over uniform risk,
+  (source − uniform) ÷ (oracle − uniform), with ``stats.retention``'s paired bootstrap.
 
 A claim of the study is only judged ("agrees" / "disagrees") at the ``paper``
 budget; a smaller budget's numbers are "not comparable".
@@ -24,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.results import TABLE_METRICS, _pm, per_episode, summarise
+from agents.results import TABLE_METRICS, _pm, mean_ci, per_episode, summarise
 from experiments import stats
 from experiments.study_config import StudyConfig
 from experiments.study_files import Claim
@@ -37,6 +41,8 @@ def analyse(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
             folder: Path) -> tuple[list[str], list[Claim], list[str]]:  # fmt: skip
     """Write table.md and table.csv; (the tables, the claims, notes) for summary.json."""
     group = ["scenario", "trained_on", "noise"]
+    if cfg.analysis == "forecast-to-patrol":
+        group.append("forecaster")
     blocks = _blocks(rows, group)
     md = [f"# {cfg.title}", "", f"Budget `{budget}`. Mean ± 95 % CI: learners over "
           "independently trained seeds (each seed's mean over the paired evaluation "
@@ -57,6 +63,8 @@ def analyse(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
         md += _cross_city(cfg, budget, rows, claims, notes)
     elif cfg.analysis == "noise":
         md += _noise(cfg, budget, rows, claims)
+    elif cfg.analysis == "forecast-to-patrol":
+        md += _forecast(cfg, budget, rows, notes, folder)
     (folder / TABLE_MD).write_text("\n".join(md) + "\n")
     cols = [*group, "policy", "seeds", "episodes",
             *[f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]]  # fmt: skip
@@ -80,6 +88,8 @@ def _title(key: dict[str, Any]) -> str:
         t += f", trained on {key['trained_on']}"
     if float(key["noise"]) != 1.0:
         t += f", telemetry noise × {float(key['noise']):g}"
+    if key.get("forecaster", "scenario") != "scenario":
+        t += f", risk from {key['forecaster']}"
     return t
 
 
@@ -128,12 +138,12 @@ def _compare(cfg: StudyConfig, budget: str, blocks: dict[tuple, list[dict[str, A
     return md
 
 
-def _matrix(rows: list[dict[str, Any]], algo: str) -> np.ndarray:
-    """[seeds × shifts] reward of one algorithm's rows."""
+def _matrix(rows: list[dict[str, Any]], algo: str, metric: str = "reward") -> np.ndarray:
+    """[seeds × shifts] ``metric`` of one algorithm's rows (a heuristic: one seed)."""
     by_seed: dict[str, dict[int, float]] = defaultdict(dict)
     for r in rows:
         if r["algo"] == algo:
-            by_seed[str(r["run_seed"])][int(r["episode"])] = float(r["reward"])
+            by_seed[str(r["run_seed"])][int(r["episode"])] = float(r[metric])
     shifts = sorted(set.intersection(*(set(v) for v in by_seed.values()))) if by_seed else []
     return np.array([[v[k] for k in shifts] for _, v in sorted(by_seed.items())])
 
@@ -220,3 +230,91 @@ def _noise(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
             verdict = "agrees" if best == c.check.get("most_resilient") else "disagrees"
         claims.append(Claim(c.claim, c.study, measured, verdict))  # type: ignore[arg-type]
     return md
+
+
+FORECAST_METRICS = (("intercepted", "held-out incidents intercepted"),
+                    ("scored_risk_covered", "risk covered, as the oracle measures it"))  # fmt: skip
+
+
+def best_learner(rows: list[dict[str, Any]], algos: tuple[str, ...], scenario: str) -> str | None:
+    """The learner with the highest mean reward on the city's own risk (the sweep's rows)."""
+    own = [r for r in rows if r["scenario"] == scenario and r["forecaster"] == "scenario"
+           and r["trained_on"] == scenario and float(r["noise"]) == 1.0]  # fmt: skip
+    means = {a: float(np.mean([float(r["reward"]) for r in own if r["algo"] == a]))
+             for a in algos if any(r["algo"] == a for r in own)}  # fmt: skip
+    return max(means, key=lambda a: means[a]) if means else None
+
+
+def _forecast(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]], notes: list[str],
+              folder: Path) -> list[str]:  # fmt: skip
+    """Per city and steered policy: each source's interceptions and oracle-scored risk, with
+    the share of the oracle's margin; also written as ``forecast.csv``."""
+    from experiments.study_forecasts import ORACLE, UNIFORM
+
+    sources = list(cfg.forecast["sources"])
+    md = ["## Forecast to patrol: the same held-out shifts, each source's risk steering", "",
+          "Scored on the shifts' real incidents (intercepted) and on the risk covered as the "
+          "oracle (a KDE of each shift's own incidents) measures it. Share of the oracle's "
+          "margin = (source − uniform) ÷ (oracle − uniform), 95 % CI by a paired bootstrap over "
+          "seeds and shifts (`stats.retention`).", "",
+          "| city | policy | risk from | shifts | intercepted [95 % CI] | share of the "
+          "oracle's margin | oracle-risk covered [95 % CI] | share of the oracle's margin |",
+          "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out_rows = []
+    for city in sorted({r["scenario"] for r in rows}):
+        here = [r for r in rows if r["scenario"] == city and r["forecaster"] != "scenario"]
+        learner = best_learner(rows, cfg.algos, city)
+        policies = [*cfg.forecast.get("steer", []), *([learner] if learner else [])]
+        if learner:
+            notes.append(f"{city}: the best learner on the city's own risk is {learner} "
+                         "(highest mean held-out reward); it is the one steered by each source")  # fmt: skip
+        for policy in policies:
+            mine = [r for r in here if r["algo"] == policy]
+            by = {s: [r for r in mine if r["forecaster"] == s] for s in sources}
+            if not all(by.values()):
+                continue
+            for source in sources:
+                cells, line = [], {"scenario": city, "policy": policy, "forecaster": source}
+                for metric, _ in FORECAST_METRICS:
+                    m = _matrix(by[source], policy, metric)
+                    seed_means = m.mean(axis=1)
+                    mean, half = mean_ci(list(seed_means if m.shape[0] > 1 else m[0]))
+                    share = _margin_share(by, policy, metric, source, ORACLE, UNIFORM)
+                    cells += [f"{mean:.2f} ± {half:.2f}", share[0]]
+                    line |= {metric: mean, f"{metric}_ci95": half, f"{metric}_share": share[1],
+                             f"{metric}_share_lo": share[2], f"{metric}_share_hi": share[3]}  # fmt: skip
+                line["shifts"] = int(_matrix(by[source], policy).shape[1])
+                out_rows.append(line)
+                md.append(f"| {city} | {policy} | {source} | {line['shifts']} | "
+                          + " | ".join(cells) + " |")  # fmt: skip
+    md += ["", "A learner's value is the mean over its trained seeds (each seed's mean over "
+           "the shifts); a heuristic's the mean over the shifts.", ""]  # fmt: skip
+    if budget != PAPER:
+        notes.append("forecast-to-patrol at this budget is a pipeline check: few shifts, a "
+                     "barely trained learner and a short ST-GCN training")  # fmt: skip
+    cols = ["scenario", "policy", "forecaster", "shifts",
+            *[f"{m}{s}" for m, _ in FORECAST_METRICS
+              for s in ("", "_ci95", "_share", "_share_lo", "_share_hi")]]  # fmt: skip
+    with (folder / FORECAST_CSV).open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(out_rows)
+    return md
+
+
+FORECAST_CSV = "forecast.csv"
+
+
+def _margin_share(by: dict[str, list[dict[str, Any]]], policy: str, metric: str, source: str,
+                  oracle: str, uniform: str) -> tuple[str, float, float, float]:  # fmt: skip
+    """(cell, share, CI low, CI high) of ``source``'s share of the oracle's margin."""
+    if source in (oracle, uniform):
+        value = 1.0 if source == oracle else 0.0
+        return f"{value:.0%} (by definition)", value, value, value
+    s, o = _matrix(by[source], policy, metric), _matrix(by[oracle], policy, metric)
+    u = _matrix(by[uniform], policy, metric).mean(axis=0)
+    n = min(s.shape[1], o.shape[1], u.size)
+    if n < 1 or float(o[:, :n].mean() - u[:n].mean()) == 0.0:
+        return "— (the oracle gains nothing over uniform)", math.nan, math.nan, math.nan
+    r = stats.retention(s[:, :n], o[:, :n], u[:n])
+    return _pct(r.retention, r.ci), r.retention, r.ci[0], r.ci[1]

@@ -1,0 +1,42 @@
+# Does a better forecast make a better patrol? The risk tour and the learners on the same
+# saved held-out shifts, each steered by one source's risk: the ST-GCN, long-term counts, the
+# hour-of-week average, uniform risk and an oracle (a KDE of each held-out shift's own
+# incidents); scored on the shifts' real incidents intercepted and on the risk covered as the
+# oracle measures it. No published patrol study reports it. docs/experiments.md.
+title: "Forecast to patrol: interceptions and oracle-scored risk per risk source"
+analysis: forecast-to-patrol
+algos: [ddqn, ppo]           # trained once in the shared sweep; the best one is steered
+heuristics: [risk-tour, idleness, greedy, fixed-loop, random]   # the shared sweep's
+obs_mode: local
+shift: EVENING
+holdout_days: 7
+forecast:
+  sources: [uniform, hour_of_week, long_term, stgcn, oracle]
+  steer: [risk-tour, greedy]  # the heuristics that read risk, driven by each source
+  cities:                    # the incident history each city's forecasts fit on
+    synthetic: {history_start: "2024-01-01"}   # its Hawkes log, drawn by the experiment
+    seattle-downtown:
+      history_start: "2020-01-01"
+      incidents: [seattle/crime/seattle_spd_crime_data_2020.csv.gz,
+                  seattle/crime/seattle_spd_crime_data_2021.csv.gz]
+    dc-downtown:
+      history_start: "2024-01-01"
+      incidents: [dc/crime/dc_crime_incidents_2024.csv.gz]
+budgets:
+  quick:
+    seeds: 2
+    shifts: 1
+    episodes: 2
+    stgcn_epochs: 10         # ~35 s on the synthetic city's 50 zones
+    cities:
+      synthetic: {train: none, eval: none}
+  paper:
+    seeds: 10
+    shifts: 100
+    episodes: 20
+    cities:
+      seattle-downtown: {train: replay, eval: micro}
+      dc-downtown: {train: replay, eval: replay}
+notes:
+  - "the learners train on the scenario's own risk tables and are evaluated with each source's; the oracle knows each shift's incidents and only steers its own row and scores every row"
+  - "dc-downtown is evaluated in replay, not micro (a DC shift in micro takes over an hour)"

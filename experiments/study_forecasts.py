@@ -1,0 +1,233 @@
+"""The forecast-to-patrol experiment's risk sources and its evaluation units.
+
+Each source is a risk table set in the format of docs/risk.md (``zone_risk``,
+``edge_zone``, ``edge_risk``) on the scenario's zones, over the held-out dates
+(plus the morning tail), in ``RUNS_DIR/experiments/_forecasts/<city>/<key>/<source>/``:
+
+- ``hour_of_week``: ``patrol data risk``'s hour-of-week average
+  (``forecasting.pipeline.risk_from_incidents``), fitted on the history before the
+  held-out dates; its ``edge_zone`` (KDE shares of that history) is every forecast's.
+- ``long_term``, ``stgcn``: ``patrol forecast export``'s rolling forecasts
+  (``forecasting.export.fit_and_export``): fitted on the history before the held-out
+  dates, each day forecast from the history before its midnight.
+- ``uniform`` and ``oracle``: ``forecasting.space.reference_risk``; the oracle is
+  each held-out shift's own incidents, KDE-spread: it steers one row of the table
+  and is the risk every row's ``scored_risk_covered`` is measured under; no other
+  source reads the held-out shift's incidents.
+
+The incidents are the city's real log (ingested from the data folder) or, for the
+synthetic city, its Hawkes log drawn over the history and the scenario's window. Each
+source's evaluation drives the sweep's saved held-out shifts (same dates, start edges,
+seeds) with that source's risk steering the policy (``EnvConfig.risk_dir``), the
+shift's incidents replayed, and the oracle's risk scoring (``score_risk_dir``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from experiments import sweep
+
+SOURCES = ("stgcn", "long_term", "hour_of_week", "uniform", "oracle")
+ORACLE, UNIFORM = "oracle", "uniform"
+FORECASTS_SUBDIR = "_forecasts"
+SOURCES_FILE = "sources.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class CityData:
+    """Where a city's incident history comes from (a ``forecast.cities`` entry of a config)."""
+
+    history_start: str  # first local date of the history the forecasts fit on
+    # raw crime files (or one ingested incidents.parquet), relative to the data folder;
+    # none: the synthetic city's Hawkes log
+    incidents: tuple[str, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class ForecastSettings:
+    """A config's ``forecast`` block, with the budget's ST-GCN epochs."""
+
+    sources: tuple[str, ...]
+    steer: tuple[str, ...]  # heuristics driven by each source (the config's learners too)
+    cities: dict[str, CityData]
+    stgcn_epochs: int = 80
+    seed: int = 0
+
+    def key(self, held_out: list[str]) -> str:
+        """The folder name of one city's tables: what they depend on."""
+        return (f"{held_out[0]}-{held_out[-1]}-stgcn{self.stgcn_epochs}ep-seed{self.seed}")
+
+
+def forecast_dir(runs_dir: Path, city: str, key: str) -> Path:
+    from experiments.study_files import EXPERIMENTS_SUBDIR
+
+    return Path(runs_dir) / EXPERIMENTS_SUBDIR / FORECASTS_SUBDIR / city / key
+
+
+def incidents_file(folder: Path) -> Path:
+    return folder / "incidents.parquet"
+
+
+def _incidents(sdir: Path, city: CityData, held_out: list[str], folder: Path,
+               data_dir: Path | None, seed: int) -> Path:  # fmt: skip
+    """The city's incidents.parquet: ingested from the data folder, or the synthetic log."""
+    path = incidents_file(folder)
+    if path.is_file():
+        return path
+    if len(city.incidents) == 1 and city.incidents[0].endswith(".parquet"):
+        given = Path(data_dir or "") / city.incidents[0]  # an absolute path stays itself
+        path.write_bytes(given.read_bytes())  # already ingested (`patrol data ingest`)
+        return path
+    if not city.incidents:
+        from forecasting.pipeline import synthetic_incidents_for_scenario
+        from sumo_nets.recipes import load_recipe
+
+        recipe = load_recipe(sdir.name)
+        synthetic_incidents_for_scenario(
+            sdir, start=city.history_start, end=held_out[-1], seed=seed,
+            out_csv=folder / "synthetic_incidents.csv.gz", incidents_parquet=path,
+            planted_hotspots=recipe.get("hotspots"),
+        )  # fmt: skip
+        return path
+    from forecasting.incidents.ingest import ingest, write_outputs
+    from patrol_io.scenario_file import read_scenario_file
+
+    if data_dir is None:
+        msg = (f"{sdir.name}: its incidents ({', '.join(city.incidents)}) live in the data "
+               "folder: pass --data-dir or set PATROL_DATA_DIR")  # fmt: skip
+        raise FileNotFoundError(msg)
+    files = [data_dir / f for f in city.incidents]
+    missing = [str(f) for f in files if not f.is_file()]
+    if missing:
+        raise FileNotFoundError(f"{sdir.name}: incident files missing: {missing}")
+    result = ingest(str(read_scenario_file(sdir)["city"]), files, data_dir=data_dir)
+    write_outputs(result, path)
+    return path
+
+
+def make_sources(sdir: Path, settings: ForecastSettings, *, held_out: list[str], folder: Path,
+                 data_dir: Path | None, say: sweep.Report = print) -> dict[str, Path]:  # fmt: skip
+    """Each source's risk folder for one city (kept when ``sources.json`` says it is done)."""
+    done = folder / SOURCES_FILE
+    if done.is_file():
+        saved = json.loads(done.read_text())
+        if set(settings.sources) <= set(saved["sources"]):
+            return {s: Path(saved["sources"][s]) for s in settings.sources}
+    import pandas as pd
+
+    from forecasting.evaluation.evaluate import baseline_models
+    from forecasting.export import fit_and_export
+    from forecasting.models.configs import TrainConfig
+    from forecasting.models.train import STGCNForecaster
+    from forecasting.pipeline import read_scenario, risk_from_incidents, tensors_from_incidents
+    from forecasting.space.net_geometry import read_net
+    from forecasting.space.reference_risk import write_oracle_risk, write_uniform_risk
+    from forecasting.space.zones import Zones
+    from patrol_io.risk_tables import read_risk_table, table_path
+
+    city = settings.cities[sdir.name]
+    folder.mkdir(parents=True, exist_ok=True)
+    inc = _incidents(sdir, city, held_out, folder, data_dir, settings.seed)
+    spec = read_scenario(sdir)
+    tz = str(spec["timezone"])
+    start, end = held_out[0], held_out[-1]
+    fit_end = (pd.Timestamp(start) - pd.Timedelta(days=1)).date().isoformat()
+    out = {s: folder / s for s in SOURCES}
+    seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    risk_from_incidents(sdir, inc, fit_start=city.history_start, fit_end=fit_end,
+                        window_start=start, window_end=end, out_dir=out["hour_of_week"])  # fmt: skip
+    seconds["hour_of_week"] = time.perf_counter() - t
+    edge_zone = table_path(out["hour_of_week"], "edge_zone")
+    zones = Zones.load(out["hour_of_week"] / "zones.parquet")
+    net = read_net(sdir / str(spec["net"]))
+    tensor_path = tensors_from_incidents(inc, out=folder / "tensor.npz", start=city.history_start,
+                                         end=end, scenario_dir=sdir)  # fmt: skip
+    from forecasting.space.tensors import HourlyTensor
+
+    tensor = HourlyTensor.load(tensor_path)
+    models: dict[str, Any] = {m.name: m for m in baseline_models() if m.name == "long_term"}
+    models["stgcn"] = STGCNForecaster(train=TrainConfig(epochs=settings.stgcn_epochs,
+                                                        seed=settings.seed))  # fmt: skip
+    for name in ("long_term", "stgcn"):
+        if name not in settings.sources:
+            continue
+        t = time.perf_counter()
+        say(f"forecast {sdir.name}: fitting {name} on {city.history_start} .. {fit_end}")
+        fit_and_export(models[name], tensor, start=start, end=end, edge_zone=edge_zone,
+                       out_dir=out[name], fit_start=city.history_start,
+                       checkpoint=out[name] / "stgcn.pt" if name == "stgcn" else None)  # fmt: skip
+        _copy_table(edge_zone, out[name])
+        seconds[name] = time.perf_counter() - t
+    hw = read_risk_table("zone_risk", table_path(out["hour_of_week"], "zone_risk"))
+    per_hour = float(hw.groupby("hour_start")["risk"].sum().mean())
+    write_uniform_risk(net, zones, start=start, end=end, tz=tz, total_per_hour=per_hour,
+                       out=out[UNIFORM])  # fmt: skip
+    t = time.perf_counter()
+    write_oracle_risk(net, zones, pd.read_parquet(inc), start=start, end=end, tz=tz,
+                      out=out[ORACLE])  # fmt: skip
+    seconds[ORACLE] = time.perf_counter() - t
+    chosen = {s: str(out[s]) for s in settings.sources}
+    done.write_text(json.dumps({"sources": chosen, "incidents": str(inc), "held_out": held_out,
+                                "history_start": city.history_start, "fit_end": fit_end,
+                                "seconds": seconds, "settings": dataclasses.asdict(settings)},
+                               indent=2, default=str))  # fmt: skip
+    return {s: out[s] for s in settings.sources}
+
+
+def _copy_table(path: Path, folder: Path) -> None:
+    """The shared ``edge_zone`` beside an exported forecast, so each folder is a whole set."""
+    (folder / path.name).write_bytes(path.read_bytes())
+
+
+def source_episode_set(base: Path, source: Path, oracle: Path, incidents: Path, out: Path) -> Path:
+    """The sweep's saved shifts, steered by ``source``'s risk, scored by the oracle's, the
+    shifts' incidents replayed: ``out`` (an episode_set.json)."""
+    from agents.episodes import EpisodeSet
+
+    episodes = EpisodeSet.load(base)
+    episodes.env = {**episodes.env, "risk_dir": str(source), "score_risk_dir": str(oracle),
+                    "incidents": "replay", "incidents_file": str(incidents)}  # fmt: skip
+    if out.is_file() and EpisodeSet.load(out) != episodes:
+        raise ValueError(f"{out} is another episode set than the sweep's {base}: remove it")
+    episodes.save(out)
+    return out
+
+
+def forecast_units(base: list[sweep.Unit], *, sources: tuple[str, ...], steer: tuple[str, ...],
+                   out: Path, prefix: str, tag: str) -> list[tuple[str, sweep.Unit]]:  # fmt: skip
+    """(source, unit): every trained run of the sweep and the steered heuristics, on each
+    source's episode set (``out/forecast-<tag>/<source>/episode_set.json``)."""
+    found = []
+    for source in sources:
+        where = out / f"forecast-{tag}" / source
+        on_set = ("--episode-set", str(where / "episode_set.json"))
+        for u in base:
+            if u.is_train or u.name.endswith("eval/heuristics"):
+                continue
+            run = u.folder.name
+            argv = list(u.argv)
+            k = argv.index("--episode-set")
+            argv[k : k + 2] = on_set
+            argv[argv.index("--out") + 1] = str(where / run)
+            found.append((source, sweep.Unit(
+                f"{prefix}forecast-{tag}/{source}/{run}", where / run, tuple(argv),
+                out / "logs" / f"forecast-{tag}-{source}-{run}.log", needs=u.needs,
+                rows=u.rows, policy=u.policy)))  # fmt: skip
+        template = next((u for u in base if not u.is_train), None)
+        if steer and template is not None:
+            n = template.argv[template.argv.index("--episodes") + 1]
+            scenario = template.argv[template.argv.index("--scenario") + 1]
+            folder = where / "heuristics"
+            argv = ("agents", "evaluate", "--policy", *steer, "--scenario", scenario, *on_set,
+                    "--episodes", n, "--seed", "0", "--out", str(folder))  # fmt: skip
+            found.append((source, sweep.Unit(
+                f"{prefix}forecast-{tag}/{source}/heuristics", folder, argv,
+                out / "logs" / f"forecast-{tag}-{source}-heuristics.log",
+                rows=frozenset((h, e) for h in steer for e in range(int(n))))))  # fmt: skip
+    return found
