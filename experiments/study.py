@@ -82,32 +82,40 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
                                                      other.city.scenario):  # fmt: skip
                     keys = _keys(other.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
                     extra.append((u, keys))
-        if cfg.analysis == "forecast-to-patrol":
-            extra += _forecast_plan(cfg, budget, s, p, runs_dir)
     return Plan(exp, sweeps, extra)
 
 
-def _forecast_plan(cfg: StudyConfig, budget: str, s: study_config.CitySweep, p: PreparedSweep,
-                   runs_dir: Path) -> list[tuple[sweep.Unit, dict[str, Any]]]:  # fmt: skip
-    """Each source's risk tables for the city (made once), its episode set and its units."""
+def forecast_phase(p: Plan, budget: str, runs_dir: Path, *, jobs: int, ray: str | None,
+                   say: sweep.Report) -> list[sweep.Outcome]:  # fmt: skip
+    """forecast-to-patrol, once the sweeps have finished: per city its sources' risk tables
+    (made once), the best learner and the steered heuristics on each source's episode set."""
     from agents.episodes import split_dates
     from experiments import study_forecasts as sfc
     from experiments.paths import data_dir
 
+    cfg = p.expansion.config
     settings = cfg.forecast_settings(budget)
-    _, held_out = split_dates(p.settings.scenario, cfg.holdout_days)
-    key = settings.key(held_out)
-    folder = sfc.forecast_dir(runs_dir, s.city.scenario, key)
-    tables = sfc.make_sources(p.settings.scenario, settings, held_out=held_out, folder=folder,
-                              data_dir=data_dir(None))  # fmt: skip
-    out = []
-    for source, u in sfc.forecast_units(p.units, sources=settings.sources, steer=settings.steer,
-                                        out=p.out, prefix=f"{s.key}/", tag=key):  # fmt: skip
-        sfc.source_episode_set(p.out / "episode_set.json", tables[source], tables[sfc.ORACLE],
-                               sfc.incidents_file(folder), u.folder.parent / "episode_set.json")  # fmt: skip
-        keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
-        out.append((u, {**keys, "forecaster": source}))
-    return out
+    units = []
+    for s in p.expansion.sweeps:
+        ps = p.sweeps[s.city.scenario]
+        _, held_out = split_dates(ps.settings.scenario, cfg.holdout_days)
+        key = settings.key(held_out)
+        folder = sfc.forecast_dir(runs_dir, s.city.scenario, key)
+        tables = sfc.make_sources(ps.settings.scenario, settings, held_out=held_out,
+                                  folder=folder, data_dir=data_dir(None), say=say)  # fmt: skip
+        learner = sfc.best_learner(ps.units, cfg.algos)
+        if learner:
+            say(f"forecast {s.city.scenario}: {learner} is the best learner on its own risk")
+        for source, u in sfc.forecast_units(ps.units, learner=learner, sources=settings.sources,
+                                            steer=settings.steer, out=ps.out,
+                                            prefix=f"{s.key}/", tag=key):  # fmt: skip
+            sfc.source_episode_set(ps.out / "episode_set.json", tables[source],
+                                   tables[sfc.ORACLE], sfc.incidents_file(folder),
+                                   u.folder.parent / "episode_set.json")  # fmt: skip
+            keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
+            p.extra.append((u, {**keys, "forecaster": source}))
+            units.append(u)
+    return execute(units, jobs=jobs, ray=ray, say=say)
 
 
 def _keys(trained_on: str, scenario: str, traffic: str, noise: float) -> dict[str, Any]:
@@ -127,6 +135,8 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     cfg = study_config.load(name)
     p = plan(cfg, budget, runs_dir=runs_dir, build_dir=build_dir, jobs=jobs, ray=ray)
     outcomes = execute(p.units, jobs=jobs, ray=ray, say=say)
+    if cfg.analysis == "forecast-to-patrol" and not failed(outcomes):
+        outcomes += forecast_phase(p, budget, runs_dir, jobs=jobs, ray=ray, say=say)
     lines = sweep.summary(outcomes)
     if failed(outcomes):
         lines.append(f"experiment {cfg.name} not finished: rerun the same command to finish it")
@@ -252,13 +262,14 @@ def _forecast_status_units(cfg: StudyConfig, budget: str, s: study_config.CitySw
                            base: list[sweep.Unit]) -> list[sweep.Unit]:  # fmt: skip
     """forecast-to-patrol's units of one city, named as the run names them (nothing made)."""
     from agents.episodes import split_dates
-    from experiments.study_forecasts import forecast_units
+    from experiments.study_forecasts import best_learner, forecast_units
 
     settings = cfg.forecast_settings(budget)
     _, held_out = split_dates(s.settings.scenario, cfg.holdout_days)
-    return [u for _, u in forecast_units(base, sources=settings.sources, steer=settings.steer,
-                                         out=s.settings.out or Path(), prefix="",
-                                         tag=settings.key(held_out))]  # fmt: skip
+    found = forecast_units(base, learner=best_learner(base, cfg.algos), sources=settings.sources,
+                           steer=settings.steer, out=s.settings.out or Path(), prefix="",
+                           tag=settings.key(held_out))  # fmt: skip
+    return [u for _, u in found]
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:

@@ -167,7 +167,13 @@ def noise_curves(episodes: pd.DataFrame, out: Path) -> Path:
 
 
 def grouped_bars(
-    stats: pd.DataFrame, out: Path, *, group: str, bar: str, ylabel: str, title: str,
+    stats: pd.DataFrame,
+    out: Path,
+    *,
+    group: str,
+    bar: str,
+    ylabel: str,
+    title: str,
     order: list[str] | None = None,
 ) -> Path:
     """Bars with 95 % CI whiskers: one cluster per ``group`` value, one bar per ``bar`` value
@@ -437,8 +443,10 @@ def _episode_figures(
         forecast = forecast[forecast["forecaster"] != "scenario"]
     if forecast["forecaster"].nunique() > 1:
         scored = "scored_risk_covered" in forecast and (forecast["forecaster"] == "oracle").any()
-        for name, metric in (("intercepted", "intercepted"),
-                             ("risk_covered", "scored_risk_covered" if scored else "risk_covered")):
+        for name, metric in (
+            ("intercepted", "intercepted"),
+            ("risk_covered", "scored_risk_covered" if scored else "risk_covered"),
+        ):
             words = (FORECAST_WORDS if scored else METRIC_WORDS)[metric]
             stats = policy_means(forecast, ["algo", "forecaster"], metric)
             draw(f"forecast_{name}.png", f"Forecast to patrol: {words} per policy, steered by "

@@ -60,7 +60,7 @@ class ForecastSettings:
 
     def key(self, held_out: list[str]) -> str:
         """The folder name of one city's tables: what they depend on."""
-        return (f"{held_out[0]}-{held_out[-1]}-stgcn{self.stgcn_epochs}ep-seed{self.seed}")
+        return f"{held_out[0]}-{held_out[-1]}-stgcn{self.stgcn_epochs}ep-seed{self.seed}"
 
 
 def forecast_dir(runs_dir: Path, city: str, key: str) -> Path:
@@ -122,8 +122,6 @@ def make_sources(sdir: Path, settings: ForecastSettings, *, held_out: list[str],
 
     from forecasting.evaluation.evaluate import baseline_models
     from forecasting.export import fit_and_export
-    from forecasting.models.configs import TrainConfig
-    from forecasting.models.train import STGCNForecaster
     from forecasting.pipeline import read_scenario, risk_from_incidents, tensors_from_incidents
     from forecasting.space.net_geometry import read_net
     from forecasting.space.reference_risk import write_oracle_risk, write_uniform_risk
@@ -151,15 +149,20 @@ def make_sources(sdir: Path, settings: ForecastSettings, *, held_out: list[str],
     from forecasting.space.tensors import HourlyTensor
 
     tensor = HourlyTensor.load(tensor_path)
-    models: dict[str, Any] = {m.name: m for m in baseline_models() if m.name == "long_term"}
-    models["stgcn"] = STGCNForecaster(train=TrainConfig(epochs=settings.stgcn_epochs,
-                                                        seed=settings.seed))  # fmt: skip
     for name in ("long_term", "stgcn"):
         if name not in settings.sources:
             continue
+        if name == "stgcn":  # torch: loaded only where the ST-GCN is fitted
+            from forecasting.models.configs import TrainConfig
+            from forecasting.models.train import STGCNForecaster
+
+            model: Any = STGCNForecaster(train=TrainConfig(epochs=settings.stgcn_epochs,
+                                                           seed=settings.seed))  # fmt: skip
+        else:
+            model = next(m for m in baseline_models() if m.name == name)
         t = time.perf_counter()
         say(f"forecast {sdir.name}: fitting {name} on {city.history_start} .. {fit_end}")
-        fit_and_export(models[name], tensor, start=start, end=end, edge_zone=edge_zone,
+        fit_and_export(model, tensor, start=start, end=end, edge_zone=edge_zone,
                        out_dir=out[name], fit_start=city.history_start,
                        checkpoint=out[name] / "stgcn.pt" if name == "stgcn" else None)  # fmt: skip
         _copy_table(edge_zone, out[name])
@@ -199,35 +202,52 @@ def source_episode_set(base: Path, source: Path, oracle: Path, incidents: Path, 
     return out
 
 
-def forecast_units(base: list[sweep.Unit], *, sources: tuple[str, ...], steer: tuple[str, ...],
-                   out: Path, prefix: str, tag: str) -> list[tuple[str, sweep.Unit]]:  # fmt: skip
-    """(source, unit): every trained run of the sweep and the steered heuristics, on each
-    source's episode set (``out/forecast-<tag>/<source>/episode_set.json``)."""
+def best_learner(base: list[sweep.Unit], algos: tuple[str, ...]) -> str | None:
+    """The algorithm whose evaluated seeds have the highest mean held-out reward in the sweep
+    (the city's own risk); None until every seed's evaluation has finished."""
+    import csv
+
+    means = {}
+    for algo in algos:
+        runs = [u for u in base if not u.is_train and u.folder.name.startswith(f"{algo}-seed")]
+        if not runs or any(u.finished() is None for u in runs):
+            return None
+        rewards = []
+        for u in runs:
+            with (u.folder / "episodes.csv").open(newline="") as fh:
+                rewards += [float(r["reward"]) for r in csv.DictReader(fh)]
+        means[algo] = sum(rewards) / len(rewards)
+    return max(means, key=lambda a: means[a]) if means else None
+
+
+def forecast_units(base: list[sweep.Unit], *, learner: str | None, sources: tuple[str, ...],
+                   steer: tuple[str, ...], out: Path, prefix: str,
+                   tag: str) -> list[tuple[str, sweep.Unit]]:  # fmt: skip
+    """(source, unit): one evaluation per source of the steered heuristics and every trained
+    run of ``learner`` on that source's episode set (``out/forecast-<tag>/<source>/``)."""
+    evals = [u for u in base if not u.is_train]
+    trained = [
+        u for u in base if u.is_train and learner and u.folder.name.startswith(f"{learner}-seed")
+    ]
+    if not evals:
+        return []
+    argv = evals[0].argv
+    n = int(argv[argv.index("--episodes") + 1])
+    scenario = argv[argv.index("--scenario") + 1]
+    runs = [f"{u.folder.name}={u.folder}" for u in trained]
+    policies = [p / "policy.pt" for p in (u.folder for u in trained)]
+    # a retrained run makes the unit stale: it is checked against the newest checkpoint
+    newest = max(policies, key=lambda p: p.stat().st_mtime_ns if p.is_file() else 0, default=None)
+    names = [*steer, *(u.folder.name for u in trained)]
     found = []
     for source in sources:
         where = out / f"forecast-{tag}" / source
-        on_set = ("--episode-set", str(where / "episode_set.json"))
-        for u in base:
-            if u.is_train or u.name.endswith("eval/heuristics"):
-                continue
-            run = u.folder.name
-            argv = list(u.argv)
-            k = argv.index("--episode-set")
-            argv[k : k + 2] = on_set
-            argv[argv.index("--out") + 1] = str(where / run)
-            found.append((source, sweep.Unit(
-                f"{prefix}forecast-{tag}/{source}/{run}", where / run, tuple(argv),
-                out / "logs" / f"forecast-{tag}-{source}-{run}.log", needs=u.needs,
-                rows=u.rows, policy=u.policy)))  # fmt: skip
-        template = next((u for u in base if not u.is_train), None)
-        if steer and template is not None:
-            n = template.argv[template.argv.index("--episodes") + 1]
-            scenario = template.argv[template.argv.index("--scenario") + 1]
-            folder = where / "heuristics"
-            argv = ("agents", "evaluate", "--policy", *steer, "--scenario", scenario, *on_set,
-                    "--episodes", n, "--seed", "0", "--out", str(folder))  # fmt: skip
-            found.append((source, sweep.Unit(
-                f"{prefix}forecast-{tag}/{source}/heuristics", folder, argv,
-                out / "logs" / f"forecast-{tag}-{source}-heuristics.log",
-                rows=frozenset((h, e) for h in steer for e in range(int(n))))))  # fmt: skip
+        folder = where / "eval"
+        unit_argv = ("agents", "evaluate", "--policy", *steer, *runs, "--scenario", scenario,
+                     "--episode-set", str(where / "episode_set.json"), "--episodes", str(n),
+                     "--seed", "0", "--out", str(folder))  # fmt: skip
+        found.append((source, sweep.Unit(
+            f"{prefix}forecast-{tag}/{source}/eval", folder, unit_argv,
+            out / "logs" / f"forecast-{tag}-{source}.log",
+            rows=frozenset((p, e) for p in names for e in range(n)), policy=newest)))  # fmt: skip
     return found

@@ -64,7 +64,7 @@ def analyse(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
     elif cfg.analysis == "noise":
         md += _noise(cfg, budget, rows, claims)
     elif cfg.analysis == "forecast-to-patrol":
-        md += _forecast(cfg, budget, rows, notes, folder)
+        md += _forecast(cfg, budget, rows, claims, notes, folder)
     (folder / TABLE_MD).write_text("\n".join(md) + "\n")
     cols = [*group, "policy", "seeds", "episodes",
             *[f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]]  # fmt: skip
@@ -236,17 +236,8 @@ FORECAST_METRICS = (("intercepted", "held-out incidents intercepted"),
                     ("scored_risk_covered", "risk covered, as the oracle measures it"))  # fmt: skip
 
 
-def best_learner(rows: list[dict[str, Any]], algos: tuple[str, ...], scenario: str) -> str | None:
-    """The learner with the highest mean reward on the city's own risk (the sweep's rows)."""
-    own = [r for r in rows if r["scenario"] == scenario and r["forecaster"] == "scenario"
-           and r["trained_on"] == scenario and float(r["noise"]) == 1.0]  # fmt: skip
-    means = {a: float(np.mean([float(r["reward"]) for r in own if r["algo"] == a]))
-             for a in algos if any(r["algo"] == a for r in own)}  # fmt: skip
-    return max(means, key=lambda a: means[a]) if means else None
-
-
-def _forecast(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]], notes: list[str],
-              folder: Path) -> list[str]:  # fmt: skip
+def _forecast(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]], claims: list[Claim],
+              notes: list[str], folder: Path) -> list[str]:  # fmt: skip
     """Per city and steered policy: each source's interceptions and oracle-scored risk, with
     the share of the oracle's margin; also written as ``forecast.csv``."""
     from experiments.study_forecasts import ORACLE, UNIFORM
@@ -263,11 +254,11 @@ def _forecast(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]], notes: 
     out_rows = []
     for city in sorted({r["scenario"] for r in rows}):
         here = [r for r in rows if r["scenario"] == city and r["forecaster"] != "scenario"]
-        learner = best_learner(rows, cfg.algos, city)
+        learner = next((a for a in cfg.algos if any(r["algo"] == a for r in here)), None)
         policies = [*cfg.forecast.get("steer", []), *([learner] if learner else [])]
         if learner:
-            notes.append(f"{city}: the best learner on the city's own risk is {learner} "
-                         "(highest mean held-out reward); it is the one steered by each source")  # fmt: skip
+            notes.append(f"{city}: {learner} is the best learner on the city's own risk (highest "
+                         "mean held-out reward in the sweep): the one steered by each source")  # fmt: skip
         for policy in policies:
             mine = [r for r in here if r["algo"] == policy]
             by = {s: [r for r in mine if r["forecaster"] == s] for s in sources}
@@ -289,6 +280,14 @@ def _forecast(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]], notes: 
                           + " | ".join(cells) + " |")  # fmt: skip
     md += ["", "A learner's value is the mean over its trained seeds (each seed's mean over "
            "the shifts); a heuristic's the mean over the shifts.", ""]  # fmt: skip
+    for c in cfg.claims:  # no study reports it: what was measured, never a verdict
+        metric = str(c.check.get("metric", "scored_risk_covered"))
+        got = [r for r in out_rows if r["policy"] == c.check.get("policy")
+               and r["forecaster"] not in (ORACLE, UNIFORM)]  # fmt: skip
+        measured = "; ".join(
+            f"{r['scenario']} {r['forecaster']} {_pct(r[f'{metric}_share'], (r[f'{metric}_share_lo'], r[f'{metric}_share_hi']))}"
+            for r in got) or "not measured"  # fmt: skip
+        claims.append(Claim(c.claim, c.study, measured, "not comparable"))
     if budget != PAPER:
         notes.append("forecast-to-patrol at this budget is a pipeline check: few shifts, a "
                      "barely trained learner and a short ST-GCN training")  # fmt: skip

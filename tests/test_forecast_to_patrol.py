@@ -75,27 +75,34 @@ def test_each_source_is_a_risk_table_set_of_the_contract(sources: dict[str, Path
         # the window rule: the held-out date's hours and the 8-hour morning tail
         assert len(er) == 24 + 8 and set(evening) <= set(er.index), name
         again = edge_risk_table(zr, ez).pivot(index="hour_start", columns="edge_id", values="risk")
-        np.testing.assert_allclose(er.to_numpy(), again.loc[er.index, er.columns].to_numpy(),
-                                   atol=1e-12, err_msg=name)  # edge risk = Σ zone risk · share
+        np.testing.assert_allclose(
+            er.to_numpy(), again.loc[er.index, er.columns].to_numpy(), atol=1e-12, err_msg=name
+        )  # edge risk = Σ zone risk · share
 
 
 def test_uniform_is_uniform_and_the_oracle_is_the_held_out_shift(sources: dict[str, Path]) -> None:
     import sumolib
 
-    net = sumolib.net.readNet(str(next((sources["uniform"].parents[1]).glob("crossroads/*.net.xml"))))
+    net = sumolib.net.readNet(
+        str(next((sources["uniform"].parents[1]).glob("crossroads/*.net.xml")))
+    )
     length = pd.Series({e.getID(): e.getLength() for e in net.getEdges()})
     uni = _edge_risk(sources["uniform"])
     per_m = uni / length[uni.columns]
     assert per_m.to_numpy().std() < 1e-9 * per_m.to_numpy().mean()  # every metre, every hour
     # its total is the hour-of-week average's mean total per hour
-    assert uni.sum(axis=1).iloc[0] == pytest.approx(_edge_risk(sources["hour_of_week"]).sum(axis=1).mean())
+    assert uni.sum(axis=1).iloc[0] == pytest.approx(
+        _edge_risk(sources["hour_of_week"]).sum(axis=1).mean()
+    )
 
     oracle = _edge_risk(sources["oracle"])
     evening = oracle.index[(oracle.index.hour >= 15) & (oracle.index.hour < 23)]
     # the shift's 3 incidents × severity 2, over its 8 hours, all of it on its roads
     assert oracle.loc[evening].sum(axis=1).to_numpy() == pytest.approx(np.full(8, 6.0 / 8))
     assert oracle.drop(evening).to_numpy().sum() == 0.0  # the other shifts had no incident
-    east_share = oracle.loc[evening, [EAST, EAST.split("-")[1] + "-" + EAST.split("-")[0]]].sum(axis=1)
+    east_share = oracle.loc[evening, [EAST, EAST.split("-")[1] + "-" + EAST.split("-")[0]]].sum(
+        axis=1
+    )
     assert (east_share > 0.9 * 6.0 / 8).all()
     assert oracle.loc[evening, WEST].max() < 1e-3  # where the history is, the oracle is not
     for name in ("hour_of_week", "long_term"):  # the forecasts learned the history: west
@@ -148,7 +155,9 @@ def test_scoring_under_another_risk_by_hand(tmp_path: Path) -> None:
     one = _risk_folder(tmp_path / "one", base, {"n1_1-n1_2": 1.0})  # 0.5 per hour on one road
     runs = {}
     for name, scored in (("double", double), ("one", one)):
-        env = PatrolEnv(sdir, background_traffic=False, incidents="none", score_risk_dir=str(scored))
+        env = PatrolEnv(
+            sdir, background_traffic=False, incidents="none", score_risk_dir=str(scored)
+        )
         try:
             runs[name] = (_drive(env), list(env.visits), env.t0)
         finally:
@@ -161,7 +170,9 @@ def test_scoring_under_another_risk_by_hand(tmp_path: Path) -> None:
     j = env.road.index["n1_1-n1_2"]
     times = [t for t, e in visits if e == j]
     idle = np.diff([t0, *times])  # seconds unwatched before each entry, from the shift's start
-    assert times and m1["scored_risk_covered"] == pytest.approx(0.5 * np.minimum(idle, 7200).sum() / 3600)
+    assert times and m1["scored_risk_covered"] == pytest.approx(
+        0.5 * np.minimum(idle, 7200).sum() / 3600
+    )
 
 
 def test_a_risk_folder_steers_the_policy(tmp_path: Path) -> None:
@@ -191,7 +202,7 @@ def test_the_quick_experiment_end_to_end(tmp_path: Path) -> None:
     from experiments.study import run_experiment
 
     build = tmp_path / "build"
-    sdir = crossroads_scenario(build / "scenarios" / "crossroads", end=pd.Timestamp("2024-10-04").date(),
+    crossroads_scenario(build / "scenarios" / "crossroads", end=pd.Timestamp("2024-10-04").date(),
                                risk={"n0_0-n0_1": 0.8, "n2_1-n2_2": 0.3})  # fmt: skip
     incidents = _incidents()
     incidents.to_parquet(tmp_path / "incidents.parquet")

@@ -22,6 +22,13 @@ forecast:
     dc-downtown:
       history_start: "2024-01-01"
       incidents: [dc/crime/dc_crime_incidents_2024.csv.gz]
+claims:                      # no published study to compare with: what is measured, shown
+  - claim: "The risk tour gets part of the oracle's margin over uniform risk from each forecast (oracle-scored risk covered)"
+    study: "not reported by any published patrol study"
+    check: {policy: risk-tour, metric: scored_risk_covered}
+  - claim: "The risk tour intercepts more held-out incidents with a better forecast (share of the oracle's margin)"
+    study: "not reported by any published patrol study"
+    check: {policy: risk-tour, metric: intercepted}
 budgets:
   quick:
     seeds: 2

@@ -99,7 +99,9 @@ def shift_of_hours(hours: pd.DatetimeIndex) -> np.ndarray:
     local = pd.DatetimeIndex(hours)
     names = np.array(list(SHIFTS))[shift_codes(local.hour.to_numpy())]
     morning = local.hour.to_numpy() < SHIFTS["DAY"][0]  # a MIDNIGHT shift's hours after 0:00
-    dates = (local.normalize().tz_localize(None) - pd.to_timedelta(morning.astype(np.int64), unit="D")).date
+    dates = (
+        local.normalize().tz_localize(None) - pd.to_timedelta(morning.astype(np.int64), unit="D")
+    ).date
     return np.array([f"{d.isoformat()}/{n}" for d, n in zip(dates, names, strict=True)])
 
 
@@ -121,7 +123,9 @@ def write_oracle_risk(net: NetGeometry, zones: Zones, incidents: pd.DataFrame, *
     ok = snap.table["status"].to_numpy() == "snapped"
     inside = inside[ok].reset_index(drop=True)
     x, y = snap.table["x"].to_numpy()[ok], snap.table["y"].to_numpy()[ok]
-    local_hour = pd.DatetimeIndex(pd.to_datetime(inside["time"], utc=True)).tz_convert(tz).floor("h")
+    local_hour = (
+        pd.DatetimeIndex(pd.to_datetime(inside["time"], utc=True)).tz_convert(tz).floor("h")
+    )
     inc_shift = shift_of_hours(local_hour)
     hour_shift = shift_of_hours(hours)
     samples, s_zone = _road_samples(net, zones, bandwidth_m)
