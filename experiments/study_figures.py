@@ -192,7 +192,10 @@ def grouped_bars(
         ax.set_xticks(np.arange(len(groups)), groups, rotation=20 if len(groups) > 4 else 0)
         ax.set_ylabel(ylabel)
         ax.set_title(title)
-        ax.legend(loc="best", ncols=min(len(bars), 4))
+        if len(bars) > 3:  # a row of entries under the axes, clear of the whiskers
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=len(bars))
+        else:
+            ax.legend(loc="best", ncols=len(bars))
         ax.grid(axis="x", visible=False)
         fig.tight_layout()
         return _save(fig, out)

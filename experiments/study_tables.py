@@ -313,7 +313,7 @@ def _margin_share(by: dict[str, list[dict[str, Any]]], policy: str, metric: str,
     s, o = _matrix(by[source], policy, metric), _matrix(by[oracle], policy, metric)
     u = _matrix(by[uniform], policy, metric).mean(axis=0)
     n = min(s.shape[1], o.shape[1], u.size)
-    if n < 1 or float(o[:, :n].mean() - u[:n].mean()) == 0.0:
-        return "— (the oracle gains nothing over uniform)", math.nan, math.nan, math.nan
+    if n < 1 or float(o[:, :n].mean() - u[:n].mean()) <= 0.0:  # no margin to share
+        return "— (the oracle does no better than uniform)", math.nan, math.nan, math.nan
     r = stats.retention(s[:, :n], o[:, :n], u[:n])
     return _pct(r.retention, r.ci), r.retention, r.ci[0], r.ci[1]

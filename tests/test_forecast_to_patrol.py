@@ -17,7 +17,7 @@ import pytest
 from testkit import TZ, _lonlat, crossroads_scenario
 
 from experiments.study_forecasts import CityData, ForecastSettings, make_sources
-from patrol_io.risk_tables import edge_risk_table, read_risk_table, table_path
+from patrol_io.risk_tables import edge_risk_table, read_risk_table, table_path, write_risk_table
 from patrol_sim.env import PatrolEnv
 
 WEST, EAST = "n0_0-n0_1", "n2_1-n2_2"  # the two roads the incidents lie on
@@ -202,8 +202,11 @@ def test_the_quick_experiment_end_to_end(tmp_path: Path) -> None:
     from experiments.study import run_experiment
 
     build = tmp_path / "build"
-    crossroads_scenario(build / "scenarios" / "crossroads", end=pd.Timestamp("2024-10-04").date(),
+    sdir = crossroads_scenario(build / "scenarios" / "crossroads", end=pd.Timestamp("2024-10-04").date(),
                                risk={"n0_0-n0_1": 0.8, "n2_1-n2_2": 0.3})  # fmt: skip
+    hours = pd.date_range("2024-10-01", "2024-10-05 08:00", freq="h", tz=TZ, inclusive="left")
+    write_risk_table("zone_risk", pd.DataFrame({"zone_id": "all", "hour_start": hours, "risk": 1.1}),
+                     sdir / "risk" / "zone_risk.parquet")  # the zone × hour heatmap's  # fmt: skip
     incidents = _incidents()
     incidents.to_parquet(tmp_path / "incidents.parquet")
     config = {
