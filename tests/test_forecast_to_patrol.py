@@ -237,3 +237,45 @@ def test_the_quick_experiment_end_to_end(tmp_path: Path) -> None:
     steered = ep[ep["forecaster"] != "scenario"]
     assert (steered["incidents"] == steered.groupby("date")["incidents"].transform("first")).all()
     shutil.rmtree(tmp_path / "runs" / "experiments" / "_sweeps")  # big: checkpoints
+
+
+def test_the_config_is_checked_and_shares_the_sweeps(tmp_path: Path) -> None:
+    """Its sweeps are dqn-vs-ddqn's (nothing trained twice); a config without the margin's
+    two ends, or without a city's history, is refused by name."""
+    from experiments import study_config
+
+    cfg = study_config.load("forecast-to-patrol")
+    dirs = {c.scenario: tmp_path / c.scenario for c in cfg.budget("paper").cities}
+    ours = study_config.expand(cfg, "paper", runs_dir=tmp_path, scenario_dirs=dirs)
+    theirs = study_config.expand(study_config.load("dqn-vs-ddqn"), "paper", runs_dir=tmp_path,
+                                 scenario_dirs=dirs)  # fmt: skip
+    assert [s.settings.out for s in ours.sweeps] == [s.settings.out for s in theirs.sweeps]
+    assert cfg.forecast_settings("quick").stgcn_epochs == 10
+    text = cfg.path.read_text()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("sources: [uniform, hour_of_week, long_term, stgcn, oracle]",
+                                "sources: [uniform, stgcn]"))  # fmt: skip
+    with pytest.raises(study_config.StudyConfigError, match="bad.yaml: forecast.sources needs"):
+        study_config.load(bad)
+    bad.write_text(text.replace('history_start: "2020-01-01"', 'since: "2020-01-01"'))
+    with pytest.raises(study_config.StudyConfigError, match="forecast.cities.seattle-downtown"):
+        study_config.load(bad)
+
+
+def test_share_of_the_oracles_margin_by_hand() -> None:
+    """Per shift uniform 1, 1; the source 2, 3; the oracle 4, 5: (2.5 − 1) ÷ (4.5 − 1)."""
+    from experiments.study_tables import _margin_share
+
+    def rows(source: str, values: list[float]) -> list[dict]:
+        return [{"algo": "risk-tour", "run_seed": "", "episode": k, "forecaster": source,
+                 "intercepted": v} for k, v in enumerate(values)]  # fmt: skip
+
+    by = {"uniform": rows("uniform", [1, 1]), "stgcn": rows("stgcn", [2, 3]),
+          "oracle": rows("oracle", [4, 5])}  # fmt: skip
+    cell, share, lo, hi = _margin_share(
+        by, "risk-tour", "intercepted", "stgcn", "oracle", "uniform"
+    )
+    assert share == pytest.approx(1.5 / 3.5) and lo <= share <= hi and cell.startswith("42.9 %")
+    assert _margin_share(by, "risk-tour", "intercepted", "oracle", "oracle", "uniform")[1] == 1.0
+    by["oracle"] = rows("oracle", [1, 0.5])  # no margin: no share
+    assert np.isnan(_margin_share(by, "risk-tour", "intercepted", "stgcn", "oracle", "uniform")[1])
