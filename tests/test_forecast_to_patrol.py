@@ -26,7 +26,8 @@ SOURCES = ("uniform", "hour_of_week", "long_term", "oracle")
 
 
 def _incidents(held_out_at: tuple[float, float] = (2.0, 1.5)) -> pd.DataFrame:
-    """Two a day on WEST from August to October 2nd; three on the held-out evening."""
+    """Two a day on WEST from August to October 2nd; three on the held-out evening, one in
+    its early morning."""
     rows = []
     for day in pd.date_range("2024-08-01", "2024-10-02", freq="D"):
         for hour in (10, 17):
@@ -34,6 +35,8 @@ def _incidents(held_out_at: tuple[float, float] = (2.0, 1.5)) -> pd.DataFrame:
     for hm in ((16, 10), (17, 20), (18, 40)):
         rows.append((pd.Timestamp("2024-10-03") + pd.Timedelta(hours=hm[0], minutes=hm[1]),
                      held_out_at, 2.0))  # fmt: skip
+    # the night before's MIDNIGHT shift, of which the window holds the 7 hours after 0:00
+    rows.append((pd.Timestamp("2024-10-03 02:00"), (1.5, 2.0), 7.0))
     lonlat = [_lonlat(*ij) for _, ij, _ in rows]
     times = pd.DatetimeIndex([t for t, _, _ in rows]).tz_localize(TZ).tz_convert("UTC")
     return pd.DataFrame({
@@ -99,7 +102,9 @@ def test_uniform_is_uniform_and_the_oracle_is_the_held_out_shift(sources: dict[s
     evening = oracle.index[(oracle.index.hour >= 15) & (oracle.index.hour < 23)]
     # the shift's 3 incidents × severity 2, over its 8 hours, all of it on its roads
     assert oracle.loc[evening].sum(axis=1).to_numpy() == pytest.approx(np.full(8, 6.0 / 8))
-    assert oracle.drop(evening).to_numpy().sum() == 0.0  # the other shifts had no incident
+    night = oracle.index[oracle.index < pd.Timestamp("2024-10-03 07:00", tz=TZ)]
+    assert oracle.loc[night].sum(axis=1).to_numpy() == pytest.approx(np.full(7, 1.0))  # 7 ÷ 7 h
+    assert oracle.drop(evening).drop(night).to_numpy().sum() == 0.0  # the rest had none
     east_share = oracle.loc[evening, [EAST, EAST.split("-")[1] + "-" + EAST.split("-")[0]]].sum(
         axis=1
     )
@@ -133,15 +138,17 @@ def _risk_folder(folder: Path, base: Path, scale: dict[str, float] | float) -> P
     return folder
 
 
-def _drive(env: PatrolEnv, decisions: int = 120) -> dict:
-    """The risk tour's first ``decisions`` of the 2024-10-02 evening shift: the env's stats."""
+def _drive(env: PatrolEnv, decisions: int = 120, *, dwell_every: int = 0) -> dict:
+    """The risk tour's first ``decisions`` of the 2024-10-02 evening shift (a dwell instead
+    at every ``dwell_every``-th): the env's stats."""
     from agents.baselines import make_policy
 
     policy = make_policy("risk-tour")
     obs, _ = env.reset(seed=0, options={"date": "2024-10-02"})
     policy.reset(env)
-    for _ in range(decisions):
-        obs, *_ = env.step(policy.act(obs, env))
+    for k in range(decisions):
+        dwell = dwell_every and k % dwell_every == dwell_every - 1
+        obs, *_ = env.step(2 * env.K if dwell else policy.act(obs, env))  # the dwell slot
     return dict(env.stats)
 
 
@@ -154,16 +161,20 @@ def test_scoring_under_another_risk_by_hand(tmp_path: Path) -> None:
     double = _risk_folder(tmp_path / "double", base, 2.0)
     one = _risk_folder(tmp_path / "one", base, {"n1_1-n1_2": 1.0})  # 0.5 per hour on one road
     runs = {}
-    for name, scored in (("double", double), ("one", one)):
+    for name, scored, dwell_every in (("double", double, 0), ("one", one, 0),
+                                      ("double, dwelling", double, 4)):  # fmt: skip
         env = PatrolEnv(
             sdir, background_traffic=False, incidents="none", score_risk_dir=str(scored)
         )
         try:
-            runs[name] = (_drive(env), list(env.visits), env.t0)
+            runs[name] = (_drive(env, dwell_every=dwell_every), list(env.visits), env.t0)
         finally:
             env.close()
+    for name in ("double", "double, dwelling"):  # linear in the risk, driving and watching
+        m = runs[name][0]
+        assert m["scored_risk_covered"] == pytest.approx(2 * m["risk_covered"]), name
+    assert runs["double, dwelling"][0]["dwells"] > 10
     m, visits, t0 = runs["double"]
-    assert m["scored_risk_covered"] == pytest.approx(2 * m["risk_covered"])  # linear in the risk
     m1, visits1, _ = runs["one"]
     assert len(visits) > 100 and visits1 == visits  # the scoring risk steers nothing
     assert m1["risk_covered"] == m["risk_covered"] and m1["dwells"] == 0
