@@ -37,6 +37,13 @@ budgets:
     stgcn_epochs: 10         # ~35 s on the synthetic city's 50 zones
     cities:
       synthetic: {train: none, eval: none}
+  small:                     # a real city in under an hour on 2 cores: a look, not a result
+    seeds: 1
+    shifts: 1
+    episodes: 4
+    stgcn_epochs: 10
+    cities:
+      seattle-downtown: {train: none, eval: none}
   paper:
     seeds: 10
     shifts: 100
