@@ -46,6 +46,7 @@ class Plan:
     expansion: Expansion
     sweeps: dict[str, PreparedSweep]  # city -> its sweep
     extra: list[tuple[sweep.Unit, dict[str, Any]]]  # unit, the keys of its rows
+    inputs: list[Path] = dataclasses.field(default_factory=list)  # more files run.json hashes
 
     @property
     def units(self) -> list[sweep.Unit]:
@@ -99,10 +100,11 @@ def forecast_phase(p: Plan, budget: str, runs_dir: Path, *, jobs: int, ray: str 
     for s in p.expansion.sweeps:
         ps = p.sweeps[s.city.scenario]
         _, held_out = split_dates(ps.settings.scenario, cfg.holdout_days)
-        key = settings.key(held_out)
+        key = settings.key(s.city.scenario, held_out)
         folder = sfc.forecast_dir(runs_dir, s.city.scenario, key)
         tables = sfc.make_sources(ps.settings.scenario, settings, held_out=held_out,
                                   folder=folder, data_dir=data_dir(None), say=say)  # fmt: skip
+        p.inputs.append(folder / sfc.SOURCES_FILE)
         learner = sfc.best_learner(ps.units, cfg.algos)
         if learner:
             say(f"forecast {s.city.scenario}: {learner} is the best learner on its own risk")
@@ -166,7 +168,7 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     write_run_info(folder, config={"experiment": cfg.name, "budget": budget,
                                    "config": cfg.path.read_text(), "sweeps":
                                    {c: str(s.out) for c, s in p.sweeps.items()}},
-                   seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()]])  # fmt: skip
+                   seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()], *p.inputs])  # fmt: skip
     lines.append(f"wrote {folder}")
     return lines, folder
 
@@ -268,7 +270,7 @@ def _forecast_status_units(cfg: StudyConfig, budget: str, s: study_config.CitySw
     _, held_out = split_dates(s.settings.scenario, cfg.holdout_days)
     found = forecast_units(base, learner=best_learner(base, cfg.algos), sources=settings.sources,
                            steer=settings.steer, out=s.settings.out or Path(), prefix="",
-                           tag=settings.key(held_out))  # fmt: skip
+                           tag=settings.key(s.city.scenario, held_out))  # fmt: skip
     return [u for _, u in found]
 
 

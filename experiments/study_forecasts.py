@@ -58,9 +58,14 @@ class ForecastSettings:
     stgcn_epochs: int = 80
     seed: int = 0
 
-    def key(self, held_out: list[str]) -> str:
-        """The folder name of one city's tables: what they depend on."""
-        return f"{held_out[0]}-{held_out[-1]}-stgcn{self.stgcn_epochs}ep-seed{self.seed}"
+    def key(self, city: str, held_out: list[str]) -> str:
+        """The folder name of one city's tables: what they depend on (the held-out dates, the
+        ST-GCN's epochs, the seed; a hash of the city's history and incident files)."""
+        import hashlib
+
+        data = json.dumps(dataclasses.asdict(self.cities[city]), sort_keys=True).encode()
+        return (f"{held_out[0]}-{held_out[-1]}-stgcn{self.stgcn_epochs}ep-seed{self.seed}"
+                f"-{hashlib.sha256(data).hexdigest()[:8]}")  # fmt: skip
 
 
 def forecast_dir(runs_dir: Path, city: str, key: str) -> Path:
@@ -176,6 +181,12 @@ def make_sources(sdir: Path, settings: ForecastSettings, *, held_out: list[str],
                       out=out[ORACLE])  # fmt: skip
     seconds[ORACLE] = time.perf_counter() - t
     chosen = {s: str(out[s]) for s in settings.sources}
+    from experiments.agent_runs import scenario_inputs
+    from experiments.runinfo import write_run_info
+
+    write_run_info(folder, config={"scenario": str(sdir), **dataclasses.asdict(settings),
+                                   "held_out": held_out, "fit_end": fit_end},
+                   seed=settings.seed, inputs=[*scenario_inputs(sdir), inc])  # fmt: skip
     done.write_text(json.dumps({"sources": chosen, "incidents": str(inc), "held_out": held_out,
                                 "history_start": city.history_start, "fit_end": fit_end,
                                 "seconds": seconds, "settings": dataclasses.asdict(settings)},
