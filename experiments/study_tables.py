@@ -309,7 +309,7 @@ def _margin_share(by: dict[str, list[dict[str, Any]]], policy: str, metric: str,
     """(cell, share, CI low, CI high) of ``source``'s share of the oracle's margin."""
     if source in (oracle, uniform):
         value = 1.0 if source == oracle else 0.0
-        return f"{value:.0%} (by definition)", value, value, value
+        return f"{100 * value:.0f} % (by definition)", value, value, value
     s, o = _matrix(by[source], policy, metric), _matrix(by[oracle], policy, metric)
     u = _matrix(by[uniform], policy, metric).mean(axis=0)
     n = min(s.shape[1], o.shape[1], u.size)
