@@ -247,7 +247,9 @@ def _forecast(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]], claims:
           "Scored on the shifts' real incidents (intercepted) and on the risk covered as the "
           "oracle (a KDE of each shift's own incidents) measures it. Share of the oracle's "
           "margin = (source − uniform) ÷ (oracle − uniform), 95 % CI by a paired bootstrap over "
-          "seeds and shifts (`stats.retention`).", "",
+          "seeds and shifts (`stats.retention`). The per-source tables above measure risk "
+          "covered under each source's own risk: compare sources by the oracle-scored column "
+          "here.", "",
           "| city | policy | risk from | shifts | intercepted [95 % CI] | share of the "
           "oracle's margin | oracle-risk covered [95 % CI] | share of the oracle's margin |",
           "|---|---|---|---|---|---|---|---|"]  # fmt: skip
