@@ -46,6 +46,7 @@ class Plan:
     expansion: Expansion
     sweeps: dict[str, PreparedSweep]  # city -> its sweep
     extra: list[tuple[sweep.Unit, dict[str, Any]]]  # unit, the keys of its rows
+    inputs: list[Path] = dataclasses.field(default_factory=list)  # more files run.json hashes
 
     @property
     def units(self) -> list[sweep.Unit]:
@@ -85,6 +86,40 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
     return Plan(exp, sweeps, extra)
 
 
+def forecast_phase(p: Plan, budget: str, runs_dir: Path, *, jobs: int, ray: str | None,
+                   say: sweep.Report) -> list[sweep.Outcome]:  # fmt: skip
+    """forecast-to-patrol, once the sweeps have finished: per city its sources' risk tables
+    (made once), the best learner and the steered heuristics on each source's episode set."""
+    from agents.episodes import split_dates
+    from experiments import study_forecasts as sfc
+    from experiments.paths import data_dir
+
+    cfg = p.expansion.config
+    settings = cfg.forecast_settings(budget)
+    units = []
+    for s in p.expansion.sweeps:
+        ps = p.sweeps[s.city.scenario]
+        _, held_out = split_dates(ps.settings.scenario, cfg.holdout_days)
+        key = settings.key(s.city.scenario, held_out)
+        folder = sfc.forecast_dir(runs_dir, s.city.scenario, key)
+        tables = sfc.make_sources(ps.settings.scenario, settings, held_out=held_out,
+                                  folder=folder, data_dir=data_dir(None), say=say)  # fmt: skip
+        p.inputs.append(folder / sfc.SOURCES_FILE)
+        learner = sfc.best_learner(ps.units, cfg.algos)
+        if learner:
+            say(f"forecast {s.city.scenario}: {learner} is the best learner on its own risk")
+        for source, u in sfc.forecast_units(ps.units, learner=learner, sources=settings.sources,
+                                            steer=settings.steer, out=ps.out,
+                                            prefix=f"{s.key}/", tag=key):  # fmt: skip
+            sfc.source_episode_set(ps.out / "episode_set.json", tables[source],
+                                   tables[sfc.ORACLE], sfc.incidents_file(folder),
+                                   u.folder.parent / "episode_set.json")  # fmt: skip
+            keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
+            p.extra.append((u, {**keys, "forecaster": source}))
+            units.append(u)
+    return execute(units, jobs=jobs, ray=ray, say=say)
+
+
 def _keys(trained_on: str, scenario: str, traffic: str, noise: float) -> dict[str, Any]:
     return {"trained_on": trained_on, "scenario": scenario, "traffic": traffic, "noise": noise,
             "forecaster": DEFAULT_RISK}  # fmt: skip
@@ -102,6 +137,8 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     cfg = study_config.load(name)
     p = plan(cfg, budget, runs_dir=runs_dir, build_dir=build_dir, jobs=jobs, ray=ray)
     outcomes = execute(p.units, jobs=jobs, ray=ray, say=say)
+    if cfg.analysis == "forecast-to-patrol" and not failed(outcomes):
+        outcomes += forecast_phase(p, budget, runs_dir, jobs=jobs, ray=ray, say=say)
     lines = sweep.summary(outcomes)
     if failed(outcomes):
         lines.append(f"experiment {cfg.name} not finished: rerun the same command to finish it")
@@ -133,7 +170,7 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     write_run_info(folder, config={"experiment": cfg.name, "budget": budget,
                                    "config": cfg.path.read_text(), "sweeps":
                                    {c: str(s.out) for c, s in p.sweeps.items()}},
-                   seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()]])  # fmt: skip
+                   seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()], *p.inputs])  # fmt: skip
     lines.append(f"wrote {folder}")
     return lines, folder
 
@@ -160,7 +197,7 @@ def _dates(p: Plan) -> dict[str, Any]:
 def collect_episodes(p: Plan) -> list[dict[str, Any]]:
     """Every evaluation row of the experiment's policies, with the keys that tell them apart."""
     cfg = p.expansion.config
-    wanted = set(cfg.algos) | set(cfg.heuristics)
+    wanted = set(cfg.algos) | set(cfg.heuristics) | set(cfg.forecast.get("steer", []))
     sources: list[tuple[sweep.Unit, dict[str, Any]]] = []
     for s in p.expansion.sweeps:
         keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
@@ -252,10 +289,26 @@ def status(cfg: StudyConfig, budget: str, *, runs_dir: Path,
             for city, there in base.items():
                 if city != s.city.scenario:
                     units += study_config.transfer_units(there, here, out, "", city)
+        if cfg.analysis == "forecast-to-patrol":
+            units += _forecast_status_units(cfg, budget, s, here)
     done = sum(u.finished() is not None for u in units)
     folder = experiment_dir(runs_dir, cfg.name)
     word = "summary written" if (folder / "summary.json").is_file() else "no summary yet"
     return done, len(units), word
+
+
+def _forecast_status_units(cfg: StudyConfig, budget: str, s: study_config.CitySweep,
+                           base: list[sweep.Unit]) -> list[sweep.Unit]:  # fmt: skip
+    """forecast-to-patrol's units of one city, named as the run names them (nothing made)."""
+    from agents.episodes import split_dates
+    from experiments.study_forecasts import best_learner, forecast_units
+
+    settings = cfg.forecast_settings(budget)
+    _, held_out = split_dates(s.settings.scenario, cfg.holdout_days)
+    found = forecast_units(base, learner=best_learner(base, cfg.algos), sources=settings.sources,
+                           steer=settings.steer, out=s.settings.out or Path(), prefix="",
+                           tag=settings.key(s.city.scenario, held_out))  # fmt: skip
+    return [u for _, u in found]
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:

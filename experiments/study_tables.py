@@ -11,6 +11,10 @@ city (and noise level, and training city); then what the analysis adds:
   level 1 (the telemetry it trained with), paired over the shifts;
 - ``fairness``: the Gini policing index per zone layer and the low-income gap
   (``experiments.study_fairness``, from gpi.csv and fairness.csv).
+- ``forecast-to-patrol``: per city, the steered heuristics and the best learner with
+  each forecast's risk: the held-out incidents intercepted and the risk covered as the
+  oracle measures it, and each source's share of the oracle's margin over uniform risk,
+  (source − uniform) ÷ (oracle − uniform), with ``stats.retention``'s paired bootstrap.
 
 A claim of the study is only judged ("agrees" / "disagrees") at the ``paper``
 budget; a smaller budget's numbers are "not comparable".
@@ -26,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.results import TABLE_METRICS, _pm, per_episode, summarise
+from agents.results import TABLE_METRICS, _pm, mean_ci, per_episode, summarise
 from experiments import stats
 from experiments.study_config import StudyConfig
 from experiments.study_files import Claim
@@ -39,6 +43,8 @@ def analyse(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
             folder: Path) -> tuple[list[str], list[Claim], list[str]]:  # fmt: skip
     """Write table.md and table.csv; (the tables, the claims, notes) for summary.json."""
     group = ["scenario", "trained_on", "noise"]
+    if cfg.analysis == "forecast-to-patrol":
+        group.append("forecaster")
     blocks = _blocks(rows, group)
     md = [f"# {cfg.title}", "", f"Budget `{budget}`. Mean ± 95 % CI: learners over "
           "independently trained seeds (each seed's mean over the paired evaluation "
@@ -63,6 +69,8 @@ def analyse(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
         from experiments.study_fairness import tables  # geopandas: only where it is measured
 
         md += tables(cfg, budget, folder, claims)
+    elif cfg.analysis == "forecast-to-patrol":
+        md += _forecast(cfg, budget, rows, claims, notes, folder)
     (folder / TABLE_MD).write_text("\n".join(md) + "\n")
     cols = [*group, "policy", "seeds", "episodes",
             *[f"{k}{s}" for k, _ in TABLE_METRICS for s in ("", "_ci95")]]  # fmt: skip
@@ -86,6 +94,8 @@ def _title(key: dict[str, Any]) -> str:
         t += f", trained on {key['trained_on']}"
     if float(key["noise"]) != 1.0:
         t += f", telemetry noise × {float(key['noise']):g}"
+    if key.get("forecaster", "scenario") != "scenario":
+        t += f", risk from {key['forecaster']}"
     return t
 
 
@@ -134,12 +144,12 @@ def _compare(cfg: StudyConfig, budget: str, blocks: dict[tuple, list[dict[str, A
     return md
 
 
-def _matrix(rows: list[dict[str, Any]], algo: str) -> np.ndarray:
-    """[seeds × shifts] reward of one algorithm's rows."""
+def _matrix(rows: list[dict[str, Any]], algo: str, metric: str = "reward") -> np.ndarray:
+    """[seeds × shifts] ``metric`` of one algorithm's rows (a heuristic: one seed)."""
     by_seed: dict[str, dict[int, float]] = defaultdict(dict)
     for r in rows:
         if r["algo"] == algo:
-            by_seed[str(r["run_seed"])][int(r["episode"])] = float(r["reward"])
+            by_seed[str(r["run_seed"])][int(r["episode"])] = float(r[metric])
     shifts = sorted(set.intersection(*(set(v) for v in by_seed.values()))) if by_seed else []
     return np.array([[v[k] for k in shifts] for _, v in sorted(by_seed.items())])
 
@@ -226,3 +236,92 @@ def _noise(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
             verdict = "agrees" if best == c.check.get("most_resilient") else "disagrees"
         claims.append(Claim(c.claim, c.study, measured, verdict))  # type: ignore[arg-type]
     return md
+
+
+FORECAST_METRICS = (("intercepted", "held-out incidents intercepted"),
+                    ("scored_risk_covered", "risk covered, as the oracle measures it"))  # fmt: skip
+
+
+def _forecast(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]], claims: list[Claim],
+              notes: list[str], folder: Path) -> list[str]:  # fmt: skip
+    """Per city and steered policy: each source's interceptions and oracle-scored risk, with
+    the share of the oracle's margin; also written as ``forecast.csv``."""
+    from experiments.study_forecasts import ORACLE, UNIFORM
+
+    sources = list(cfg.forecast["sources"])
+    md = ["## Forecast to patrol: the same held-out shifts, each source's risk steering", "",
+          "Scored on the shifts' real incidents (intercepted) and on the risk covered as the "
+          "oracle (a KDE of each shift's own incidents) measures it. Share of the oracle's "
+          "margin = (source − uniform) ÷ (oracle − uniform), 95 % CI by a paired bootstrap over "
+          "seeds and shifts (`stats.retention`). The per-source tables above measure risk "
+          "covered under each source's own risk: compare sources by the oracle-scored column "
+          "here.", "",
+          "| city | policy | risk from | shifts | intercepted [95 % CI] | share of the "
+          "oracle's margin | oracle-risk covered [95 % CI] | share of the oracle's margin |",
+          "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out_rows = []
+    for city in sorted({r["scenario"] for r in rows}):
+        here = [r for r in rows if r["scenario"] == city and r["forecaster"] != "scenario"]
+        learner = next((a for a in cfg.algos if any(r["algo"] == a for r in here)), None)
+        policies = [*cfg.forecast.get("steer", []), *([learner] if learner else [])]
+        if learner:
+            notes.append(f"{city}: {learner} is the best learner on the city's own risk (highest "
+                         "mean held-out reward in the sweep): the one steered by each source")  # fmt: skip
+        for policy in policies:
+            mine = [r for r in here if r["algo"] == policy]
+            by = {s: [r for r in mine if r["forecaster"] == s] for s in sources}
+            if not all(by.values()):
+                continue
+            for source in sources:
+                cells, line = [], {"scenario": city, "policy": policy, "forecaster": source}
+                for metric, _ in FORECAST_METRICS:
+                    m = _matrix(by[source], policy, metric)
+                    seed_means = m.mean(axis=1)
+                    mean, half = mean_ci(list(seed_means if m.shape[0] > 1 else m[0]))
+                    share = _margin_share(by, policy, metric, source, ORACLE, UNIFORM)
+                    cells += [f"{mean:.2f} ± {half:.2f}", share[0]]
+                    line |= {metric: mean, f"{metric}_ci95": half, f"{metric}_share": share[1],
+                             f"{metric}_share_lo": share[2], f"{metric}_share_hi": share[3]}  # fmt: skip
+                line["shifts"] = int(_matrix(by[source], policy).shape[1])
+                out_rows.append(line)
+                md.append(f"| {city} | {policy} | {source} | {line['shifts']} | "
+                          + " | ".join(cells) + " |")  # fmt: skip
+    md += ["", "A learner's value is the mean over its trained seeds (each seed's mean over "
+           "the shifts); a heuristic's the mean over the shifts.", ""]  # fmt: skip
+    for c in cfg.claims:  # no study reports it: what was measured, never a verdict
+        metric = str(c.check.get("metric", "scored_risk_covered"))
+        got = [r for r in out_rows if r["policy"] == c.check.get("policy")
+               and r["forecaster"] not in (ORACLE, UNIFORM)]  # fmt: skip
+        measured = "; ".join(
+            f"{r['scenario']} {r['forecaster']} {_pct(r[f'{metric}_share'], (r[f'{metric}_share_lo'], r[f'{metric}_share_hi']))}"
+            for r in got) or "not measured"  # fmt: skip
+        claims.append(Claim(c.claim, c.study, measured, "not comparable"))
+    if budget != PAPER:
+        notes.append("forecast-to-patrol at this budget is a pipeline check: few shifts, a "
+                     "barely trained learner and a short ST-GCN training")  # fmt: skip
+    cols = ["scenario", "policy", "forecaster", "shifts",
+            *[f"{m}{s}" for m, _ in FORECAST_METRICS
+              for s in ("", "_ci95", "_share", "_share_lo", "_share_hi")]]  # fmt: skip
+    with (folder / FORECAST_CSV).open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(out_rows)
+    return md
+
+
+FORECAST_CSV = "forecast.csv"
+
+
+def _margin_share(by: dict[str, list[dict[str, Any]]], policy: str, metric: str, source: str,
+                  oracle: str, uniform: str) -> tuple[str, float, float, float]:  # fmt: skip
+    """(cell, share, CI low, CI high) of ``source``'s share of the oracle's margin."""
+    if source in (oracle, uniform):
+        value = 1.0 if source == oracle else 0.0
+        return f"{100 * value:.0f} % (by definition)", value, value, value
+    s, o = _matrix(by[source], policy, metric), _matrix(by[oracle], policy, metric)
+    u = _matrix(by[uniform], policy, metric).mean(axis=0)
+    n = min(s.shape[1], o.shape[1], u.size)
+    if n < 1 or float(o[:, :n].mean() - u[:n].mean()) <= 0.0:  # no margin to share
+        return "— (the oracle does no better than uniform)", math.nan, math.nan, math.nan
+    r = stats.retention(s[:, :n], o[:, :n], u[:n])
+    return _pct(r.retention, r.ci), r.retention, r.ci[0], r.ci[1]
