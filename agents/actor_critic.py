@@ -32,7 +32,7 @@ from torchrl.objectives import A2CLoss, ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from agents import checkpoint
-from agents.collect import Workers
+from agents.collect import Transition, Workers, saved_transition, stack_transitions
 from agents.config import ActorCriticConfig, MLPSection
 from agents.training import (
     Progress,
@@ -106,13 +106,13 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
     policy = net.get_policy_operator()
     n_workers = cfg.collector.workers
     prog = Progress(next_episode=[0] * n_workers)
-    batch: list[list[TensorDict]] = [[] for _ in range(n_workers)]  # per worker, in time order
+    batch: list[list[Transition]] = [[] for _ in range(n_workers)]  # per worker, in time order
     if resume:
         state, _ = resume_state(run_dir, cfg.algo)
         net.load_state_dict(state["model"])
         optim.load_state_dict(state["optim"])
         prog = Progress(**state["progress"])
-        batch = [[TensorDict(t, batch_size=[]) for t in w] for w in state["batch"]]
+        batch = [[saved_transition(t) for t in w] for w in state["batch"]]
         set_rng_state(state["rng"])
 
     def save(worker: int, episode_index: list[int]) -> None:
@@ -120,7 +120,7 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
         state = base_state(cfg, layout, prog) | {
             "model": net.state_dict(),
             "optim": optim.state_dict(),
-            "batch": [[t.to_dict() for t in w] for w in batch],
+            "batch": [[dict(t) for t in w] for w in batch],
             "rng": rng_state(),
         }
         checkpoint.save_checkpoint(
@@ -142,7 +142,7 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
         """Advantages per worker's trajectory, then epochs of minibatch steps."""
         net.eval()
         with torch.no_grad():
-            data = torch.cat([gae(torch.stack(w)) for w in batch if w])
+            data = torch.cat([gae(stack_transitions(w)) for w in batch if w])
         net.train()
         o = cfg.optim
         for _ in range(o.epochs):

@@ -13,6 +13,13 @@ A transition is a TensorDict in TorchRL's layout: ``observation``,
 ``terminated``, ``truncated`` and ``elapsed_s``, and — with semi-MDP
 discounting on — ``steps_to_next_obs = elapsed_s / τ``, which TorchRL's value
 estimators use as the power of γ.
+
+A transition travels as a flat dict of tensors keyed like TensorDict's nested keys
+(``("next", "reward")``), not as a TensorDict of its own: building, cloning and
+stacking one TensorDict per decision cost more than the learner's arithmetic
+(docs/benchmarks.md, "Where a training decision's time goes").
+:func:`stack_transitions` makes one TensorDict of a batch, one ``torch.stack`` per
+key, for the replay buffer's ``extend`` or the value estimator.
 """
 
 from __future__ import annotations
@@ -21,13 +28,15 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict
+from tensordict import NestedKey, TensorDict
 
 from agents.config import TrainConfig
 from agents.episodes import TrainingEnvFactory, split_dates
 from patrol_sim.parallel import ProcessVectorEnv
 
 STEPS_KEY = "steps_to_next_obs"
+Transition = dict[NestedKey, torch.Tensor]
+"""one decision's experience: TensorDict's leaf keys (``("next", "reward")``) to tensors"""
 
 
 def env_settings(cfg: TrainConfig, *, dates: list[str] | None = None) -> dict[str, Any]:
@@ -64,26 +73,38 @@ def transition(
     info: dict[str, Any],
     *,
     tau_s: float | None,
-) -> TensorDict:
+) -> Transition:
     """The transition from ``td`` (observation + the policy's outputs) to the step's result."""
     done = terminated or truncated
     final = info.get("final_info", info) if done else info
-    nxt = obs_td(final["final_obs"] if done else obs)
+    nxt = final["final_obs"] if done else obs
     elapsed = float(final["elapsed_s"])
-    nxt.update(
-        {
-            "reward": torch.tensor([reward], dtype=torch.float32),
-            "done": torch.tensor([done]),
-            "terminated": torch.tensor([terminated]),
-            "truncated": torch.tensor([truncated]),
-            "elapsed_s": torch.tensor([elapsed], dtype=torch.float32),
-        }
-    )
-    out = td.clone(False)
-    out["next"] = nxt
+    out: Transition = dict(td.items(include_nested=True, leaves_only=True))
+    out.update({
+        ("next", "observation"): torch.as_tensor(nxt["observation"], dtype=torch.float32),
+        ("next", "action_mask"): torch.as_tensor(np.asarray(nxt["action_mask"], dtype=bool)),
+        ("next", "reward"): torch.tensor([reward], dtype=torch.float32),
+        ("next", "done"): torch.tensor([done]),
+        ("next", "terminated"): torch.tensor([terminated]),
+        ("next", "truncated"): torch.tensor([truncated]),
+        ("next", "elapsed_s"): torch.tensor([elapsed], dtype=torch.float32),
+    })  # fmt: skip
     if tau_s is not None:
         out[STEPS_KEY] = torch.tensor([elapsed / tau_s], dtype=torch.float32)
     return out
+
+
+def stack_transitions(rows: list[Transition]) -> TensorDict:
+    """The TensorDict ``[len(rows)]`` of these transitions, in their order."""
+    if not rows:
+        raise ValueError("stack_transitions needs at least one transition")
+    stacked = {key: torch.stack([r[key] for r in rows]) for key in rows[0]}
+    return TensorDict(stacked, batch_size=[len(rows)])
+
+
+def saved_transition(saved: dict[Any, Any]) -> Transition:
+    """A transition as a checkpoint holds it: flat (this layout) or nested (``to_dict()``)."""
+    return dict(TensorDict(saved, batch_size=[]).items(include_nested=True, leaves_only=True))
 
 
 class Workers:
@@ -121,7 +142,7 @@ class Workers:
         self._pending[i] = td
         self.venv.send(i, int(td["action"]))
 
-    def poll(self, timeout: float | None = None) -> list[tuple[int, TensorDict, dict | None]]:
+    def poll(self, timeout: float | None = None) -> list[tuple[int, Transition, dict | None]]:
         """[(worker, transition, episode metrics if that step ended an episode)].
 
         After an episode's end the worker has already reset: ``self.obs[i]`` is the

@@ -11,6 +11,7 @@ key and type against the dataclasses, so a typo is an error naming the key.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -111,8 +112,13 @@ class ExplorationSection:
 class DQNOptimSection:
     lr: float = 2.5e-4
     max_grad_norm: float = 10.0
-    train_every: int = 4
-    """one gradient update every this many decisions"""
+    utd: float = 0.25
+    """update-to-data ratio: gradient updates per decision (0.25: one every 4 decisions,
+    the study's setting; 2: two per decision)"""
+
+    def __post_init__(self) -> None:
+        if not self.utd > 0:
+            raise ConfigError(f"optim.utd must be > 0 (updates per decision), not {self.utd!r}")
 
 
 @dataclass
@@ -225,7 +231,22 @@ def config_from_dict(raw: dict[str, Any]) -> TrainConfig:
         env = {k: v for k, v in env.items() if k != "background_traffic"}
         env.setdefault("traffic", "micro" if raw["env"]["background_traffic"] else "none")
         raw = {**raw, "env": env}
+    optim = raw.get("optim")
+    if isinstance(optim, dict) and "train_every" in optim:  # saved before optim.utd
+        optim = {k: v for k, v in optim.items() if k != "train_every"}
+        optim.setdefault("utd", 1.0 / raw["optim"]["train_every"])
+        raw = {**raw, "optim": optim}
     return from_dict(CONFIG_CLASSES[algo], raw, where="saved config")
+
+
+def update_to_data(cfg: TrainConfig) -> float:
+    """Gradient updates per decision collected: DQN's ``optim.utd``; PPO's and A2C's
+    epochs × minibatches per batch ÷ the batch's decisions."""
+    if isinstance(cfg, DQNConfig):
+        return cfg.optim.utd
+    assert isinstance(cfg, ActorCriticConfig)
+    o = cfg.optim
+    return o.epochs * math.ceil(o.frames_per_batch / o.minibatch_size) / o.frames_per_batch
 
 
 def from_dict(cls: type, raw: dict[str, Any], *, where: str, prefix: str = "") -> Any:

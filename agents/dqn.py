@@ -19,6 +19,7 @@ by γ^(Δt/τ); off, it is γ per decision (the study's setting).
 
 from __future__ import annotations
 
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +33,7 @@ from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from agents import checkpoint
-from agents.collect import Workers
+from agents.collect import Transition, Workers, stack_transitions
 from agents.config import DQNConfig
 from agents.training import (
     Progress,
@@ -99,6 +100,17 @@ def make_explorer(qnet: QValueActor, cfg: DQNConfig) -> EGreedyModule:
     )
 
 
+def updates_due(cfg: DQNConfig, frames: int) -> int:
+    """Gradient updates owed after ``frames`` decisions: ``optim.utd`` per decision from
+    ``learning_starts`` on, the first at ``learning_starts`` itself (utd 0.25: one every 4;
+    the ratio is read as the nearest fraction with a denominator up to 1 000, so 1/3 is
+    one update every 3 decisions, not a float's 0.333…)."""
+    start = cfg.buffer.learning_starts
+    if frames < start:
+        return 0
+    return int((frames - start) * Fraction(cfg.optim.utd).limit_denominator(1000)) + 1
+
+
 def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
     """Train DQN or Double DQN into ``run_dir``; returns the final ``policy.pt``."""
     run_dir = Path(run_dir)
@@ -125,6 +137,7 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
 
     def save(worker: int, episode_index: list[int]) -> None:
         prog.next_episode = next_episodes(episode_index, worker)
+        write_buffer()
         state = base_state(cfg, layout, prog) | {
             "model": loss.state_dict(),
             "optim": optim.state_dict(),
@@ -140,7 +153,15 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
             return policy(obs.clone())
 
+    unwritten: list[Transition] = []  # written to the buffer in one extend before it is read
+
+    def write_buffer() -> None:
+        if unwritten:
+            buffer.extend(stack_transitions(unwritten))
+            unwritten.clear()
+
     def update() -> None:
+        write_buffer()
         with clock.learning():
             batch = buffer.sample()
             out = loss(batch)
@@ -154,11 +175,6 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
             log.update(prog.updates, prog.frames, loss=out["loss"].item(),
                        grad_norm=float(grad_norm), eps=float(explorer.eps))  # fmt: skip
 
-    def updates_due(frames: int) -> int:
-        """One update every ``train_every`` decisions from ``learning_starts`` on."""
-        start = cfg.buffer.learning_starts
-        return 0 if frames < start else (frames - start) // cfg.optim.train_every + 1
-
     log = open_log(cfg, run_dir, prog, resumed=resume)
     last_ckpt = start_frames = prog.frames
     try:
@@ -166,11 +182,11 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
             for i, obs in enumerate(workers.reset()):
                 workers.send(i, act(obs))
             clock = Throughput()
-            while prog.updates < updates_due(prog.frames):  # a resumed run owes its checkpoint's
+            while prog.updates < updates_due(cfg, prog.frames):  # a resumed run's owed updates
                 update()
             while not prog.done(cfg):
                 for i, tr, metrics in workers.poll():
-                    buffer.add(tr)
+                    unwritten.append(tr)
                     clock.sim_s += float(tr["next", "elapsed_s"])
                     explorer.step(1)
                     prog.frames += 1
@@ -185,7 +201,7 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
                         save(i, workers.episode_index)
                         last_ckpt = prog.frames
                     workers.send(i, act(workers.obs[i]))  # the worker drives on while we learn
-                    while prog.updates < updates_due(prog.frames):
+                    while prog.updates < updates_due(cfg, prog.frames):
                         update()
         clock.write(run_dir, prog, frames_at_start=start_frames)
     finally:

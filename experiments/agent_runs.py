@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from agents.config import TrainConfig, config_from_dict, load_config
+from agents.config import TrainConfig, config_from_dict, load_config, update_to_data
 from experiments.runinfo import write_run_info
 
 if TYPE_CHECKING:  # loaded by the functions that use them: a refused `agents train` loads no SUMO
@@ -73,7 +73,7 @@ def train_run(cfg: TrainConfig, sdir: Path, run_dir: Path, *, resume: bool = Fal
     check_training_env(cfg)  # a refused training leaves no run folder behind
     write_run_info(
         run_dir / "resumed" if resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
-        inputs=scenario_inputs(sdir),
+        inputs=scenario_inputs(sdir), extra={"update_to_data": update_to_data(cfg)},
     )  # fmt: skip
     return train(cfg, run_dir, resume=resume)
 

@@ -1051,8 +1051,8 @@ class PatrolEnv(gym.Env):
     def travel_times_now(self) -> np.ndarray:
         """SUMO's current travel time of every edge (s), as its routing sees the traffic."""
         self._sync_speeds(None)  # replay: every edge's recorded speed, not only the route's
-        edge_api = self._conn.edge
-        return np.array([edge_api.getTraveltime(e) for e in self.road.ids], dtype=float)
+        ids = self.road.ids
+        return np.fromiter(map(self._conn.edge.getTraveltime, ids), dtype=float, count=len(ids))
 
     # ---------------------------------------------------------------- results
     def episode_metrics(self) -> dict[str, Any]:

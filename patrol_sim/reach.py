@@ -10,7 +10,8 @@ learn what the tour cannot (when to dwell, scan, or give up a target for another
 over every edge v, with ρ this hour's risk, I the idleness, τ_k the exit's travel
 time and T_k(v) the quickest travel time from the end of exit k to the end of v,
 under SUMO's current travel times (:meth:`PatrolEnv.travel_times_now`). One
-multi-source Dijkstra over the edge graph per decision (scipy).
+multi-source Dijkstra over the edge graph per decision (scipy), on a sparse graph
+whose structure is built once: each decision writes only the arcs' weights.
 """
 
 from __future__ import annotations
@@ -35,8 +36,20 @@ class ReachFeatures:
     """Per exit slot, ``reach_k`` in units of ``ref`` (risk scale × idleness cap per 10 min)."""
 
     def __init__(self, road: Any, *, risk_scale: float, idle_cap_s: float) -> None:
-        self._rows, self._cols = successor_arcs(road)
-        self._n = road.n_edges
+        rows, cols = successor_arcs(road)
+        n = road.n_edges
+        # CSR layout of the arcs once; ``_arc_head[k]`` is the edge whose travel time
+        # weighs the k-th stored arc (an arc i -> j costs j's travel time)
+        order = np.lexsort((cols, rows))
+        rows, cols = rows[order], cols[order]
+        if len(rows) and np.any((np.diff(rows) == 0) & (np.diff(cols) == 0)):
+            msg = "the road graph lists a turn twice (road.succ has a repeated exit)"
+            raise ValueError(msg)
+        indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int32)
+        self._graph = sp.csr_matrix(
+            (np.ones(len(cols)), cols.astype(np.int32), indptr), shape=(n, n)
+        )
+        self._arc_head = cols
         self._cap = idle_cap_s
         self._ref = risk_scale * idle_cap_s / 600.0
 
@@ -46,8 +59,8 @@ class ReachFeatures:
         if not exits:
             return np.zeros(0, dtype=np.float32)
         tt = np.maximum(travel_time, 0.1)
-        graph = sp.csr_matrix((tt[self._cols], (self._rows, self._cols)), shape=(self._n,) * 2)
-        dist = dijkstra(graph, indices=exits)  # (exits, edges): end of exit k to end of v
+        self._graph.data[:] = tt[self._arc_head]
+        dist = dijkstra(self._graph, indices=exits)  # (exits, edges): end of exit k to end of v
         value = risk * np.minimum(idleness, self._cap)
         drive = tt[np.asarray(exits)][:, None] + dist + T0_S
         score = np.where(np.isfinite(drive), value[None, :] / drive, 0.0)

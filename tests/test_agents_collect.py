@@ -22,7 +22,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives.value import GAE
 
 from agents import actor_critic, checkpoint, dqn
-from agents.collect import STEPS_KEY, Workers, env_settings
+from agents.collect import STEPS_KEY, Workers, env_settings, stack_transitions
 from agents.config import TrainConfig, load_config
 from agents.episodes import TrainingEnvFactory
 
@@ -131,7 +131,7 @@ def test_without_semi_mdp_the_workers_transitions_discount_once_per_decision(
             got.append(tr)
             obs = workers.obs[0]
     assert len(got) == 3
-    stored = torch.stack(got)
+    stored = stack_transitions(got)
     assert bool((stored["next", "elapsed_s"] > 0).all())
     _steps_check(stored, semi_mdp=False)
 

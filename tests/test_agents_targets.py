@@ -12,7 +12,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from agents.actor_critic import make_actor_critic
 from agents.actor_critic import make_loss as make_pg_loss
-from agents.collect import STEPS_KEY, transition
+from agents.collect import STEPS_KEY, stack_transitions, transition
 from agents.config import load_config
 from agents.dqn import make_explorer, make_loss, make_qnet
 
@@ -50,7 +50,7 @@ def _batch(
         )
         obs = {"observation": np.ones(OBS_DIM, np.float32), "action_mask": np.array(next_mask)}
         rows.append(transition(td, obs, reward, False, False, {"elapsed_s": dt_s}, tau_s=tau_s))
-    return torch.stack(rows)
+    return stack_transitions(rows)
 
 
 def _target(loss, batch: TensorDict) -> torch.Tensor:

@@ -117,7 +117,7 @@ def _rows(path: Path, drop: tuple[str, ...] = ()) -> list[dict[str, str]]:
 
 @pytest.mark.slow
 def test_kill_and_resume_gives_the_same_next_updates(synthetic_build: Path, tmp_path: Path) -> None:
-    sets = ["collector.total_frames=1400", "buffer.learning_starts=100", "optim.train_every=2",
+    sets = ["collector.total_frames=1400", "buffer.learning_starts=100", "optim.utd=0.5",
             "loss.hard_update_every=50", "logger.checkpoint_every_frames=100",
             "logger.log_every_updates=1", "buffer.size=600"]  # fmt: skip
     whole, killed = tmp_path / "whole", tmp_path / "killed"

@@ -43,7 +43,7 @@ class ProfiledEnvFactory(TrainingEnvFactory):
             prof.dump_stats(path)
             close()
 
-        env.close = close_and_dump
+        env.close = close_and_dump  # type: ignore[method-assign]
         return env
 
 

@@ -35,7 +35,7 @@ exploration:
 optim:
   lr: 2.5e-4
   max_grad_norm: 10.0
-  train_every: 4             # one update every 4 decisions
+  utd: 0.25                  # update-to-data ratio: one gradient update per 4 decisions
 model:
   hidden: [128, 64]
 logger:
