@@ -17,7 +17,14 @@ from typing import Any
 
 from patrol_io.vehicle import PATROL_VCLASS
 from sumo_nets import demand, prune
-from sumo_nets.common import DEFAULT_SIM, PatrolType, ScenarioSpec, Station, write_scenario
+from sumo_nets.common import (
+    DEFAULT_SIM,
+    ROUTING_OPTIONS,
+    PatrolType,
+    ScenarioSpec,
+    Station,
+    write_scenario,
+)
 from sumo_nets.zone_polys import zone_polygons_xml
 
 DEFAULT_DATE_WINDOW = (dt.date(2024, 1, 1), dt.date(2024, 12, 31))
@@ -292,10 +299,18 @@ def _timezone(recipe: dict[str, Any], name: str) -> str:
 
 def _sim_options(traffic: dict[str, Any]) -> dict[str, Any]:
     """SUMO options of the scenario's .sumocfg; ``traffic.rerouting_period_s`` makes the
-    background traffic reroute on current travel times every that many seconds."""
+    background traffic reroute on current travel times every that many seconds, and
+    ``traffic.routing`` sets SUMO's routing options (``ROUTING_OPTIONS``)."""
     sim = dict(DEFAULT_SIM)
     if traffic.get("rerouting_period_s"):
         sim["rerouting_period_s"] = float(traffic["rerouting_period_s"])
+    routing = dict(traffic.get("routing") or {})
+    unknown = sorted(set(routing) - ROUTING_OPTIONS)
+    if unknown:
+        msg = f"traffic.routing: unknown SUMO routing options {unknown}; known: {sorted(ROUTING_OPTIONS)}"
+        raise ValueError(msg)
+    if routing:
+        sim["routing"] = {k: str(v) for k, v in routing.items()}
     return sim
 
 

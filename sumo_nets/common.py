@@ -34,7 +34,15 @@ class Station:
 
 
 DEFAULT_SIM: dict[str, Any] = {"step_length": 1.0, "time_to_teleport": 300}
-"""SUMO options of a scenario's .sumocfg (``rerouting_period_s`` adds SUMO's rerouting device)."""
+"""SUMO options of a scenario's .sumocfg (``rerouting_period_s`` adds SUMO's rerouting device;
+``routing``, SUMO option -> value, adds routing options: ROUTING_OPTIONS)."""
+
+# The routing options a recipe may set (traffic.routing): the profile's
+# (docs/networks.md, "Profile") measured what each does to speed and traffic.
+ROUTING_OPTIONS = frozenset({
+    "routing-algorithm", "device.rerouting.threads",
+    "device.rerouting.adaptation-interval", "device.rerouting.adaptation-steps",
+})  # fmt: skip
 
 
 @dataclass
@@ -111,14 +119,14 @@ def sumocfg_xml(spec: ScenarioSpec) -> str:
     step = spec.sim.get("step_length", 1.0)
     ttt = spec.sim.get("time_to_teleport", 300)
     period = spec.sim.get("rerouting_period_s")
-    routing = (
-        "    <routing>\n"
+    extra = "".join(f'        <{k} value="{v}"/>\n' for k, v in spec.sim.get("routing", {}).items())
+    rerouting = (
         '        <device.rerouting.probability value="1"/>\n'
         f'        <device.rerouting.period value="{period}"/>\n'
-        "    </routing>\n"
         if period
         else ""
     )
+    routing = f"    <routing>\n{rerouting}{extra}    </routing>\n" if rerouting or extra else ""
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         "<configuration>\n"

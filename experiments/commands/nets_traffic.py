@@ -1,4 +1,5 @@
-"""`patrol nets traffic`: record a scenario's background traffic for the env's replay mode."""
+"""`patrol nets traffic | profile`: record a scenario's background traffic for the env's replay
+mode; profile plain SUMO's speed and traffic per option (docs/networks.md, "Profile")."""
 
 from __future__ import annotations
 
@@ -27,6 +28,25 @@ def register(verbs: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--build-dir", default=None)
     p.set_defaults(func=_record)
+    pr = verbs.add_parser(
+        "profile",
+        help="plain SUMO per option: CPU per simulated hour and the traffic state (no patrol)",
+        description="Warm the network up once per peak (saved SUMO state), then run each "
+        "variant from it for a window, a base run between every two; writes profile.json "
+        "and profile.md into --out.",
+    )
+    pr.add_argument("--scenario", required=True, help="built scenario name or folder")
+    pr.add_argument("--variants", nargs="+", default=None,
+                    help="variant names (sumo_nets.sumo_profile.VARIANTS; default all)")  # fmt: skip
+    pr.add_argument("--peaks", nargs="+", type=float, default=[7.0, 16.0],
+                    help="warm-up starts, hours since midnight (the window follows the warm-up)")  # fmt: skip
+    pr.add_argument("--warmup", type=float, default=1800.0, help="warm-up from empty, s")
+    pr.add_argument("--window", type=float, default=600.0, help="measured window, s")
+    pr.add_argument("--workers", type=int, default=1, help="SUMO runs at once")
+    pr.add_argument("--ref-every", type=int, default=1, help="variants between base runs")
+    pr.add_argument("--out", default=None, help="default: runs/nets/<name>/profile")
+    pr.add_argument("--build-dir", default=None)
+    pr.set_defaults(func=_profile)
 
 
 def _record(args: argparse.Namespace) -> int:
@@ -39,4 +59,34 @@ def _record(args: argparse.Namespace) -> int:
     )
     shifts = json.loads(meta.read_text())["shifts"]
     print(f"wrote {meta.parent} (shifts {', '.join(shifts)}) in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _profile(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sumo_nets import sumo_profile as sp
+
+    sdir = resolve_scenario(args.scenario, args.build_dir)
+    names = args.variants or [v.name for v in sp.VARIANTS]
+    unknown = [n for n in names if n not in sp.VARIANT_BY_NAME]
+    if unknown:
+        print(f"unknown variants {unknown}; known: {', '.join(sp.VARIANT_BY_NAME)}")
+        return 2
+    out = Path(args.out or Path("runs") / "nets" / sdir.name / "profile")
+    out.mkdir(parents=True, exist_ok=True)
+    sumocfg = next(sdir.glob("*.sumocfg"))
+    windows = []
+    for h in args.peaks:
+        begin = h * 3600 + args.warmup
+        state = out / f"state_{int(begin)}.xml.gz"
+        if not state.exists():  # one warm-up per peak, kept for the next profile
+            sp.save_window_state(sumocfg, begin=h * 3600, warmup_s=args.warmup, out=state)
+        windows.append((begin, state))
+    rows = sp.profile(sdir.resolve(), [sp.VARIANT_BY_NAME[n] for n in names],
+                      windows=windows, window_s=args.window, work=out / "runs",
+                      workers=args.workers, ref_every=args.ref_every)  # fmt: skip
+    (out / "profile.json").write_text(json.dumps(rows, indent=1) + "\n")
+    (out / "profile.md").write_text(sp.markdown_table(rows))
+    print(sp.markdown_table(rows))
     return 0

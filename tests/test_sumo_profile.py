@@ -1,0 +1,126 @@
+"""The SUMO profile (sumo_nets/sumo_profile.py) and the recipe options it justifies.
+
+Options kept in the recipe must not change the traffic: a rerouting-thread count is
+checked to give the same routes as one thread on a short synthetic run with every
+vehicle rerouting (docs/networks.md, "Profile").
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from patrol_io.sumo_home import sumo_env
+from sumo_nets.demand import geh
+from sumo_nets.sumo_profile import (
+    VARIANT_BY_NAME,
+    profile,
+    save_window_state,
+    static_signals_net,
+    sumo_cmd,
+    window_geh,
+)
+
+NET_WITH_ACTUATED = """<net>
+    <tlLogic id="J1" type="actuated" programID="0" offset="0">
+        <param key="max-gap" value="3.0"/>
+        <phase duration="32" state="GGrr" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="yyrr"/>
+    </tlLogic>
+    <tlLogic id="J2" type="static" programID="0" offset="0">
+        <phase duration="30" state="Gr"/>
+    </tlLogic>
+    <edge id="e"><param key="max-gap" value="keep"/></edge>
+</net>
+"""
+
+
+def test_static_signals_net_makes_actuated_programs_fixed(tmp_path: Path) -> None:
+    net = tmp_path / "a.net.xml"
+    net.write_text(NET_WITH_ACTUATED)
+    text = static_signals_net(net, tmp_path / "s.net.xml").read_text()
+    assert 'type="actuated"' not in text
+    assert text.count('type="static"') == 2
+    assert 'duration="32"' in text  # the phase keeps its length: the fixed plan runs it
+    assert '<param key="max-gap" value="3.0"/>' not in text  # actuation settings dropped
+    assert '<param key="max-gap" value="keep"/>' in text  # other elements' params kept
+    plain = tmp_path / "p.net.xml"
+    plain.write_text(NET_WITH_ACTUATED.replace('"actuated"', '"static"'))
+    with pytest.raises(ValueError, match="no actuated tlLogic"):
+        static_signals_net(plain, tmp_path / "x.net.xml")
+
+
+def test_window_geh_by_hand(tmp_path: Path) -> None:
+    counts = tmp_path / "counts.edgedata.xml"
+    counts.write_text(
+        '<data>\n<interval id="h7" begin="25200" end="28800">\n'
+        '<edge id="a" entered="400"/><edge id="b" entered="100"/><edge id="c" entered="40"/>\n'
+        "</interval>\n</data>\n"
+    )
+    sim = tmp_path / "sim.edgedata.xml"  # a 15-minute window: flows x 4 per hour
+    sim.write_text(
+        '<meandata><interval begin="27000" end="27900">\n'
+        '<edge id="a" entered="90" departed="10"/><edge id="b" entered="50"/>\n'
+        '<edge id="x" entered="999"/>\n'  # not counted: ignored
+        "</interval></meandata>\n"
+    )
+    got = window_geh(sim, counts, begin=27000, end=27900)
+    gehs = sorted([geh(400, 400), geh(200, 100), geh(0, 40)])  # 0, 8.16, 8.94
+    assert got["geh_median"] == pytest.approx(gehs[1])
+    assert got["geh_lt5_share"] == pytest.approx(1 / 3)
+    assert got["counted_flow_share"] == pytest.approx((400 + 200) / 540)
+    with pytest.raises(ValueError, match="hour boundary"):
+        window_geh(sim, counts, begin=27000, end=29000)
+    assert not math.isnan(got["geh_median"])
+
+
+def _routes(scenario: Path, out: Path, *extra: str) -> str:
+    """vehroute output of 20 minutes from 07:00 with every vehicle rerouting every 60 s."""
+    cmd = sumo_cmd(scenario / "synthetic.sumocfg", begin=25200, end=26400, extra=[
+        "--device.rerouting.probability", "1", "--device.rerouting.period", "60",
+        "--vehroute-output", str(out), "--vehroute-output.exit-times", "true", *extra])  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, env=sumo_env())
+    lines = out.read_text().splitlines()
+    return "\n".join(ln for ln in lines if "<!--" not in ln and "generated on" not in ln)
+
+
+@pytest.mark.slow
+def test_rerouting_threads_change_no_route(synthetic_build: Path, tmp_path: Path) -> None:
+    ref = _routes(synthetic_build, tmp_path / "ref.xml")
+    assert ref.count("replacedAtTime") > 20  # vehicles took another path when rerouted
+    two = _routes(synthetic_build, tmp_path / "t2.xml", "--device.rerouting.threads", "2")
+    # the vehroute header lists the options; compare the vehicles only
+    assert two[two.index("<vehicle ") :] == ref[ref.index("<vehicle ") :]
+    # the check can fail: A* breaks ties between equal-cost paths of the grid otherwise
+    astar = _routes(synthetic_build, tmp_path / "a.xml", "--routing-algorithm", "astar")
+    assert astar[astar.index("<vehicle ") :] != ref[ref.index("<vehicle ") :]
+
+
+@pytest.mark.slow
+def test_profile_interleaves_references_and_measures_each_run(
+    synthetic_build: Path, tmp_path: Path
+) -> None:
+    cfg = synthetic_build / "synthetic.sumocfg"
+    state = save_window_state(cfg, begin=25200, warmup_s=120, out=tmp_path / "s.xml.gz")
+    variants = [
+        VARIANT_BY_NAME[n] for n in ("base", "teleport-120s", "step-2s", "no-internal-links")
+    ]
+    rows = profile(synthetic_build, variants, windows=[(25320, state)], window_s=120,
+                   work=tmp_path / "runs", workers=2)  # fmt: skip
+    names = [r["variant"] for r in rows]
+    assert names == ["base", "teleport-120s", "base", "step-2s", "base",
+                     "base-cold", "no-internal-links", "base-cold"]  # fmt: skip
+    by = {r["variant"]: r for r in rows}
+    warm, cold = by["base"], by["base-cold"]
+    assert warm["running"] > cold["running"] > 0  # the state carries the warm network
+    assert all(r["cpu_s"] > r["load_cpu_s"] > 0 for r in rows)
+    assert all(r["ups"] > 0 for r in rows)
+    # the same state and seed give the same traffic: a variant's difference is its own
+    same = ("running", "halting", "waiting", "inserted", "teleports", "mean_speed")
+    bases = [r for r in rows if r["variant"] == "base"]
+    assert all(r[k] == bases[0][k] for r in bases for k in same)
+    # a 2-s step changes the traffic (the reason it is not in the recipe)
+    assert by["step-2s"]["mean_speed"] != warm["mean_speed"]
