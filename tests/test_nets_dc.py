@@ -179,6 +179,7 @@ bg = t.vehicle.getIDList()[0]
 t.route.add("patrol_route", [t.vehicle.getRoute(bg)[-1]])
 t.vehicle.add("patrol", "patrol_route", typeID=sys.argv[2])
 t.simulationStep()
+print("routing-algorithm", t.simulation.getOption("routing-algorithm"))
 for v in (bg, "patrol"):
     try:
         print(v, t.vehicle.getParameter(v, "device.rerouting.period"))
@@ -189,7 +190,8 @@ t.close()
 
 
 def test_background_reroutes_and_the_patrol_does_not(small_dc: Path) -> None:
-    """The recipe's rerouting period reaches SUMO for background vehicles, not the patrol."""
+    """The recipe's rerouting period reaches SUMO for background vehicles, not the patrol;
+    its routing options reach SUMO through the .sumocfg."""
     import subprocess
     import sys
 
@@ -201,7 +203,9 @@ def test_background_reroutes_and_the_patrol_does_not(small_dc: Path) -> None:
         [sys.executable, "-c", _REROUTING_PROBE, str(cfg), PATROL_VTYPE],
         capture_output=True, text=True, check=True,
     )  # fmt: skip
-    lines = dict(line.split() for line in done.stdout.splitlines()[-2:])
+    lines = dict(line.split() for line in done.stdout.splitlines()[-3:])
+    routing = _recipe("dc-downtown")["traffic"]["routing"]
+    assert lines.pop("routing-algorithm") == routing["routing-algorithm"], done.stdout
     assert lines.pop("patrol") == "none", done.stdout  # the env routes the patrol itself
     assert [float(v) for v in lines.values()] == [period], done.stdout
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
@@ -116,7 +117,9 @@ def test_profile_interleaves_references_and_measures_each_run(
     by = {r["variant"]: r for r in rows}
     warm, cold = by["base"], by["base-cold"]
     assert warm["running"] > cold["running"] > 0  # the state carries the warm network
-    assert all(r["cpu_s"] > r["load_cpu_s"] > 0 for r in rows)
+    # each run's own CPU time and its loading's (a 2-minute synthetic window costs
+    # about as much as loading, so the two are not compared here)
+    assert all(r["cpu_s"] > 0 and r["load_cpu_s"] > 0 and r["cpu_per_sim_h"] >= 0 for r in rows)
     assert all(r["ups"] > 0 for r in rows)
     # the same state and seed give the same traffic: a variant's difference is its own
     same = ("running", "halting", "waiting", "inserted", "teleports", "mean_speed")
@@ -124,3 +127,22 @@ def test_profile_interleaves_references_and_measures_each_run(
     assert all(r[k] == bases[0][k] for r in bases for k in same)
     # a 2-s step changes the traffic (the reason it is not in the recipe)
     assert by["step-2s"]["mean_speed"] != warm["mean_speed"]
+
+
+def test_recipe_routing_options_reach_the_sumocfg() -> None:
+    import datetime as dt
+
+    from sumo_nets.assemble import _sim_options
+    from sumo_nets.common import ScenarioSpec, sumocfg_xml
+
+    sim = _sim_options({"rerouting_period_s": 120, "routing": {"routing-algorithm": "astar"}})
+    spec = ScenarioSpec(name="x", city="dc", timezone="UTC", net_file="x.net.xml",
+                        route_files=["x.rou.xml"], start_edges=[], stations=[],
+                        date_window=(dt.date(2024, 1, 1), dt.date(2024, 1, 2)), sim=sim)  # fmt: skip
+    root = ET.fromstring(sumocfg_xml(spec))
+    assert root.find("routing/routing-algorithm").get("value") == "astar"
+    assert root.find("routing/device.rerouting.period").get("value") == "120.0"
+    plain = ScenarioSpec(**{**spec.__dict__, "sim": _sim_options({})})
+    assert ET.fromstring(sumocfg_xml(plain)).find("routing") is None
+    with pytest.raises(ValueError, match="unknown SUMO routing options"):
+        _sim_options({"routing": {"routing-algorithim": "astar"}})  # a typo is refused
