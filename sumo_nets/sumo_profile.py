@@ -335,8 +335,11 @@ def profile(
     def one(job: tuple[int, Variant, float, Path | None]) -> dict[str, Any]:
         i, v, begin, state = job
         load = load_average()
-        row = run_window(scenario_dir, v, begin=begin, window_s=window_s, state=state,
-                         work=work, tag=f"{i:02d}_{v.name}_{int(begin)}")  # fmt: skip
+        try:
+            row = run_window(scenario_dir, v, begin=begin, window_s=window_s, state=state,
+                             work=work, tag=f"{i:02d}_{v.name}_{int(begin)}")  # fmt: skip
+        except RuntimeError as exc:  # a variant SUMO refuses or crashes on: a row that says so
+            row = {"variant": v.name, "begin": begin, "error": str(exc)[-500:]}
         row = {"seq": i, "load": load, **row}
         with log.open("a") as fd:
             fd.write(json.dumps(row) + "\n")
@@ -358,5 +361,6 @@ COLUMNS = (
 def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
     head = "| " + " | ".join(c for c, _ in COLUMNS) + " |"
     sep = "|" + "---|" * len(COLUMNS)
-    body = ["| " + " | ".join(f.format(r[c]) for c, f in COLUMNS) + " |" for r in rows]
+    nan = float("nan")  # a failed run has only its variant, window and error
+    body = ["| " + " | ".join(f.format(r.get(c, nan)) for c, f in COLUMNS) + " |" for r in rows]
     return "\n".join([head, sep, *body]) + "\n"

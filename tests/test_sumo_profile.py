@@ -146,3 +146,17 @@ def test_recipe_routing_options_reach_the_sumocfg() -> None:
     assert ET.fromstring(sumocfg_xml(plain)).find("routing") is None
     with pytest.raises(ValueError, match="unknown SUMO routing options"):
         _sim_options({"routing": {"routing-algorithim": "astar"}})  # a typo is refused
+
+
+@pytest.mark.slow
+def test_profile_keeps_going_past_a_failing_variant(synthetic_build: Path, tmp_path: Path) -> None:
+    """A variant SUMO refuses (or crashes on) is a row with its error; the others still run."""
+    from sumo_nets.sumo_profile import Variant
+
+    bad = Variant("bad", ("--no-such-option", "1"))
+    rows = profile(synthetic_build, [bad], windows=[(25200, None)], window_s=60,
+                   work=tmp_path / "runs")  # fmt: skip
+    assert [r["variant"] for r in rows] == ["base", "bad", "base"]
+    assert "no-such-option" in rows[1]["error"]
+    assert all(r["running"] > 0 for r in (rows[0], rows[2]))
+    assert len((tmp_path / "runs" / "rows.jsonl").read_text().splitlines()) == 3

@@ -32,8 +32,8 @@ def register(verbs: argparse._SubParsersAction) -> None:
         "profile",
         help="plain SUMO per option: CPU per simulated hour and the traffic state (no patrol)",
         description="Warm the network up once per peak (saved SUMO state), then run each "
-        "variant from it for a window, a base run between every two; writes profile.json "
-        "and profile.md into --out.",
+        "variant from it for a window, with base runs between them (--ref-every); writes "
+        "profile.json and profile.md into --out, each run to runs/rows.jsonl as it ends.",
     )
     pr.add_argument("--scenario", required=True, help="built scenario name or folder")
     pr.add_argument("--variants", nargs="+", default=None,
