@@ -160,3 +160,63 @@ def test_profile_keeps_going_past_a_failing_variant(synthetic_build: Path, tmp_p
     assert "no-such-option" in rows[1]["error"]
     assert all(r["running"] > 0 for r in (rows[0], rows[2]))
     assert len((tmp_path / "runs" / "rows.jsonl").read_text().splitlines()) == 3
+
+
+_MESO_PROBE = """
+import sys, libsumo as t
+from patrol_io.sumo_home import binary, ensure_sumo_env
+ensure_sumo_env()
+t.start([binary("sumo"), "-c", sys.argv[1], "--begin", "25200", "--no-warnings", "true",
+         "--mesosim", "true"])
+edges = [e for e in t.edge.getIDList() if not e.startswith(":")]
+r = t.simulation.findRoute(edges[0], edges[40]).edges
+t.route.add("pr", r)
+t.vehicle.add("p", "pr", typeID=sys.argv[2], depart="now", departSpeed="0")
+t.simulationStep()
+t.vehicletype.copy(sys.argv[2], "scan")
+t.vehicletype.setMaxSpeed("scan", 4.0)
+t.vehicle.setType("p", "scan")
+print("setType", t.vehicle.getTypeID("p"))
+t.vehicle.setStop("p", r[1], pos=t.lane.getLength(r[1] + "_0") - 1.0, duration=1e7, flags=1)
+for _ in range(60):
+    t.simulationStep()
+print("stop", t.vehicle.getRoadID("p") == r[1], t.vehicle.getSpeed("p"), t.vehicle.getStopState("p"))
+t.vehicle.resume("p")
+for _ in range(60):
+    t.simulationStep()
+print("resumed", t.vehicle.getRoadID("p") == r[1], t.vehicle.getLanePosition("p"))
+print("fuel", t.vehicle.getFuelConsumption("p") > 0, t.vehicle.getDistance("p") > 0)
+t.vehicle.add("q", "pr", typeID=sys.argv[2], depart="now", departSpeed="0")
+t.simulationStep()
+t.vehicle.setMaxSpeed("q", 4.0)  # works once; the env re-adds the patrol under its id
+t.vehicle.remove("q")
+t.simulationStep()
+t.vehicle.add("q", "pr", typeID=sys.argv[2], depart="now", departSpeed="0")
+t.simulationStep()
+try:
+    t.vehicle.setMaxSpeed("q", 4.0)
+    print("setMaxSpeed again ok")
+except Exception:  # FatalTraCIError: its singular vType outlived the removed vehicle
+    print("setMaxSpeed again refused")
+"""
+
+
+@pytest.mark.slow
+def test_meso_lacks_what_the_env_drives_the_patrol_with(synthetic_build: Path) -> None:
+    """Why there is no traffic='meso' (docs/networks.md, "Profile"): under --mesosim the
+    patrol's stops are neither reported nor resumed, and its speed cap fails once the
+    patrol was re-added. When this fails, SUMO's meso may carry the env: look again."""
+    import sys
+
+    from patrol_io.vehicle import PATROL_VTYPE
+
+    done = subprocess.run(
+        [sys.executable, "-c", _MESO_PROBE, str(synthetic_build / "synthetic.sumocfg"),
+         PATROL_VTYPE], capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    out = dict(line.split(" ", 1) for line in done.stdout.splitlines() if " " in line)
+    assert out.get("setMaxSpeed") == "again refused", done.stdout + done.stderr[-2000:]
+    assert out["setType"] == "scan"  # a scan vType instead works
+    assert out["stop"] == "True 0.0 0"  # halted on the stop's edge, stop state not reported
+    assert out["resumed"] == "True 0.0"  # resume does not release it; no lane position
+    assert out["fuel"] == "True True"  # fuel and odometer are counted (per segment)
