@@ -36,8 +36,9 @@ traffic:
   # Background vehicles reroute on current travel times every 120 s (SUMO's rerouting
   # device), as drivers avoid a queue; without it even 0.25 locks up by the second hour.
   rerouting_period_s: 120
-  # SUMO's routing options (docs/networks.md, "Profile"): A* finds the same fastest paths
-  # as Dijkstra exploring a third fewer edges; rerouting is a third of SUMO's time here.
+  # SUMO's routing options (docs/networks.md, "Profile"): A* finds paths as fast as
+  # Dijkstra's (ties may go another way) exploring a third fewer edges; rerouting is a
+  # third of SUMO's time here, and A* saved 7 % of the peak's CPU, the traffic unchanged.
   routing: {routing-algorithm: astar}
   candidates: 4000      # candidate routes (randomTrips, fringe factor 10) the fit draws on
 stations:
