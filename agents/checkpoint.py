@@ -40,7 +40,7 @@ def env_layout(env: Any) -> dict[str, Any]:
     }
     if env.cfg.obs_mode == "paper":
         out["junctions"] = len(env.road.node_ids)
-        out["zones"] = len(env.zone_risk.keys)
+        out["zones"] = len(env.observation_fn.zone_risk.keys)
     return out
 
 

@@ -32,7 +32,7 @@ class TorchPatrolEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([]))
         self.env = PatrolEnv(scenario, config, **overrides)
         n = self.env.n_actions
-        dim = self.env._obs_dim()
+        dim = self.env.obs_dim
         self.observation_spec = Composite(
             observation=Unbounded(shape=(dim,), dtype=torch.float32, device=self.device),
             action_mask=Binary(n=n, shape=(n,), dtype=torch.bool, device=self.device),

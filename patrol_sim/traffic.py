@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from patrol_io.shifts import SHIFTS, shift_window_s
 from patrol_io.sumo_home import binary, sumo_env
 from patrol_sim.scenario import Scenario, load_scenario
 from patrol_sim.sumo_backend import episode_sumo_args
@@ -40,8 +41,7 @@ RECORDING_VERSION = 1
 # Nominal shift windows in seconds since local midnight (a DST day shifts SUMO's
 # clock by an hour; replay indexes intervals from the shift's start, as micro's
 # cold start does).
-SHIFT_WINDOWS = {"DAY": (7 * 3600, 15 * 3600), "EVENING": (15 * 3600, 23 * 3600),
-                 "MIDNIGHT": (23 * 3600, 31 * 3600)}  # fmt: skip
+SHIFT_WINDOWS = {name: shift_window_s(name) for name in SHIFTS}
 MIN_REPLAY_SPEED = 0.5  # m/s: a recorded standstill still lets the patrol creep through
 MIN_SAMPLED_S = 30.0  # vehicle-seconds on an edge in an interval to count as its reference
 STATS = ("speed", "sampledSeconds", "waitingTime", "entered", "timeLoss")

@@ -51,7 +51,7 @@ def test_registered_ids(synthetic_build: Path) -> None:
     obs, _ = paper.reset(seed=0)
     inner = paper.unwrapped
     n_nodes = len(inner.road.node_ids)
-    assert obs["observation"].shape == (n_nodes + len(inner.zone_risk.keys) + 5,)
+    assert obs["observation"].shape == (n_nodes + len(inner.observation_fn.zone_risk.keys) + 5,)
     assert obs["observation"][:n_nodes].sum() == 1.0  # one-hot junction
     paper.close()
 
@@ -142,9 +142,9 @@ def test_dwell_stops_for_the_dwell_time(quiet_env: PatrolEnv) -> None:
 def test_scan_caps_speed(quiet_env: PatrolEnv) -> None:
     quiet_env.reset(seed=5)
     quiet_env.step(1)  # slot 0 with scan
-    assert quiet_env._conn.vehicle.getMaxSpeed(PATROL_ID) == pytest.approx(quiet_env.cfg.scan_speed)
+    assert quiet_env.vehicle.conn.vehicle.getMaxSpeed(PATROL_ID) == pytest.approx(quiet_env.cfg.scan_speed)
     quiet_env.step(0)
-    assert quiet_env._conn.vehicle.getMaxSpeed(PATROL_ID) == pytest.approx(quiet_env._vmax)
+    assert quiet_env.vehicle.conn.vehicle.getMaxSpeed(PATROL_ID) == pytest.approx(quiet_env.vehicle.vmax)
 
 
 def test_empty_tank_terminates_with_penalty(synthetic_build: Path) -> None:
@@ -203,10 +203,10 @@ def test_shift_end_truncates_with_metrics(quiet_env: PatrolEnv) -> None:
 def test_removed_patrol_is_reinserted_and_counted(quiet_env: PatrolEnv) -> None:
     quiet_env.reset(seed=9)
     quiet_env.step(0)
-    quiet_env._conn.vehicle.remove(PATROL_ID)  # as SUMO does after a teleport to the route's end
+    quiet_env.vehicle.remove()  # as SUMO does after a teleport to the route's end
     obs, _, term, trunc, info = quiet_env.step(0)
     assert quiet_env.stats["reinsertions"] == 1
-    assert not term and PATROL_ID in quiet_env._conn.vehicle.getIDList()
+    assert not term and quiet_env.vehicle.present()
 
 
 def test_risk_table_not_covering_the_episode_is_refused(quiet_env: PatrolEnv) -> None:
