@@ -26,8 +26,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from agents.oracle import OraclePlanPolicy
-from agents.tour import TargetTour, TourGraph, risk_reference, target_scores
+from agents.tour import TargetTour
 from patrol_sim.reach import successor_arcs
+from patrol_sim.tour_search import TOUR_BETA, TOUR_IDLE_CAP_S, TOUR_T0_S, TargetRanking
 
 
 class PatrolView(Protocol):
@@ -190,25 +191,19 @@ class RiskTourPolicy(TargetTour):
 
     name = "risk-tour"
 
-    def __init__(self, beta: float = 0.5, t0_s: float = 10.0, idle_cap_s: float = 7200.0) -> None:
-        self.beta = beta
-        self.t0_s = t0_s
-        self.idle_cap_s = idle_cap_s
+    def __init__(
+        self, beta: float = TOUR_BETA, t0_s: float = TOUR_T0_S, idle_cap_s: float = TOUR_IDLE_CAP_S
+    ) -> None:
+        self.ranking = TargetRanking(beta, t0_s, idle_cap_s)
         self._path: list[int] = []
 
     def reset(self, env: PatrolView) -> None:
-        ref = risk_reference(env.edge_risk_shift_mean())
-        self._graph = TourGraph(env.road, beta=self.beta, risk_ref=ref)
+        self.ranking.reset(env)
         self._path = []
 
     def _plan(self, env: PatrolView, cur: int) -> list[int]:
-        risk = env.edge_risk_now()
-        search = self._graph.search(cur, risk, np.maximum(env.travel_times_now(), 0.1))
-        score = target_scores(
-            search, risk, env.idleness_now(), idle_cap_s=self.idle_cap_s, t0_s=self.t0_s
-        )
-        target = int(np.argmax(score))
-        return search.path(target) if score[target] > 0 else []
+        best = self.ranking.rank(env, cur, 1)
+        return best.path(0) if len(best.targets) else []
 
 
 POLICIES: dict[str, Callable[..., Policy]] = {

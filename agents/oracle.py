@@ -24,7 +24,15 @@ from typing import Any
 
 import numpy as np
 
-from agents.tour import Search, TargetTour, TourGraph, risk_reference, target_scores
+from agents.tour import TargetTour
+from patrol_sim.tour_search import (
+    TOUR_BETA,
+    TOUR_T0_S,
+    Search,
+    TourGraph,
+    risk_reference,
+    target_scores,
+)
 
 
 class OraclePlanPolicy(TargetTour):
@@ -34,8 +42,8 @@ class OraclePlanPolicy(TargetTour):
         self,
         candidates: int = 4,
         horizon_s: float = 600.0,
-        beta: float = 0.5,
-        t0_s: float = 10.0,
+        beta: float = TOUR_BETA,
+        t0_s: float = TOUR_T0_S,
     ) -> None:
         if candidates < 1 or horizon_s <= 0:
             msg = (

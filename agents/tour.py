@@ -1,87 +1,15 @@
-"""The risk tour's search: a risk-discounted cost graph, cheapest paths, target scores.
+"""The drive-to-target loop the risk tour and ``oracle-plan`` share.
 
-One home for what the risk tour (``agents.baselines.RiskTourPolicy``) and the
-look-ahead planner (``agents.oracle.OraclePlanPolicy``) both compute, so the
-planner's candidate 0 is exactly the tour's choice.
-
-Edge cost (what entering edge e costs): c_e = τ_e · exp(−β · ρ_e / ρ_ref); a
-target's score is the risk accumulated unwatched on it per second of driving
-there along its cheapest path: ρ_e · min(I_e, I_cap) / (T_e + t0).
+The search itself (cost graph, cheapest paths, target scores, the ranking) is
+``patrol_sim.tour_search``: the env's ``targets`` action space ranks targets
+with it too, so its slot 0 is exactly the tour's choice.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
-
-from patrol_sim.reach import successor_arcs
-
-
-@dataclass
-class Search:
-    """Cheapest paths from one edge: predecessors and the travel time along each path."""
-
-    source: int
-    pred: np.ndarray
-    drive_s: np.ndarray  # travel time (s) along the cheapest path; inf where unreachable
-
-    def path(self, target: int) -> list[int]:
-        """Edges from the source to ``target``, both included."""
-        path = [target]
-        while path[-1] != self.source:
-            path.append(int(self.pred[path[-1]]))
-        return path[::-1]
-
-
-class TourGraph:
-    """The road's edge graph, searched under the tour's risk-discounted cost."""
-
-    def __init__(self, road, *, beta: float, risk_ref: float) -> None:
-        self._rows, self._cols = successor_arcs(road)
-        self.n = road.n_edges
-        self.beta = beta
-        self.risk_ref = risk_ref
-
-    def cost_graph(self, risk: np.ndarray, tt: np.ndarray) -> sp.csr_matrix:
-        cost = tt * np.exp(-self.beta * risk / self.risk_ref)
-        return sp.csr_matrix((cost[self._cols], (self._rows, self._cols)), shape=(self.n, self.n))
-
-    def search(
-        self, source: int, risk: np.ndarray, tt: np.ndarray, graph: sp.csr_matrix | None = None
-    ) -> Search:
-        """Cheapest paths from ``source``; ``graph``: this ``cost_graph(risk, tt)`` if built."""
-        if graph is None:
-            graph = self.cost_graph(risk, tt)
-        _, pred = dijkstra(graph, indices=source, return_predecessors=True)
-        # travel time along each cheapest path: the same search on the tree of those
-        # paths, weighted by τ (drive[v] = drive[pred[v]] + τ_v, added in path order)
-        child = np.flatnonzero(pred >= 0)
-        child = child[np.argsort(pred[child], kind="stable")]  # CSR rows: by parent
-        indptr = np.searchsorted(pred[child], np.arange(self.n + 1))
-        tree = sp.csr_matrix((tt[child], child, indptr), shape=(self.n, self.n))
-        drive = dijkstra(tree, indices=source)
-        return Search(source, pred, drive)
-
-
-def risk_reference(shift_mean_risk: np.ndarray) -> float:
-    """ρ_ref: the 99th percentile of the shift's positive risk (so β is unitless)."""
-    pos = shift_mean_risk[shift_mean_risk > 0]
-    return float(np.quantile(pos, 0.99)) if pos.size else 1.0
-
-
-def target_scores(
-    search: Search, risk: np.ndarray, idle_s: np.ndarray, *, idle_cap_s: float, t0_s: float
-) -> np.ndarray:
-    """ρ_e · min(I_e, I_cap) / (T_e + t0) per edge; −inf at the source and where unreachable."""
-    value = risk * np.minimum(idle_s, idle_cap_s)
-    drive = search.drive_s
-    score = np.where(np.isfinite(drive), value / (drive + t0_s), -np.inf)
-    score[search.source] = -np.inf
-    return score
 
 
 class TargetTour:

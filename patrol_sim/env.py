@@ -93,13 +93,14 @@ class PatrolEnv(PatrolModes, EpisodeRecord, gym.Env):
         nz = self.edge_risk.risk[self.edge_risk.risk > 0]
         self.risk_scale = float(np.quantile(nz, 0.99)) if nz.size else 1.0
         self.observation_fn = make_observation(cfg.obs_mode, self)
-        self.action_fn = make_action_space("slots", self)
+        self.action_fn = make_action_space(cfg.action_space, self)
         self.n_actions = self.action_fn.n
         self.dates = [dt.date.fromisoformat(d) for d in cfg.dates] if cfg.dates else sc.dates()
         self.tank_l = float(cfg.tank_l if cfg.tank_l is not None else sc.patrol.tank_l)
         self.telemetry = Telemetry(cfg.telemetry, self._gnss_ceiling(cfg.telemetry.gnss_zones))
         self.action_space = spaces.Discrete(self.n_actions)
-        self.obs_dim = self.observation_fn.dim  # the observation vector's length
+        # the observation vector's length: the observation's and what the action space adds
+        self.obs_dim = self.observation_fn.dim + self.action_fn.feature_dim
         self.observation_space = spaces.Dict(
             {
                 "observation": spaces.Box(-1.0, OBS_HIGH, shape=(self.obs_dim,), dtype=np.float32),
@@ -147,6 +148,7 @@ class PatrolEnv(PatrolModes, EpisodeRecord, gym.Env):
         date, shift, start_edge, sumo_seed = self._draw_episode(opts)
         epoch0 = self._begin_shift(date, shift)
         self.observation_fn.reset(epoch0, self.n_hours, self.shift_what)
+        self.action_fn.reset()
         self.sumo_output = self._output_files(opts.get("episode_tag"), date, shift, sumo_seed)
         self.backend.start_or_load(self._sumo_args(sumo_seed))
         self._conn = self.backend.conn
@@ -278,12 +280,17 @@ class PatrolEnv(PatrolModes, EpisodeRecord, gym.Env):
             if self.vehicle.present():
                 raise
             due = self._reinsert(acct)  # SUMO removed the patrol since the last decision
-        if due is None:
-            terminated, truncated = True, False
-        elif due:
-            terminated, truncated = False, False
-        else:
-            terminated, truncated = self._advance(acct)
+        terminated, truncated = self._until_decision(due, acct)
+        # a macro-action drives on through the junctions on its way (actions.targets)
+        while not (terminated or truncated) and (nxt := self.action_fn.follow()) is not None:
+            try:
+                self._drive_to(self.road.succ[self.cur][nxt])
+                due = False
+            except self.backend.exception:
+                if self.vehicle.present():
+                    raise
+                due = self._reinsert(acct)
+            terminated, truncated = self._until_decision(due, acct)
         acct.hours = (self.t - t_start) / 3600.0
         reward = acct.reward(self.cfg.reward)
         self.stats["reward"] += float(reward)
@@ -296,6 +303,15 @@ class PatrolEnv(PatrolModes, EpisodeRecord, gym.Env):
         return obs, float(reward), terminated, truncated, info
 
     # ------------------------------------------------------------- simulation
+    def _until_decision(self, due: bool | None, acct: StepAccount) -> tuple[bool, bool]:
+        """(terminated, truncated) once the next decision is due (``due``: it is already;
+        None: the patrol is lost)."""
+        if due is None:
+            return True, False
+        if due:
+            return False, False
+        return self._advance(acct)
+
     def _advance(self, acct: StepAccount) -> tuple[bool, bool]:
         """Run SUMO until a decision is due; return (terminated, truncated).
 
@@ -398,8 +414,11 @@ class PatrolEnv(PatrolModes, EpisodeRecord, gym.Env):
             rng, edge=self.cur, hour_of_day=hod, fuel_frac=self.fuel_l / self.tank_l,
             speed=speed, scan=self.scan,
         )  # fmt: skip
+        self.action_fn.at_decision()
         mask = self._mask = self.action_masks()
         obs = self.observation_fn(float(tel[0]), rng, tel, hod)
+        if self.action_fn.feature_dim:
+            obs = np.concatenate([obs, self.action_fn.features()])
         obs = np.clip(obs, -1.0, OBS_HIGH).astype(np.float32)
         return {"observation": obs, "action_mask": mask.astype(np.int8)}
 

@@ -18,6 +18,8 @@ class EnvConfig:
     shift: str = "EVENING"
     dates: list[str] | None = None  # YYYY-MM-DD; default: the scenario's date window
     obs_mode: str = "local"  # local | reach (local + what each exit leads to) | paper
+    # slots (exits × scan, plus dwell) | drive (exits only) | targets (the risk tour's K best)
+    action_space: str = "slots"
     k_slots: int = 6  # direction slots; must cover the widest junction
     dwell_s: float = 300.0  # Koper stop length
     scan_speed: float = 8.33  # m/s cap while scanning

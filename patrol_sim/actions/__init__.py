@@ -12,10 +12,14 @@ from __future__ import annotations
 from typing import Any
 
 from patrol_sim.actions.base import ActionSpace, Choice
+from patrol_sim.actions.drive import DriveActions
 from patrol_sim.actions.slots import SlotActions
+from patrol_sim.actions.targets import TargetActions
 
 ACTION_SPACES: dict[str, type[ActionSpace]] = {
     "slots": SlotActions,
+    "drive": DriveActions,
+    "targets": TargetActions,
 }
 
 __all__ = ["ACTION_SPACES", "ActionSpace", "Choice", "make_action_space"]
