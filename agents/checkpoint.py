@@ -8,7 +8,7 @@ and renamed into place, so a run killed while writing leaves the previous
 checkpoint intact; ``checkpoints/latest`` names the newest complete one.
 
 Every file carries the *layout* of the env it was trained on (observation
-mode and size, action slots): evaluating it on a scenario with another layout
+mode and size, action space and slots): evaluating it on a scenario with another layout
 is refused with what differs, instead of a shape error deep inside torch.
 """
 
@@ -34,6 +34,7 @@ def env_layout(env: Any) -> dict[str, Any]:
     out = {
         "scenario": env.scenario.name,
         "obs_mode": env.cfg.obs_mode,
+        "action_space": env.cfg.action_space,
         "obs_dim": int(env.observation_space["observation"].shape[0]),
         "n_actions": int(env.n_actions),
         "k_slots": int(env.K),
@@ -44,19 +45,28 @@ def env_layout(env: Any) -> dict[str, Any]:
     return out
 
 
+# what a layout written before the key existed meant
+LAYOUT_DEFAULTS = {"action_space": "slots"}
+
+
+def layout_value(layout: dict[str, Any], key: str) -> Any:
+    """A layout's ``key``; checkpoints older than the key get what they were trained with."""
+    return layout.get(key, LAYOUT_DEFAULTS.get(key))
+
+
 def check_layout(saved: dict[str, Any], current: dict[str, Any], *, path: str | Path) -> None:
     """Refuse a checkpoint whose observation or action layout differs from the env's."""
-    keys = ("obs_mode", "k_slots", "n_actions", "junctions", "zones", "obs_dim")
+    keys = ("obs_mode", "action_space", "k_slots", "n_actions", "junctions", "zones", "obs_dim")
     diffs = [
-        f"{k}: checkpoint {saved.get(k)!r}, scenario {current.get(k)!r}"
+        f"{k}: checkpoint {layout_value(saved, k)!r}, scenario {layout_value(current, k)!r}"
         for k in keys
-        if saved.get(k) != current.get(k)
+        if layout_value(saved, k) != layout_value(current, k)
     ]
     if diffs:
         msg = (
             f"{path} was trained on {saved.get('scenario')!r} with another observation/action "
             f"layout than {current.get('scenario')!r} gives: " + "; ".join(diffs) + ". "
-            "Evaluate it with the obs_mode and k_slots it was trained with; a 'paper'-mode "
+            "Evaluate it with the obs_mode, action_space and k_slots it was trained with; a 'paper'-mode "
             "agent only runs on its own city (use obs_mode 'local' to transfer across cities)."
         )
         raise CheckpointError(msg)

@@ -37,6 +37,7 @@ def env_settings(cfg: TrainConfig, *, dates: list[str] | None = None) -> dict[st
         dates, _ = split_dates(e.scenario, e.holdout_days)
     return {
         "obs_mode": e.obs_mode,
+        "action_space": e.action_space,
         "shift": e.shift,
         "k_slots": e.k_slots,
         "traffic": e.traffic,

@@ -21,6 +21,7 @@ import yaml
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 TRAFFIC_MODES = ("micro", "replay", "none")
+ACTION_SPACES = ("slots", "drive", "targets")
 
 
 class ConfigError(ValueError):
@@ -34,7 +35,11 @@ class EnvSection:
     scenario: str = "synthetic"
     """built scenario name (build/scenarios/<name>) or folder"""
     obs_mode: str = "local"
-    """local (city-agnostic) or paper (the study's one-hot + zone risk)"""
+    """local (city-agnostic), reach (local + what each exit leads to) or paper (the study's
+    one-hot + zone risk)"""
+    action_space: str = "slots"
+    """slots (exits × scan, plus dwell), drive (exits only) or targets (one of the risk
+    tour's K best targets, driven as one semi-MDP step): docs/environment.md"""
     shift: str = "EVENING"
     k_slots: int = 6
     holdout_days: int = 7
@@ -47,6 +52,11 @@ class EnvSection:
     def __post_init__(self) -> None:
         if self.traffic not in TRAFFIC_MODES:
             msg = f"env.traffic must be one of {list(TRAFFIC_MODES)}, not {self.traffic!r}"
+            raise ConfigError(msg)
+        if self.action_space not in ACTION_SPACES:
+            msg = (
+                f"env.action_space must be one of {list(ACTION_SPACES)}, not {self.action_space!r}"
+            )
             raise ConfigError(msg)
 
 

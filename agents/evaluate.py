@@ -109,7 +109,31 @@ def _init_worker(scenario: str, settings: dict[str, Any], episodes: EpisodeSet) 
     torch.set_num_threads(1)
     from patrol_sim.env import PatrolEnv
 
-    _WORKER.update(env=PatrolEnv(scenario, **settings), episodes=episodes, policies={})
+    _WORKER.update(
+        env=PatrolEnv(scenario, **settings), scenario=scenario, settings=settings,
+        episodes=episodes, policies={},
+    )  # fmt: skip
+
+
+def action_space(policy: Policy) -> str:
+    """The action space a policy acts in: a checkpoint's own; the heuristics', ``slots``."""
+    if isinstance(policy, LearnedPolicy):
+        return str(checkpoint.layout_value(policy.layout, "action_space"))
+    return "slots"
+
+
+def _env_for(policy: Policy) -> Any:
+    """The worker's env, made again (libsumo: one per process) for another action space."""
+    env = _WORKER["env"]
+    want = action_space(policy)
+    if env.cfg.action_space != want:
+        from patrol_sim.env import PatrolEnv
+
+        env.close()
+        env = _WORKER["env"] = PatrolEnv(
+            _WORKER["scenario"], **{**_WORKER["settings"], "action_space": want}
+        )
+    return env
 
 
 def _run_job(job: tuple[str, int, str, int]) -> dict[str, Any]:
@@ -117,7 +141,7 @@ def _run_job(job: tuple[str, int, str, int]) -> dict[str, Any]:
     policies = _WORKER["policies"]
     if spec not in policies:
         policies[spec] = load_policy(spec, seed=seed, act=act)
-    return play(_WORKER["env"], policies[spec], _WORKER["episodes"], k)
+    return play(_env_for(policies[spec]), policies[spec], _WORKER["episodes"], k)
 
 
 def evaluate(
@@ -136,7 +160,7 @@ def evaluate(
     Every policy is loaded and every checkpoint checked against the scenario here
     first, so a bad name or a checkpoint that does not fit fails before any worker
     starts. The env takes the checkpoints' ``obs_mode`` and ``k_slots`` unless
-    ``env_overrides`` sets them.
+    ``env_overrides`` sets them, and each policy's action space (:func:`action_space`).
     """
     loaded = [load_policy(spec, seed=seed, act=act) for spec in policies]
     learned = [p for p in loaded if isinstance(p, LearnedPolicy)]
@@ -144,12 +168,12 @@ def evaluate(
     if learned:
         from patrol_sim.env import PatrolEnv
 
-        env = PatrolEnv(scenario, **settings)
-        try:
-            for p in learned:
+        for p in learned:
+            env = PatrolEnv(scenario, **{**settings, "action_space": action_space(p)})
+            try:
                 checkpoint.check_layout(p.layout, checkpoint.env_layout(env), path=p.path)
-        finally:
-            env.close()
+            finally:
+                env.close()
     n = len(episodes.episodes) if n is None else min(n, len(episodes.episodes))
     jobs = [(spec, seed, act, k) for spec in policies for k in range(n)]
     ctx = mp.get_context("spawn")

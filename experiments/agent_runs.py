@@ -74,6 +74,7 @@ def train_run(cfg: TrainConfig, sdir: Path, run_dir: Path, *, resume: bool = Fal
     write_run_info(
         run_dir / "resumed" if resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
         inputs=scenario_inputs(sdir),
+        extra={"obs_mode": cfg.env.obs_mode, "action_space": cfg.env.action_space},
     )  # fmt: skip
     return train(cfg, run_dir, resume=resume)
 

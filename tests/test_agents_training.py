@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import shutil
 import signal
@@ -197,9 +198,40 @@ def test_checkpoint_with_another_layout_is_refused(tiny_ddqn: Path, synthetic_bu
         other = {**checkpoint.env_layout(paper), "scenario": "elsewhere", "junctions": 3080}
         with pytest.raises(CheckpointError, match=r"junctions: checkpoint 3080, scenario 256"):
             checkpoint.check_layout(other, checkpoint.env_layout(paper), path="x.pt")
+        # a checkpoint from before action spaces were parts was trained in `slots`
+        old = {k: v for k, v in agent.layout.items() if k != "action_space"}
+        checkpoint.check_layout(old, agent.layout, path="x.pt")
+        with pytest.raises(
+            CheckpointError, match=r"action_space: checkpoint 'slots', scenario 'drive'"
+        ):
+            checkpoint.check_layout(old, agent.layout | {"action_space": "drive"}, path="x.pt")
     finally:
         wider.close()
         paper.close()
+
+
+def test_an_agent_trains_in_the_targets_action_space_and_keeps_to_it(
+    synthetic_build: Path, tmp_path: Path
+) -> None:
+    run = tmp_path / "ddqn-targets"
+    res = subprocess.run(_train(synthetic_build, run, "ddqn", "collector.total_frames=60",
+                                "buffer.learning_starts=20", "env.action_space=targets"),
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert json.loads((run / "run.json").read_text())["action_space"] == "targets"
+    assert "action_space: targets" in (run / "config.yaml").read_text()
+    agent = LearnedPolicy(run)
+    assert agent.layout["action_space"] == "targets" and agent.layout["n_actions"] == 6
+    slots = PatrolEnv(synthetic_build)
+    try:
+        with pytest.raises(
+            CheckpointError, match=r"action_space: checkpoint 'targets', scenario 'slots'"
+        ):
+            agent.reset(slots)
+    finally:
+        slots.close()
+    with pytest.raises(ConfigError, match="env.action_space must be one of"):
+        load_config("ddqn", overrides=["env.action_space=turns"])
 
 
 def test_training_without_risk_tables_is_refused_naming_the_risk_command(
