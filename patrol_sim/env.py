@@ -7,11 +7,13 @@ Semantics (formulas and details in docs/environment.md):
   ``step`` runs SUMO until the next decision — a variable-length macro step;
   ``info["elapsed_s"]`` is the simulated time it took, so agents can discount
   by γ^(Δt/τ) (semi-MDP) instead of per decision.
-- Actions: ``Discrete(2·(K+1))``; ``a // 2`` is the slot (K exits of the coming
-  junction sorted by clockwise turning angle, then the dwell slot K) and
-  ``a % 2`` the scan flag. ``info["action_mask"]`` / the ``action_mask``
-  observation key mark valid actions; an invalid action is mapped to the
-  nearest valid slot and counted, never an error.
+- Actions: ``EnvConfig.action_space`` (``patrol_sim.actions``): ``slots``,
+  ``Discrete(2·(K+1))``, ``a // 2`` the slot (K exits of the coming junction
+  sorted by clockwise turning angle, then the dwell slot K) and ``a % 2`` the
+  scan flag; ``drive``, the exits only; ``targets``, one of the risk tour's K
+  best targets, driven to its end as one macro step. ``info["action_mask"]`` /
+  the ``action_mask`` observation key mark valid actions; an invalid action is
+  mapped to the nearest valid one and counted, never an error.
 - ``terminated``: the tank ran dry (or the patrol was lost by SUMO and could
   not be re-inserted). ``truncated``: the shift ended. These differ for
   bootstrapping: a truncated shift still has value beyond its end.

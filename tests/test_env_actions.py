@@ -10,6 +10,8 @@ import pytest
 from agents.baselines import make_policy
 from patrol_sim.env import Mode, PatrolEnv
 
+RISKY = {"n1_1-n2_1", "n1_1-n0_1"}  # two blocks of the crossroads carry risk, no other
+
 HALF_HOUR_S = 1800.0
 
 
@@ -112,3 +114,20 @@ def test_targets_slot_0_drives_the_risk_tour(synthetic_build: Path) -> None:
     assert n > 100 and visits[:n] == visits_tour[:n]
     assert stats["decisions"] < stats_tour["decisions"]  # one per target, not per junction
     assert stats["invalid_actions"] == stats_tour["invalid_actions"] == 0
+
+
+def test_targets_mask_only_the_edges_worth_driving_to(crossroads_env) -> None:
+    """Fewer targets than slots: the mask has one per risky edge away from the patrol,
+    and a slot beyond them is mapped to the last target and counted."""
+    env = crossroads_env({"risk": dict.fromkeys(RISKY, 3.6)}, action_space="targets")
+    obs, _ = env.reset(seed=0, options={"date": "2024-10-01"})
+    for _ in range(8):
+        mask = obs["action_mask"].astype(bool)
+        n = len(RISKY - {env.road.ids[env.current_edge()]})
+        assert mask.tolist() == [True] * n + [False] * (env.K - n)
+        before = env.stats["invalid_actions"]
+        obs, _, term, trunc, info = env.step(env.K - 1)
+        assert info["invalid_action"] and info["mapped_action"] == n - 1
+        assert env.stats["invalid_actions"] == before + 1
+        assert env.road.ids[env.current_edge()] in RISKY  # it drove to a target
+        assert not (term or trunc)
