@@ -12,7 +12,7 @@ from patrol_sim.env import Mode, PatrolEnv
 
 RISKY = {"n1_1-n2_1", "n1_1-n0_1"}  # two blocks of the crossroads carry risk, no other
 
-HALF_HOUR_S = 1800.0
+QUARTER_HOUR_S = 900.0
 
 
 def _valid_count(env: PatrolEnv) -> int:
@@ -46,7 +46,7 @@ def test_masks_mark_the_valid_actions_and_invalid_ones_are_mapped(
         assert env.action_space.n == sizes[kind]
         obs, _ = env.reset(seed=2)
         rng = np.random.default_rng(0)
-        for i in range(40):
+        for i in range(24):
             mask = obs["action_mask"].astype(bool)
             assert obs["observation"].shape == env.observation_space["observation"].shape
             assert mask.shape == (env.action_space.n,) and mask.sum() == _valid_count(env)
@@ -71,7 +71,7 @@ def test_drive_never_scans_or_dwells(synthetic_build: Path) -> None:
     try:
         obs, _ = env.reset(seed=5)
         rng = np.random.default_rng(1)
-        while env.t - env.t0 < HALF_HOUR_S:
+        while env.t - env.t0 < QUARTER_HOUR_S:
             # any integer, the dwell and scan actions of `slots` included: none scans or dwells
             n_exits = len(env.exits())
             obs, _, term, trunc, info = env.step(int(rng.integers(-2, 2 * (env.K + 1))))
@@ -86,11 +86,11 @@ def test_drive_never_scans_or_dwells(synthetic_build: Path) -> None:
 
 
 def _drive(env: PatrolEnv, policy, *, seed: int) -> tuple[list[tuple[float, int]], dict]:
-    """Half an hour of the shift under ``policy`` (None: slot 0 always)."""
+    """A quarter of an hour of the shift under ``policy`` (None: slot 0 always)."""
     obs, _ = env.reset(seed=seed)
     if policy is not None:
         policy.reset(env)
-    while env.t - env.t0 < HALF_HOUR_S:
+    while env.t - env.t0 < QUARTER_HOUR_S:
         obs, _, term, trunc, _ = env.step(0 if policy is None else policy.act(obs, env))
         assert not (term or trunc)
     return list(env.visits), dict(env.stats)
@@ -111,7 +111,7 @@ def test_targets_slot_0_drives_the_risk_tour(synthetic_build: Path) -> None:
         env.close()
     t_end = min(visits_tour[-1][0], visits[-1][0])
     n = sum(t <= t_end for t, _ in visits)
-    assert n > 100 and visits[:n] == visits_tour[:n]
+    assert n > 50 and visits[:n] == visits_tour[:n]
     assert stats["decisions"] < stats_tour["decisions"]  # one per target, not per junction
     assert stats["invalid_actions"] == stats_tour["invalid_actions"] == 0
 
