@@ -142,9 +142,10 @@ def test_dwell_stops_for_the_dwell_time(quiet_env: PatrolEnv) -> None:
 def test_scan_caps_speed(quiet_env: PatrolEnv) -> None:
     quiet_env.reset(seed=5)
     quiet_env.step(1)  # slot 0 with scan
-    assert quiet_env.vehicle.conn.vehicle.getMaxSpeed(PATROL_ID) == pytest.approx(quiet_env.cfg.scan_speed)
+    speed_cap = quiet_env.vehicle.conn.vehicle.getMaxSpeed
+    assert speed_cap(PATROL_ID) == pytest.approx(quiet_env.cfg.scan_speed)
     quiet_env.step(0)
-    assert quiet_env.vehicle.conn.vehicle.getMaxSpeed(PATROL_ID) == pytest.approx(quiet_env.vehicle.vmax)
+    assert speed_cap(PATROL_ID) == pytest.approx(quiet_env.vehicle.vmax)
 
 
 def test_empty_tank_terminates_with_penalty(synthetic_build: Path) -> None:
