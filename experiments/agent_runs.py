@@ -73,7 +73,9 @@ def train_run(cfg: TrainConfig, sdir: Path, run_dir: Path, *, resume: bool = Fal
     check_training_env(cfg)  # a refused training leaves no run folder behind
     write_run_info(
         run_dir / "resumed" if resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
-        inputs=scenario_inputs(sdir), extra={"update_to_data": update_to_data(cfg)},
+        inputs=scenario_inputs(sdir),
+        extra={"obs_mode": cfg.env.obs_mode, "action_space": cfg.env.action_space,
+               "update_to_data": update_to_data(cfg)},
     )  # fmt: skip
     return train(cfg, run_dir, resume=resume)
 
