@@ -105,7 +105,7 @@ sweep: $(STAMP)
 BUDGET      ?= quick
 EXPERIMENTS := dqn-vs-ddqn ddqn-vs-ppo baselines cross-city noise
 RAY_FLAG     = $(if $(filter local,$(RAY)),--ray,$(if $(RAY),--ray $(RAY)))
-.PHONY: experiments-list paper-quick paper $(EXPERIMENTS)
+.PHONY: experiments-list paper-quick paper real-cities $(EXPERIMENTS)
 $(EXPERIMENTS): $(STAMP)
 	$(PATROL) experiments run $@ --budget $(BUDGET) --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(RAY_FLAG)
 
@@ -118,6 +118,20 @@ build/scenarios/synthetic/scenario.yaml: $(STAMP)
 paper-quick: build/scenarios/synthetic/scenario.yaml
 	for e in $(EXPERIMENTS); do $(PATROL) experiments run $$e --budget quick --jobs 2 --runs-dir $(RUNS_DIR) $(RAY_FLAG) || exit 1; done
 	$(PATROL) experiments report --runs-dir $(RUNS_DIR)
+
+# The two real cities from the shared data to what the medium and paper budgets run on:
+# network, incidents (RUNS_DIR/data/<city>/), risk fitted on the years before the scenario's
+# window, and the EVENING shift's traffic recording for replay (docs/experiments.md).
+DATA ?= $(or $(PATROL_DATA_DIR),../shared/data)
+real-cities: $(STAMP)
+	$(PATROL) nets build --scenario seattle-downtown
+	$(PATROL) data ingest --city seattle --input $(DATA)/seattle/crime --out $(RUNS_DIR)/data/seattle/incidents.parquet
+	$(PATROL) data risk --scenario-dir build/scenarios/seattle-downtown --incidents $(RUNS_DIR)/data/seattle/incidents.parquet --fit-start 2018-01-01 --fit-end 2020-12-31
+	$(PATROL) nets traffic --scenario seattle-downtown --shift EVENING
+	$(PATROL) nets build --scenario dc-downtown
+	$(PATROL) data ingest --city dc --input $(DATA)/dc/crime --out $(RUNS_DIR)/data/dc/incidents.parquet
+	$(PATROL) data risk --scenario-dir build/scenarios/dc-downtown --incidents $(RUNS_DIR)/data/dc/incidents.parquet --fit-start 2024-01-01 --fit-end 2024-09-30
+	$(PATROL) nets traffic --scenario dc-downtown --shift EVENING
 
 paper: $(STAMP)
 	for e in $(EXPERIMENTS); do $(PATROL) experiments run $$e --budget paper --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(RAY_FLAG) || exit 1; done

@@ -50,6 +50,9 @@ class City:
     scenario: str
     train_traffic: str
     eval_traffic: str
+    # the real incidents the held-out shifts replay: a path under RUNS_DIR (``make ingest``
+    # writes data/<city>/incidents.parquet) or absolute; None: the env's sampled incidents
+    incidents: str | None = None
 
 
 @dataclass(frozen=True)
@@ -149,7 +152,8 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
         cities = []
         for scenario, modes in dict(b.pop("cities")).items():
             modes = dict(modes or {})
-            city = City(scenario, modes.pop("train", "replay"), modes.pop("eval", "micro"))
+            city = City(scenario, modes.pop("train", "replay"), modes.pop("eval", "micro"),
+                        modes.pop("incidents", None))  # fmt: skip
             need(not modes, f"budget {bname}, city {scenario}: unknown keys {sorted(modes)}")
             need(city.train_traffic in TRAFFIC_MODES and city.eval_traffic in TRAFFIC_MODES,
                  f"budget {bname}, city {scenario}: traffic of {TRAFFIC_MODES}")  # fmt: skip
@@ -208,6 +212,8 @@ def expand(
         budget_key = (f"{b.shifts}shifts-{b.episodes}ep-train-{city.train_traffic}"
                       f"-eval-{city.eval_traffic}-{cfg.obs_mode}-{cfg.shift.lower()}"
                       f"-holdout{cfg.holdout_days}")  # fmt: skip
+        if city.incidents:
+            budget_key += "-real-incidents"
         key = f"{city.scenario}/{budget_key}"
         sets = [f"env.traffic={city.train_traffic}", f"env.obs_mode={cfg.obs_mode}",
                 f"env.shift={cfg.shift}", f"env.holdout_days={cfg.holdout_days}",
@@ -217,9 +223,24 @@ def expand(
             seeds=list(range(b.seeds)), shifts=b.shifts, sets=sets,
             heuristics=list(cfg.heuristics), episodes=b.episodes, seed=0,
             traffic=city.eval_traffic, compare=[],
+            incidents_file=_incidents_file(city, Path(runs_dir)),
             out=Path(runs_dir) / EXPERIMENTS_SUBDIR / SWEEPS_SUBDIR / key, jobs=jobs, ray=ray,
         ), key))  # fmt: skip
     return Expansion(cfg, b, sweeps)
+
+
+def _incidents_file(city: City, runs_dir: Path) -> str | None:
+    """The city's incidents file (under ``runs_dir`` unless absolute), refused when missing."""
+    if not city.incidents:
+        return None
+    path = Path(city.incidents)
+    path = path if path.is_absolute() else runs_dir / path
+    if not path.is_file():
+        msg = (f"{city.scenario}: the held-out shifts replay the real incidents of {path}, "
+               "which is missing: make ingest CITY=<city> RUNS_DIR=<runs dir> writes it "
+               "(docs/incidents.md)")  # fmt: skip
+        raise StudyConfigError(msg)
+    return str(path.resolve())
 
 
 def noise_units(base: list[sweep.Unit], levels: tuple[float, ...], out: Path,

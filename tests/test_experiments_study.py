@@ -40,7 +40,30 @@ budgets:
 
 
 def _fake_dirs(cfg: study_config.StudyConfig, budget: str, root: Path) -> dict[str, Path]:
+    """Each city's scenario folder, and its incidents file where the budget names one."""
+    for c in cfg.budget(budget).cities:
+        if c.incidents:
+            (root / c.incidents).parent.mkdir(parents=True, exist_ok=True)
+            (root / c.incidents).touch()
     return {c.scenario: root / c.scenario for c in cfg.budget(budget).cities}
+
+
+def test_real_city_budgets_replay_the_ingested_incidents_and_refuse_without_them(
+    tmp_path: Path,
+) -> None:
+    cfg = study_config.load("baselines")
+    with pytest.raises(study_config.StudyConfigError, match=r"make ingest CITY=.*incidents"):
+        study_config.expand(cfg, "medium", runs_dir=tmp_path,
+                            scenario_dirs={c.scenario: tmp_path for c in cfg.budget("medium").cities})  # fmt: skip
+    exp = study_config.expand(cfg, "medium", runs_dir=tmp_path,
+                              scenario_dirs=_fake_dirs(cfg, "medium", tmp_path))  # fmt: skip
+    files = {s.city.scenario: s.settings.incidents_file for s in exp.sweeps}
+    assert files == {"seattle-downtown": str(tmp_path / "data/seattle/incidents.parquet"),
+                     "dc-downtown": str(tmp_path / "data/dc/incidents.parquet")}  # fmt: skip
+    assert all(s.key.endswith("-real-incidents") for s in exp.sweeps)
+    quick = study_config.expand(cfg, "quick", runs_dir=tmp_path,
+                                scenario_dirs=_fake_dirs(cfg, "quick", tmp_path))  # fmt: skip
+    assert [s.settings.incidents_file for s in quick.sweeps] == [None]
 
 
 @pytest.mark.parametrize("name", study_config.config_names())

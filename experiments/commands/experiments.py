@@ -1,6 +1,6 @@
 """`patrol experiments run|list`: the study's experiments, as configs (docs/experiments.md).
 
-- ``run NAME [--budget quick|paper] [--jobs N] [--ray [ADDRESS]]``: every unit of the
+- ``run NAME [--budget quick|medium|paper] [--jobs N] [--ray [ADDRESS]]``: every unit of the
   config that is not finished, then ``RUNS_DIR/experiments/NAME/``; a killed run,
   re-run, finishes the rest.
 - ``list``: what each config runs, and how much of it is done.
@@ -18,7 +18,9 @@ from pathlib import Path
 def register(verbs: argparse._SubParsersAction) -> None:
     r = verbs.add_parser("run", help="run (or finish) one experiment of the study")
     r.add_argument("name", help="a config of experiments/configs (or a YAML path)")
-    r.add_argument("--budget", default="quick", help="a named budget of the config: quick | paper")
+    r.add_argument(
+        "--budget", default="quick", help="a named budget of the config: quick | medium | paper"
+    )
     r.add_argument("--jobs", type=int, default=1, help="units at a time on this machine")
     r.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run the units as Ray tasks (a local instance without ADDRESS)")  # fmt: skip

@@ -19,13 +19,20 @@ budgets:
     episodes: 2
     cities:
       synthetic: {train: none, eval: none}
+  medium:                    # what one session on the 2-core machine finishes: a first real-city result
+    seeds: 3
+    shifts: 25
+    episodes: 10
+    cities:
+      seattle-downtown: {train: replay, eval: replay, incidents: data/seattle/incidents.parquet}
+      dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
   paper:                     # the study's budget: 100 training shifts, 10 seeds
     seeds: 10
     shifts: 100
     episodes: 20
     cities:
-      seattle-downtown: {train: replay, eval: micro}
+      seattle-downtown: {train: replay, eval: micro, incidents: data/seattle/incidents.parquet}
       # a DC shift in micro takes over an hour: DC is evaluated in replay (docs/benchmarks.md)
-      dc-downtown: {train: replay, eval: replay}
+      dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
 notes:
   - "dc-downtown is evaluated in replay (recorded edge speeds), not micro: a DC shift in micro takes over an hour; docs/benchmarks.md gives replay's measured fidelity"
