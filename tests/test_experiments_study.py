@@ -58,9 +58,11 @@ def test_real_city_budgets_replay_the_ingested_incidents_and_refuse_without_them
     exp = study_config.expand(cfg, "medium", runs_dir=tmp_path,
                               scenario_dirs=_fake_dirs(cfg, "medium", tmp_path))  # fmt: skip
     files = {s.city.scenario: s.settings.incidents_file for s in exp.sweeps}
-    assert files == {"seattle-downtown": str(tmp_path / "data/seattle/incidents.parquet"),
-                     "dc-downtown": str(tmp_path / "data/dc/incidents.parquet")}  # fmt: skip
+    assert files == {"seattle-downtown": str(tmp_path / "data/seattle/incidents.parquet")}
     assert all(s.key.endswith("-real-incidents") for s in exp.sweeps)
+    paper = study_config.expand(cfg, "paper", runs_dir=tmp_path,
+                                scenario_dirs=_fake_dirs(cfg, "paper", tmp_path))  # fmt: skip
+    assert paper.sweeps[1].settings.incidents_file == str(tmp_path / "data/dc/incidents.parquet")
     quick = study_config.expand(cfg, "quick", runs_dir=tmp_path,
                                 scenario_dirs=_fake_dirs(cfg, "quick", tmp_path))  # fmt: skip
     assert [s.settings.incidents_file for s in quick.sweeps] == [None]

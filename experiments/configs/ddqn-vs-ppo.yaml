@@ -19,13 +19,12 @@ budgets:
     episodes: 2
     cities:
       synthetic: {train: none, eval: none}
-  medium:                    # what one session on the 2-core machine finishes: a first real-city result
+  medium:                    # a first real-city result one session on 2 cores finishes; DC: paper
     seeds: 3
     shifts: 25
     episodes: 10
     cities:
       seattle-downtown: {train: replay, eval: replay, incidents: data/seattle/incidents.parquet}
-      dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
   paper:
     seeds: 10
     shifts: 100
