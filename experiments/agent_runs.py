@@ -92,24 +92,44 @@ def evaluate_run(
     config: dict[str, Any],
     on_row: Callable[[dict[str, Any]], None] = lambda row: None,
 ) -> Path:
-    """Every policy on the episode set into ``out`` (episodes.csv, metrics.json, run.json),
-    the rows written after every episode; ``config`` is what run.json records."""
-    from agents.evaluate import evaluate
-    from experiments.patrol_runs import write_rows
+    """Every policy on the episode set into ``out`` (episodes.csv, metrics.json, run.json, and
+    edge_time.csv, episode_incidents.csv: ``experiments.patrol_runs``), the rows written after
+    every episode; ``config`` is what run.json records."""
+    from agents.evaluate import EDGE_SECONDS, INCIDENT_POINTS, evaluate
+    from experiments.patrol_runs import (
+        EDGE_TIME_FILE,
+        EPISODE_INCIDENTS_FILE,
+        append_places,
+        write_rows,
+    )
 
     out.mkdir(parents=True, exist_ok=True)
     episodes.save(out / "episode_set.json")
+    for name in (EDGE_TIME_FILE, EPISODE_INCIDENTS_FILE):  # a rerun starts them over
+        (out / name).unlink(missing_ok=True)
     rows = []
     for row in evaluate(policies, episodes, sdir, n=n, workers=workers, seed=seed, act=act,
                         env_overrides=env_overrides):  # fmt: skip
+        append_places(row["policy"], row["episode"], row.pop(EDGE_SECONDS),
+                      row.pop(INCIDENT_POINTS), out)  # fmt: skip
         rows.append(row)
         write_rows(rows, out)  # after every episode: a stopped evaluation keeps what it did
         on_row(row)
     write_run_info(
         out, config=config, seed=seed,
-        inputs=[*scenario_inputs(sdir), out / "episode_set.json", *checkpoint_files(policies)],
+        inputs=[*scenario_inputs(sdir), out / "episode_set.json", *env_inputs(episodes.env),
+                *checkpoint_files(policies)],
     )  # fmt: skip
     return out / "episodes.csv"
+
+
+def env_inputs(env: dict[str, Any]) -> list[Path]:
+    """The files an episode set's env settings read besides the scenario's: the risk tables
+    that steer (``risk_dir``) and score (``score_risk_dir``), the incidents replayed."""
+    from patrol_io.risk_names import table_path
+
+    found = [table_path(env[k], "edge_risk") for k in ("risk_dir", "score_risk_dir") if env.get(k)]
+    return found + ([Path(env["incidents_file"])] if env.get("incidents_file") else [])
 
 
 def noise_overrides(noise: float | None) -> dict[str, Any]:

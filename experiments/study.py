@@ -46,6 +46,7 @@ class Plan:
     expansion: Expansion
     sweeps: dict[str, PreparedSweep]  # city -> its sweep
     extra: list[tuple[sweep.Unit, dict[str, Any]]]  # unit, the keys of its rows
+    inputs: list[Path] = dataclasses.field(default_factory=list)  # more files run.json hashes
 
     @property
     def units(self) -> list[sweep.Unit]:
@@ -85,6 +86,40 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
     return Plan(exp, sweeps, extra)
 
 
+def forecast_phase(p: Plan, budget: str, runs_dir: Path, *, jobs: int, ray: str | None,
+                   say: sweep.Report) -> list[sweep.Outcome]:  # fmt: skip
+    """forecast-to-patrol, once the sweeps have finished: per city its sources' risk tables
+    (made once), the best learner and the steered heuristics on each source's episode set."""
+    from agents.episodes import split_dates
+    from experiments import study_forecasts as sfc
+    from experiments.paths import data_dir
+
+    cfg = p.expansion.config
+    settings = cfg.forecast_settings(budget)
+    units = []
+    for s in p.expansion.sweeps:
+        ps = p.sweeps[s.city.scenario]
+        _, held_out = split_dates(ps.settings.scenario, cfg.holdout_days)
+        key = settings.key(s.city.scenario, held_out)
+        folder = sfc.forecast_dir(runs_dir, s.city.scenario, key)
+        tables = sfc.make_sources(ps.settings.scenario, settings, held_out=held_out,
+                                  folder=folder, data_dir=data_dir(None), say=say)  # fmt: skip
+        p.inputs.append(folder / sfc.SOURCES_FILE)
+        learner = sfc.best_learner(ps.units, cfg.algos)
+        if learner:
+            say(f"forecast {s.city.scenario}: {learner} is the best learner on its own risk")
+        for source, u in sfc.forecast_units(ps.units, learner=learner, sources=settings.sources,
+                                            steer=settings.steer, out=ps.out,
+                                            prefix=f"{s.key}/", tag=key):  # fmt: skip
+            sfc.source_episode_set(ps.out / "episode_set.json", tables[source],
+                                   tables[sfc.ORACLE], sfc.incidents_file(folder),
+                                   u.folder.parent / "episode_set.json")  # fmt: skip
+            keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
+            p.extra.append((u, {**keys, "forecaster": source}))
+            units.append(u)
+    return execute(units, jobs=jobs, ray=ray, say=say)
+
+
 def _keys(trained_on: str, scenario: str, traffic: str, noise: float) -> dict[str, Any]:
     return {"trained_on": trained_on, "scenario": scenario, "traffic": traffic, "noise": noise,
             "forecaster": DEFAULT_RISK}  # fmt: skip
@@ -102,6 +137,8 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     cfg = study_config.load(name)
     p = plan(cfg, budget, runs_dir=runs_dir, build_dir=build_dir, jobs=jobs, ray=ray)
     outcomes = execute(p.units, jobs=jobs, ray=ray, say=say)
+    if cfg.analysis == "forecast-to-patrol" and not failed(outcomes):
+        outcomes += forecast_phase(p, budget, runs_dir, jobs=jobs, ray=ray, say=say)
     lines = sweep.summary(outcomes)
     if failed(outcomes):
         lines.append(f"experiment {cfg.name} not finished: rerun the same command to finish it")
@@ -112,7 +149,9 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     curves = collect_curves(p)
     _write_csv(folder / EPISODES_FILE, [*EPISODE_KEYS, *EPISODE_COLUMNS], episodes)
     _write_csv(folder / CURVES_FILE, CURVE_COLUMNS, curves)
-    tables, claims, notes = study_tables.analyse(cfg, budget, episodes, folder)
+    notes = record_fairness(p, folder) if cfg.analysis == "fairness" else []
+    tables, claims, more = study_tables.analyse(cfg, budget, episodes, folder)
+    notes += more
     b = p.expansion.budget
     evaluated = {c.scenario: (p.sweeps[c.scenario], c.eval_traffic) for c in b.cities}
     notes += study_replay.record_shifts(folder, evaluated, episodes, cfg.algos,
@@ -131,7 +170,7 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     write_run_info(folder, config={"experiment": cfg.name, "budget": budget,
                                    "config": cfg.path.read_text(), "sweeps":
                                    {c: str(s.out) for c, s in p.sweeps.items()}},
-                   seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()]])  # fmt: skip
+                   seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()], *p.inputs])  # fmt: skip
     lines.append(f"wrote {folder}")
     return lines, folder
 
@@ -158,7 +197,7 @@ def _dates(p: Plan) -> dict[str, Any]:
 def collect_episodes(p: Plan) -> list[dict[str, Any]]:
     """Every evaluation row of the experiment's policies, with the keys that tell them apart."""
     cfg = p.expansion.config
-    wanted = set(cfg.algos) | set(cfg.heuristics)
+    wanted = set(cfg.algos) | set(cfg.heuristics) | set(cfg.forecast.get("steer", []))
     sources: list[tuple[sweep.Unit, dict[str, Any]]] = []
     for s in p.expansion.sweeps:
         keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
@@ -171,6 +210,41 @@ def collect_episodes(p: Plan) -> list[dict[str, Any]]:
             if algo in wanted:
                 rows.append({**keys, "algo": algo, "run_seed": seed, **r})
     return rows
+
+
+def record_fairness(p: Plan, folder: Path) -> list[str]:
+    """fairness.csv and gpi.csv from every native evaluation's patrol time per edge and
+    incident points (``experiments.study_fairness``); the notes on each city's zones."""
+    import pandas as pd
+
+    from experiments import study_fairness
+    from experiments.patrol_runs import EDGE_TIME_FILE, EPISODE_INCIDENTS_FILE
+    from experiments.study_files import FAIRNESS_FILE, GPI_FILE
+    from patrol_io.data_dir import resolve_data_dir
+
+    cfg = p.expansion.config
+    wanted = set(cfg.algos) | set(cfg.heuristics)
+    for name in (FAIRNESS_FILE, GPI_FILE):
+        (folder / name).unlink(missing_ok=True)
+    notes = []
+    for city, s in p.sweeps.items():
+        times, points = [], []
+        for u in s.units:
+            if u.is_train:
+                continue
+            t = pd.read_csv(u.folder / EDGE_TIME_FILE, dtype={"edge_id": str, "policy": str})
+            seeded = t["policy"].str.extract(_SEEDED.pattern)
+            t["algo"] = seeded["algo"].fillna(t["policy"])
+            t["run_seed"] = seeded["seed"].fillna("")
+            times.append(t[t["algo"].isin(wanted)])
+            points.append(pd.read_csv(u.folder / EPISODE_INCIDENTS_FILE))
+        edge_time = pd.concat(times, ignore_index=True)
+        inc = pd.concat(points, ignore_index=True)
+        # every policy replays the same incidents of an episode: one policy's are the shift's
+        inc = inc[inc["policy"] == inc.groupby("episode")["policy"].transform("first")]
+        notes += study_fairness.write_city(folder, s.settings.scenario, city, edge_time, inc,
+                                           resolve_data_dir())  # fmt: skip
+    return notes
 
 
 def collect_curves(p: Plan) -> list[dict[str, Any]]:
@@ -215,10 +289,26 @@ def status(cfg: StudyConfig, budget: str, *, runs_dir: Path,
             for city, there in base.items():
                 if city != s.city.scenario:
                     units += study_config.transfer_units(there, here, out, "", city)
+        if cfg.analysis == "forecast-to-patrol":
+            units += _forecast_status_units(cfg, budget, s, here)
     done = sum(u.finished() is not None for u in units)
     folder = experiment_dir(runs_dir, cfg.name)
     word = "summary written" if (folder / "summary.json").is_file() else "no summary yet"
     return done, len(units), word
+
+
+def _forecast_status_units(cfg: StudyConfig, budget: str, s: study_config.CitySweep,
+                           base: list[sweep.Unit]) -> list[sweep.Unit]:  # fmt: skip
+    """forecast-to-patrol's units of one city, named as the run names them (nothing made)."""
+    from agents.episodes import split_dates
+    from experiments.study_forecasts import best_learner, forecast_units
+
+    settings = cfg.forecast_settings(budget)
+    _, held_out = split_dates(s.settings.scenario, cfg.holdout_days)
+    found = forecast_units(base, learner=best_learner(base, cfg.algos), sources=settings.sources,
+                           steer=settings.steer, out=s.settings.out or Path(), prefix="",
+                           tag=settings.key(s.city.scenario, held_out))  # fmt: skip
+    return [u for _, u in found]
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:

@@ -61,6 +61,11 @@ METRIC_WORDS = {
     "wall_s": "wall time (s)",
 }
 
+# forecast-to-patrol: the scored metric in words, the sources from no forecast to the oracle
+FORECAST_WORDS = {"intercepted": "held-out incidents intercepted",
+                  "scored_risk_covered": "risk covered (oracle-scored)"}  # fmt: skip
+SOURCE_ORDER = ["uniform", "hour_of_week", "long_term", "stgcn", "oracle"]
+
 
 def page_style(**extra: Any) -> Any:
     """The figures' one style as a context (``extra``: rcParams that one figure changes)."""
@@ -162,11 +167,20 @@ def noise_curves(episodes: pd.DataFrame, out: Path) -> Path:
 
 
 def grouped_bars(
-    stats: pd.DataFrame, out: Path, *, group: str, bar: str, ylabel: str, title: str
+    stats: pd.DataFrame,
+    out: Path,
+    *,
+    group: str,
+    bar: str,
+    ylabel: str,
+    title: str,
+    order: list[str] | None = None,
 ) -> Path:
-    """Bars with 95 % CI whiskers: one cluster per ``group`` value, one bar per ``bar`` value."""
+    """Bars with 95 % CI whiskers: one cluster per ``group`` value, one bar per ``bar`` value
+    (in ``order``, then alphabetically)."""
     groups = sorted(stats[group].astype(str).unique())
-    bars = sorted(stats[bar].astype(str).unique())
+    present = set(stats[bar].astype(str))
+    bars = [b for b in order or [] if b in present] + sorted(present - set(order or []))
     width = 0.8 / len(bars)
     with page_style():
         fig, ax = plt.subplots(figsize=(PAGE_WIDTH_IN, 3.2))
@@ -178,7 +192,10 @@ def grouped_bars(
         ax.set_xticks(np.arange(len(groups)), groups, rotation=20 if len(groups) > 4 else 0)
         ax.set_ylabel(ylabel)
         ax.set_title(title)
-        ax.legend(loc="best", ncols=min(len(bars), 4))
+        if len(bars) > 3:  # a row of entries under the axes, clear of the whiskers
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=len(bars))
+        else:
+            ax.legend(loc="best", ncols=len(bars))
         ax.grid(axis="x", visible=False)
         fig.tight_layout()
         return _save(fig, out)
@@ -239,7 +256,7 @@ def lorenz_curves(fairness: pd.DataFrame, out: Path) -> Path:
                 pts = lorenz_points(shares["crime_share"].to_numpy(),
                                     shares["patrol_share"].to_numpy())  # fmt: skip
                 ax.plot(
-                    pts[:, 0], pts[:, 1], lw=1.3, label=f"{policy} (Gini {lorenz_gini(pts):.2f})"
+                    pts[:, 0], pts[:, 1], lw=1.3, label=f"{policy} (GPI {lorenz_gini(pts):.2f})"
                 )
             ax.plot([0, 1], [0, 1], color="grey", ls="--", lw=0.8, label="patrol ∝ crime")
             ax.set_aspect("equal")
@@ -365,10 +382,13 @@ def figures_for(folder: str | Path) -> list[sf.Figure]:
     if episodes is not None:
         _episode_figures(episodes, draw)
     fairness = sf.read_rows(folder, sf.FAIRNESS_FILE)
-    if fairness is not None:
+    if fairness is not None and fairness["low_income"].isna().any():
+        layers = fairness[fairness["low_income"].isna()]  # the GPI's layers, not the income ones
         draw("lorenz.png", "Lorenz curves: zones sorted by patrol share ÷ crime share, "
-             "cumulative patrol against cumulative crime (mean shares over seeds); Gini = "
-             "1 − 2 × the area under the curve.", lambda p: lorenz_curves(fairness, p))  # fmt: skip
+             "cumulative patrol against cumulative crime (each zone's shares averaged over "
+             "seeds and shifts); GPI = 1 − 2 × the area under the curve, 0 on the diagonal "
+             "(patrol in proportion to crime): the legend's is the averaged curve's, the "
+             "table's the mean of each shift's.", lambda p: lorenz_curves(layers, p))  # fmt: skip
     zone_hours = sf.read_rows(folder, sf.ZONE_HOURS_FILE)
     if zone_hours is not None:
         draw("zone_hours.png", "Forecast risk per zone and hour of day (mean over the "
@@ -425,11 +445,18 @@ def _episode_figures(
                  grouped_bars, stats, group="evaluated", bar="trained",
                  ylabel=METRIC_WORDS["reward"], title="Native vs transferred agents"))  # fmt: skip
     forecast = reference_rows(episodes, vary="forecaster")
+    if (forecast["forecaster"] != "scenario").any():  # the sweep's own rows are not a source
+        forecast = forecast[forecast["forecaster"] != "scenario"]
     if forecast["forecaster"].nunique() > 1:
-        for metric in ("intercepted", "risk_covered"):
-            stats = policy_means(forecast, ["policy", "forecaster"], metric)
-            draw(f"forecast_{metric}.png", f"Forecast to patrol: {METRIC_WORDS[metric]} per "
-                 "policy with the risk of each forecaster, mean and 95 % CI.",
-                 partial(grouped_bars, stats, group="policy", bar="forecaster",
-                         ylabel=METRIC_WORDS[metric],
-                         title=f"{METRIC_WORDS[metric].capitalize()} by forecaster"))  # fmt: skip
+        scored = "scored_risk_covered" in forecast and (forecast["forecaster"] == "oracle").any()
+        for name, metric in (
+            ("intercepted", "intercepted"),
+            ("risk_covered", "scored_risk_covered" if scored else "risk_covered"),
+        ):
+            words = (FORECAST_WORDS if scored else METRIC_WORDS)[metric]
+            stats = policy_means(forecast, ["algo", "forecaster"], metric)
+            draw(f"forecast_{name}.png", f"Forecast to patrol: {words} per policy, steered by "
+                 "each source's risk on the same held-out shifts; mean and 95 % CI (over seeds "
+                 "for learners, over shifts for heuristics).",
+                 partial(grouped_bars, stats, group="algo", bar="forecaster", ylabel=words,
+                         title=f"{words.capitalize()} by risk source", order=SOURCE_ORDER))  # fmt: skip
