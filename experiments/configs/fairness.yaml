@@ -33,12 +33,18 @@ budgets:
     episodes: 2
     cities:
       synthetic: {train: none, eval: none}
+  medium:                    # a first real-city result one session on 2 cores finishes; DC: paper
+    seeds: 3
+    shifts: 25
+    episodes: 10
+    cities:
+      seattle-downtown: {train: replay, eval: replay, incidents: data/seattle/incidents.parquet}
   paper:
     seeds: 10
     shifts: 100
     episodes: 20
     cities:
-      seattle-downtown: {train: replay, eval: micro}
-      dc-downtown: {train: replay, eval: replay}
+      seattle-downtown: {train: replay, eval: micro, incidents: data/seattle/incidents.parquet}
+      dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
 notes:
   - "dc-downtown is evaluated in replay, not micro (a DC shift in micro takes over an hour)"
