@@ -170,6 +170,8 @@ def test_evaluation_is_finished_only_with_every_row_after_its_policy(tmp_path: P
     assert unit.finished() is None
     rows = [{"policy": "ddqn-seed0", "episode": k} for k in (0, 1)]
     (ev / "metrics.json").write_text(json.dumps(rows))
+    assert unit.finished() is None  # evaluated before the patrol's seconds per edge were kept
+    (ev / "edge_time.csv").write_text("policy,episode,edge_id,seconds\n")
     assert unit.finished() == "metrics.json complete"
     # retrained after its evaluation
     os.utime(policy, ns=(policy.stat().st_atime_ns, (ev / "metrics.json").stat().st_mtime_ns + 1))
