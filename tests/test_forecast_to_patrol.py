@@ -257,6 +257,10 @@ def test_the_config_is_checked_and_shares_the_sweeps(tmp_path: Path) -> None:
 
     cfg = study_config.load("forecast-to-patrol")
     dirs = {c.scenario: tmp_path / c.scenario for c in cfg.budget("paper").cities}
+    for c in cfg.budget("paper").cities:  # the real incidents the held-out shifts replay
+        assert c.incidents
+        (tmp_path / c.incidents).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / c.incidents).touch()
     ours = study_config.expand(cfg, "paper", runs_dir=tmp_path, scenario_dirs=dirs)
     theirs = study_config.expand(study_config.load("dqn-vs-ddqn"), "paper", runs_dir=tmp_path,
                                  scenario_dirs=dirs)  # fmt: skip
