@@ -100,7 +100,7 @@ sweep: $(STAMP)
 	$(PATROL) agents sweep --scenario $(SCENARIO) --algo $(ALGOS) --seeds $(SEEDS) --shifts $(SHIFTS) --episodes $(EVAL_EPISODES) --jobs $(JOBS) --runs-dir $(RUNS_DIR) $(if $(filter local,$(RAY)),--ray,$(if $(RAY),--ray $(RAY)))
 
 # The study's experiments (docs/experiments.md): experiments/configs/<name>.yaml into
-# RUNS_DIR/experiments/<name>/; BUDGET=quick|paper; JOBS and RAY as for sweep. A rerun finishes
+# RUNS_DIR/experiments/<name>/; BUDGET=quick|medium|paper; JOBS and RAY as for sweep. A rerun finishes
 # what a stopped one left. paper-quick: every experiment at the quick budget (synthetic city).
 BUDGET      ?= quick
 EXPERIMENTS := dqn-vs-ddqn ddqn-vs-ppo baselines cross-city noise fairness forecast-to-patrol
