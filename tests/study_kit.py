@@ -104,3 +104,12 @@ def study_folder(runs_dir: Path, env=None, *, name: str = "study") -> Path:
         notes=["a test folder: seeded numbers, one real crossroads shift on the map"],
     ))  # fmt: skip
     return folder
+
+
+def fake_city_dirs(cfg, budget: str, root: Path) -> dict[str, Path]:
+    """Each city's scenario folder under ``root``, and the incidents file its budget names."""
+    for c in cfg.budget(budget).cities:
+        if c.incidents:
+            (root / c.incidents).parent.mkdir(parents=True, exist_ok=True)
+            (root / c.incidents).touch()
+    return {c.scenario: root / c.scenario for c in cfg.budget(budget).cities}

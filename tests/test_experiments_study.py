@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+from study_kit import fake_city_dirs
 
 from experiments import study_config
 from experiments.cli import main
@@ -39,15 +40,6 @@ budgets:
 """
 
 
-def _fake_dirs(cfg: study_config.StudyConfig, budget: str, root: Path) -> dict[str, Path]:
-    """Each city's scenario folder, and its incidents file where the budget names one."""
-    for c in cfg.budget(budget).cities:
-        if c.incidents:
-            (root / c.incidents).parent.mkdir(parents=True, exist_ok=True)
-            (root / c.incidents).touch()
-    return {c.scenario: root / c.scenario for c in cfg.budget(budget).cities}
-
-
 def test_real_city_budgets_replay_the_ingested_incidents_and_refuse_without_them(
     tmp_path: Path,
 ) -> None:
@@ -56,15 +48,15 @@ def test_real_city_budgets_replay_the_ingested_incidents_and_refuse_without_them
         study_config.expand(cfg, "medium", runs_dir=tmp_path,
                             scenario_dirs={c.scenario: tmp_path for c in cfg.budget("medium").cities})  # fmt: skip
     exp = study_config.expand(cfg, "medium", runs_dir=tmp_path,
-                              scenario_dirs=_fake_dirs(cfg, "medium", tmp_path))  # fmt: skip
+                              scenario_dirs=fake_city_dirs(cfg, "medium", tmp_path))  # fmt: skip
     files = {s.city.scenario: s.settings.incidents_file for s in exp.sweeps}
     assert files == {"seattle-downtown": str(tmp_path / "data/seattle/incidents.parquet")}
     assert all(s.key.endswith("-real-incidents") for s in exp.sweeps)
     paper = study_config.expand(cfg, "paper", runs_dir=tmp_path,
-                                scenario_dirs=_fake_dirs(cfg, "paper", tmp_path))  # fmt: skip
+                                scenario_dirs=fake_city_dirs(cfg, "paper", tmp_path))  # fmt: skip
     assert paper.sweeps[1].settings.incidents_file == str(tmp_path / "data/dc/incidents.parquet")
     quick = study_config.expand(cfg, "quick", runs_dir=tmp_path,
-                                scenario_dirs=_fake_dirs(cfg, "quick", tmp_path))  # fmt: skip
+                                scenario_dirs=fake_city_dirs(cfg, "quick", tmp_path))  # fmt: skip
     assert [s.settings.incidents_file for s in quick.sweeps] == [None]
 
 
@@ -76,7 +68,7 @@ def test_every_shipped_config_expands_into_its_units(name: str, tmp_path: Path) 
     assert set(cfg.budgets) >= {"quick", "paper"}
     for budget, b in cfg.budgets.items():
         exp = study_config.expand(cfg, budget, runs_dir=tmp_path,
-                                  scenario_dirs=_fake_dirs(cfg, budget, tmp_path))  # fmt: skip
+                                  scenario_dirs=fake_city_dirs(cfg, budget, tmp_path))  # fmt: skip
         assert [s.city for s in exp.sweeps] == list(b.cities)
         for s in exp.sweeps:
             assert s.settings.seeds == list(range(b.seeds)) and s.settings.shifts == b.shifts
@@ -109,7 +101,7 @@ def test_the_paper_budget_shares_trained_runs_between_experiments(tmp_path: Path
     for name in ("dqn-vs-ddqn", "ddqn-vs-ppo", "cross-city", "noise", "baselines"):
         cfg = study_config.load(name)
         exp = study_config.expand(cfg, "paper", runs_dir=tmp_path,
-                                  scenario_dirs=_fake_dirs(cfg, "paper", tmp_path))  # fmt: skip
+                                  scenario_dirs=fake_city_dirs(cfg, "paper", tmp_path))  # fmt: skip
         outs[name] = {s.city.scenario: s.settings.out for s in exp.sweeps}
     assert len({json.dumps({k: str(v) for k, v in o.items()}) for o in outs.values()}) == 1
     assert set(outs["noise"]) == {"seattle-downtown", "dc-downtown"}
@@ -120,7 +112,7 @@ def test_cross_city_evaluates_each_citys_runs_on_the_others_shifts(tmp_path: Pat
 
     cfg = study_config.load("cross-city")
     exp = study_config.expand(cfg, "paper", runs_dir=tmp_path,
-                              scenario_dirs=_fake_dirs(cfg, "paper", tmp_path))  # fmt: skip
+                              scenario_dirs=fake_city_dirs(cfg, "paper", tmp_path))  # fmt: skip
     built = {s.city.scenario: sweep.units(
         s.settings.out, scenario=s.settings.scenario, cpus=dict.fromkeys(cfg.algos, 1),
         seeds=s.settings.seeds, sets=s.settings.sets, shifts=100, heuristics=[], episodes=20,

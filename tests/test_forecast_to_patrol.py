@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from study_kit import fake_city_dirs
 from testkit import TZ, _lonlat, crossroads_scenario
 
 from experiments.study_forecasts import CityData, ForecastSettings, make_sources
@@ -256,11 +257,7 @@ def test_the_config_is_checked_and_shares_the_sweeps(tmp_path: Path) -> None:
     from experiments import study_config
 
     cfg = study_config.load("forecast-to-patrol")
-    dirs = {c.scenario: tmp_path / c.scenario for c in cfg.budget("paper").cities}
-    for c in cfg.budget("paper").cities:  # the real incidents the held-out shifts replay
-        assert c.incidents
-        (tmp_path / c.incidents).parent.mkdir(parents=True, exist_ok=True)
-        (tmp_path / c.incidents).touch()
+    dirs = fake_city_dirs(cfg, "paper", tmp_path)  # with the incidents the shifts replay
     ours = study_config.expand(cfg, "paper", runs_dir=tmp_path, scenario_dirs=dirs)
     theirs = study_config.expand(study_config.load("dqn-vs-ddqn"), "paper", runs_dir=tmp_path,
                                  scenario_dirs=dirs)  # fmt: skip
