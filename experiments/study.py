@@ -92,10 +92,11 @@ def forecast_phase(p: Plan, budget: str, runs_dir: Path, *, jobs: int, ray: str 
     (made once), the best learner and the steered heuristics on each source's episode set."""
     from agents.episodes import split_dates
     from experiments import study_forecasts as sfc
-    from experiments.paths import data_dir
 
     cfg = p.expansion.config
-    settings = cfg.forecast_settings(budget)
+    settings = cfg.forecast_settings(
+        budget, {c: s.settings.incidents_file for c, s in p.sweeps.items()}
+    )
     units = []
     for s in p.expansion.sweeps:
         ps = p.sweeps[s.city.scenario]
@@ -103,7 +104,7 @@ def forecast_phase(p: Plan, budget: str, runs_dir: Path, *, jobs: int, ray: str 
         key = settings.key(s.city.scenario, held_out)
         folder = sfc.forecast_dir(runs_dir, s.city.scenario, key)
         tables = sfc.make_sources(ps.settings.scenario, settings, held_out=held_out,
-                                  folder=folder, data_dir=data_dir(None), say=say)  # fmt: skip
+                                  folder=folder, say=say)  # fmt: skip
         p.inputs.append(folder / sfc.SOURCES_FILE)
         learner = sfc.best_learner(ps.units, cfg.algos)
         if learner:
@@ -164,7 +165,7 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
         traffic={c.scenario: f"train {c.train_traffic}, evaluate {c.eval_traffic}"
                  for c in b.cities},
         wall_s=time.perf_counter() - t0, tables=tables, figures=figures, maps=maps, claims=claims,
-        notes=[*cfg.notes, *notes],
+        notes=[*cfg.notes_for(budget), *notes],
     )  # fmt: skip
     write_summary(folder, summary)
     write_run_info(folder, config={"experiment": cfg.name, "budget": budget,
@@ -303,7 +304,7 @@ def _forecast_status_units(cfg: StudyConfig, budget: str, s: study_config.CitySw
     from agents.episodes import split_dates
     from experiments.study_forecasts import best_learner, forecast_units
 
-    settings = cfg.forecast_settings(budget)
+    settings = cfg.forecast_settings(budget, {s.city.scenario: s.settings.incidents_file})
     _, held_out = split_dates(s.settings.scenario, cfg.holdout_days)
     found = forecast_units(base, learner=best_learner(base, cfg.algos), sources=settings.sources,
                            steer=settings.steer, out=s.settings.out or Path(), prefix="",

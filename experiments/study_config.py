@@ -67,6 +67,7 @@ class Budget:
     cities: tuple[City, ...]
     noise: tuple[float, ...] = ()  # the noise levels at this budget (default: the config's)
     stgcn_epochs: int = 80  # forecast-to-patrol: the ST-GCN's training epochs at this budget
+    notes: tuple[str, ...] = ()  # what the report says of this budget only (e.g. DC's mode)
 
 
 @dataclass(frozen=True)
@@ -97,15 +98,22 @@ class StudyConfig:
     forecast: dict[str, Any] = field(default_factory=dict)  # forecast-to-patrol's sources
     path: Path = Path()
 
-    def forecast_settings(self, budget: str) -> ForecastSettings:
-        """forecast-to-patrol: its sources, steered heuristics and cities, at ``budget``."""
+    def forecast_settings(self, budget: str, incidents: dict[str, str | None]) -> ForecastSettings:
+        """forecast-to-patrol: its sources, steered heuristics and cities, at ``budget``;
+        ``incidents``: each city's incidents file as its sweep resolved it (the one file the
+        held-out shifts replay and the forecasts fit on; None: the synthetic Hawkes log)."""
         from experiments.study_forecasts import CityData, ForecastSettings
 
-        f = self.forecast
-        cities = {name: CityData(str(c["history_start"]), tuple(c.get("incidents", [])))
-                  for name, c in dict(f.get("cities", {})).items()}  # fmt: skip
+        f, b = self.forecast, self.budget(budget)
+        history = {name: str(c["history_start"]) for name, c in dict(f.get("cities", {})).items()}
+        cities = {c.scenario: CityData(history[c.scenario], incidents.get(c.scenario))
+                  for c in b.cities}  # fmt: skip
         return ForecastSettings(tuple(f["sources"]), tuple(f.get("steer", [])), cities,
-                                stgcn_epochs=self.budget(budget).stgcn_epochs)  # fmt: skip
+                                stgcn_epochs=b.stgcn_epochs)  # fmt: skip
+
+    def notes_for(self, budget: str) -> tuple[str, ...]:
+        """The report's notes at ``budget``: the config's own, then the budget's."""
+        return (*self.notes, *self.budget(budget).notes)
 
     def noise_levels(self, budget: str) -> tuple[float, ...]:
         """The telemetry noise levels evaluated at ``budget`` (1: as the agents trained)."""
@@ -176,7 +184,8 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
         budgets[bname] = Budget(bname, int(b.pop("seeds")), int(b.pop("shifts")),
                                 int(b.pop("episodes")), tuple(cities),
                                 tuple(float(x) for x in b.pop("noise", [])),
-                                int(b.pop("stgcn_epochs", 80)))  # fmt: skip
+                                int(b.pop("stgcn_epochs", 80)),
+                                tuple(str(n) for n in b.pop("notes", [])))  # fmt: skip
         need(not b, f"budget {bname}: unknown keys {sorted(b)}")
         need(budgets[bname].seeds >= 1 and budgets[bname].episodes >= 1,
              f"budget {bname}: at least one seed and one episode")  # fmt: skip
@@ -218,10 +227,10 @@ def _check_forecast(cfg: StudyConfig, need: Any) -> None:
     for b in cfg.budgets.values():
         for c in b.cities:
             need(c.scenario in cities and "history_start" in (cities[c.scenario] or {}),
-                 f"forecast.cities.{c.scenario}: its history_start (and, for a real city, "
-                 "its incident files) are missing")  # fmt: skip
-    unknown = {k for c in cities.values() for k in c} - {"history_start", "incidents"}
-    need(not unknown, f"forecast.cities: unknown keys {sorted(unknown)}")
+                 f"forecast.cities.{c.scenario}: its history_start is missing")  # fmt: skip
+    unknown = {k for c in cities.values() for k in c} - {"history_start"}
+    need(not unknown, f"forecast.cities: unknown keys {sorted(unknown)} (a city's incidents "
+         "are its budget's cities.<city>.incidents, the file the held-out shifts replay)")  # fmt: skip
 
 
 @dataclass

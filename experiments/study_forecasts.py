@@ -15,8 +15,9 @@ Each source is a risk table set in the format of docs/risk.md (``zone_risk``,
   and is the risk every row's ``scored_risk_covered`` is measured under; no other
   source reads the held-out shift's incidents.
 
-The incidents are the city's real log (ingested from the data folder) or, for the
-synthetic city, its Hawkes log drawn over the history and the scenario's window. Each
+The incidents are the file the budget's city entry names (``incidents:``, the city's
+ingested log, which its held-out shifts replay) or, without one, the scenario's Hawkes
+log drawn over the history and the scenario's window (the synthetic city). Each
 source's evaluation drives the sweep's saved held-out shifts (same dates, start edges,
 seeds) with that source's risk steering the policy (``EnvConfig.risk_dir``), the
 shift's incidents replayed, and the oracle's risk scoring (``score_risk_dir``).
@@ -43,9 +44,9 @@ class CityData:
     """Where a city's incident history comes from (a ``forecast.cities`` entry of a config)."""
 
     history_start: str  # first local date of the history the forecasts fit on
-    # raw crime files (or one ingested incidents.parquet), relative to the data folder;
-    # none: the synthetic city's Hawkes log
-    incidents: tuple[str, ...] = ()
+    # the city's ingested incidents.parquet (`patrol data ingest`), the file its held-out
+    # shifts replay; None: the scenario's synthetic Hawkes log, drawn here
+    incidents: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,45 +79,33 @@ def incidents_file(folder: Path) -> Path:
     return folder / "incidents.parquet"
 
 
-def _incidents(sdir: Path, city: CityData, held_out: list[str], folder: Path,
-               data_dir: Path | None, seed: int) -> Path:  # fmt: skip
-    """The city's incidents.parquet: ingested from the data folder, or the synthetic log."""
+def _incidents(sdir: Path, city: CityData, held_out: list[str], folder: Path, seed: int) -> Path:
+    """The city's incidents.parquet: a copy of its ingested log, or the synthetic log."""
     path = incidents_file(folder)
     if path.is_file():
         return path
-    if len(city.incidents) == 1 and city.incidents[0].endswith(".parquet"):
-        given = Path(data_dir or "") / city.incidents[0]  # an absolute path stays itself
-        path.write_bytes(given.read_bytes())  # already ingested (`patrol data ingest`)
+    if city.incidents:
+        given = Path(city.incidents)
+        if not given.is_file():
+            msg = (f"{sdir.name}: its incidents file {given} is missing: `make ingest` "
+                   "(patrol data ingest) writes it (docs/incidents.md)")  # fmt: skip
+            raise FileNotFoundError(msg)
+        path.write_bytes(given.read_bytes())
         return path
-    if not city.incidents:
-        from forecasting.pipeline import synthetic_incidents_for_scenario
-        from sumo_nets.recipes import load_recipe
+    from forecasting.pipeline import synthetic_incidents_for_scenario
+    from sumo_nets.recipes import load_recipe
 
-        recipe = load_recipe(sdir.name)
-        synthetic_incidents_for_scenario(
-            sdir, start=city.history_start, end=held_out[-1], seed=seed,
-            out_csv=folder / "synthetic_incidents.csv.gz", incidents_parquet=path,
-            planted_hotspots=recipe.get("hotspots"),
-        )  # fmt: skip
-        return path
-    from forecasting.incidents.ingest import ingest, write_outputs
-    from patrol_io.scenario_file import read_scenario_file
-
-    if data_dir is None:
-        msg = (f"{sdir.name}: its incidents ({', '.join(city.incidents)}) live in the data "
-               "folder: pass --data-dir or set PATROL_DATA_DIR")  # fmt: skip
-        raise FileNotFoundError(msg)
-    files = [data_dir / f for f in city.incidents]
-    missing = [str(f) for f in files if not f.is_file()]
-    if missing:
-        raise FileNotFoundError(f"{sdir.name}: incident files missing: {missing}")
-    result = ingest(str(read_scenario_file(sdir)["city"]), files, data_dir=data_dir)
-    write_outputs(result, path)
+    recipe = load_recipe(sdir.name)
+    synthetic_incidents_for_scenario(
+        sdir, start=city.history_start, end=held_out[-1], seed=seed,
+        out_csv=folder / "synthetic_incidents.csv.gz", incidents_parquet=path,
+        planted_hotspots=recipe.get("hotspots"),
+    )  # fmt: skip
     return path
 
 
 def make_sources(sdir: Path, settings: ForecastSettings, *, held_out: list[str], folder: Path,
-                 data_dir: Path | None, say: sweep.Report = print) -> dict[str, Path]:  # fmt: skip
+                 say: sweep.Report = print) -> dict[str, Path]:  # fmt: skip
     """Each source's risk folder for one city (kept when ``sources.json`` says it is done)."""
     done = folder / SOURCES_FILE
     if done.is_file():
@@ -135,7 +124,7 @@ def make_sources(sdir: Path, settings: ForecastSettings, *, held_out: list[str],
 
     city = settings.cities[sdir.name]
     folder.mkdir(parents=True, exist_ok=True)
-    inc = _incidents(sdir, city, held_out, folder, data_dir, settings.seed)
+    inc = _incidents(sdir, city, held_out, folder, settings.seed)
     spec = read_scenario(sdir)
     tz = str(spec["timezone"])
     start, end = held_out[0], held_out[-1]

@@ -130,11 +130,54 @@ def _made_by(exp: Experiment) -> str:
             f"reproduce: {s.command} && patrol experiments report")  # fmt: skip
 
 
+FIDELITY_COLUMNS = ("city", "mode", "used by", "edges compared", "edge travel time, median error",
+                    "p90", "path travel time, median error", "heuristics ranked as in micro",
+                    "measured")  # fmt: skip
+
+
+def _fidelity(exps: list[Experiment], runs_dir: Path) -> tuple[list[list[str]], str]:
+    """Each (city, mode) the experiments trained or evaluated in other than ``micro``, with the
+    fidelity the cities bench measured for it (``RUNS_DIR/bench/cities.json``), and a note."""
+    used: dict[tuple[str, str], set[str]] = {}
+    for e in exps:
+        for city, modes in e.summary.traffic.items():
+            for mode in re.findall(r"(?:train|evaluate) (\w+)", modes):
+                if mode != "micro":
+                    used.setdefault((city, mode), set()).add(e.summary.experiment)
+    path = runs_dir / "bench" / "cities.json"
+    bench = json.loads(path.read_text()) if path.is_file() else {}
+    metrics = bench.get("metrics", {})
+    when = f"{bench.get('created', '')} git {str(bench.get('git_sha', '?'))[:10]}".strip()
+    rows = []
+    for (city, mode), names in sorted(used.items()):
+        fid = {k.rpartition(".")[2]: v.get("value") for k, v in metrics.items()
+               if k.startswith(f"fidelity.{city}.{mode}.")}  # fmt: skip
+        shown = [_share(fid.get(k)) for k in ("edge_tt_rel_err_median", "edge_tt_rel_err_p90",
+                                             "path_tt_rel_err_median")]  # fmt: skip
+        same = (
+            metrics.get(f"ranking_identical.{city}", {}).get("value") if mode == "replay" else None
+        )
+        edges = fid.get("edges")
+        rows.append([city, mode, ", ".join(sorted(names)),
+                     "not measured" if edges is None else f"{edges:.0f}", *shown,
+                     "not measured" if same is None else ("yes" if same else "no"),
+                     when if metrics else "—"])  # fmt: skip
+    note = (f"From {path} (`make bench`: the cities bench drives the same paths in micro and "
+            "in each faster mode; docs/benchmarks.md).") if metrics else (
+            f"No cities bench in {path.parent}: `make bench RUNS_DIR={runs_dir}` measures what "
+            "each faster mode gives up against micro (docs/benchmarks.md has the last figures).")  # fmt: skip
+    return rows, note
+
+
+def _share(v: float | None) -> str:
+    return "not measured" if v is None else f"{v:.1%}"
+
+
 def _claim_rows(exps: list[Experiment]) -> list[tuple[str, sf.Claim]]:
     return [(e.summary.experiment, c) for e in exps for c in e.summary.claims]
 
 
-def _html(exps: list[Experiment], skipped: list[str]) -> str:
+def _html(exps: list[Experiment], skipped: list[str], runs_dir: Path) -> str:
     import markdown
 
     def esc(v: Any) -> str:
@@ -152,6 +195,13 @@ def _html(exps: list[Experiment], skipped: list[str]) -> str:
         if claims
         else "<p>No experiment states a claim yet.</p>",
     ]
+    rows, note = _fidelity(exps, runs_dir)
+    if rows:
+        head = "".join(f"<th>{esc(c)}</th>" for c in FIDELITY_COLUMNS)
+        body = "".join("<tr>" + "".join(f"<td>{esc(v)}</td>" for v in r) + "</tr>" for r in rows)
+        parts += ["<h2 id='fidelity'>What the faster traffic modes give up against micro</h2>",
+                  f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>",
+                  f"<p class='note'>{esc(note)}</p>"]  # fmt: skip
     for e in exps:
         s = e.summary
         prov = "".join(f"<dt>{esc(k)}</dt><dd>{esc(v)}</dd>" for k, v in _provenance(e))
@@ -188,7 +238,7 @@ def _html(exps: list[Experiment], skipped: list[str]) -> str:
     )
 
 
-def _markdown(exps: list[Experiment], skipped: list[str]) -> str:
+def _markdown(exps: list[Experiment], skipped: list[str], runs_dir: Path) -> str:
     def cell(v: Any) -> str:
         return str(v).replace("|", "\\|").replace("\n", " ")
 
@@ -200,6 +250,12 @@ def _markdown(exps: list[Experiment], skipped: list[str]) -> str:
         f"| {cell(n)} | {cell(c.claim)} | {cell(c.study)} | {cell(c.measured)} | {c.verdict} |"
         for n, c in _claim_rows(exps)
     ]
+    rows, note = _fidelity(exps, runs_dir)
+    if rows:
+        lines += ["", "## What the faster traffic modes give up against micro", "",
+                  "| " + " | ".join(FIDELITY_COLUMNS) + " |",
+                  "|" + "---|" * len(FIDELITY_COLUMNS)]  # fmt: skip
+        lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows] + ["", note]
     for e in exps:
         lines += ["", f"## {e.summary.title}", ""]
         lines += [f"- {k}: `{v}`" if k == "command" else f"- {k}: {v}" for k, v in _provenance(e)]
@@ -237,7 +293,7 @@ def build_report(runs_dir: str | Path) -> tuple[Path, Path]:
         exps.append(_gather(folder, target))
     skipped = [p.name for p in folders if p not in done]
     index = out / "index.html"
-    index.write_text(_html(exps, skipped))
+    index.write_text(_html(exps, skipped, Path(runs_dir)))
     md = out / "report.md"
-    md.write_text(_markdown(exps, skipped))
+    md.write_text(_markdown(exps, skipped, Path(runs_dir)))
     return index, md

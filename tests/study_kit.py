@@ -94,7 +94,8 @@ def study_folder(runs_dir: Path, env=None, *, name: str = "study") -> Path:
         experiment=name, title="DDQN vs PPO (test folder)", budget="quick",
         command=f"patrol experiments run {name} --budget quick", seeds=[0, 1, 2],
         scenarios=CITIES, dates={"train": ["2024-09-01", "2024-09-30"], "eval": ["2024-10-01"]},
-        traffic={"train": "none", "eval": "none"}, wall_s=12.5, tables=["table.md"],
+        traffic={"crossroads": "train none, evaluate replay",
+                 "crossroads-b": "train none, evaluate none"}, wall_s=12.5, tables=["table.md"],
         claims=[
             sf.Claim(claim="PPO earns more reward than DDQN", study="t(9) = 18.27, p < 1e-4",
                      measured="t(2) = 4.1, p = 0.05", verdict="agrees"),

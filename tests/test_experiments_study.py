@@ -50,7 +50,10 @@ def test_real_city_budgets_replay_the_ingested_incidents_and_refuse_without_them
     exp = study_config.expand(cfg, "medium", runs_dir=tmp_path,
                               scenario_dirs=fake_city_dirs(cfg, "medium", tmp_path))  # fmt: skip
     files = {s.city.scenario: s.settings.incidents_file for s in exp.sweeps}
-    assert files == {"seattle-downtown": str(tmp_path / "data/seattle/incidents.parquet")}
+    assert files == {
+        "seattle-downtown": str(tmp_path / "data/seattle/incidents.parquet"),
+        "dc-downtown": str(tmp_path / "data/dc/incidents.parquet"),
+    }
     assert all(s.key.endswith("-real-incidents") for s in exp.sweeps)
     paper = study_config.expand(cfg, "paper", runs_dir=tmp_path,
                                 scenario_dirs=fake_city_dirs(cfg, "paper", tmp_path))  # fmt: skip
@@ -58,6 +61,16 @@ def test_real_city_budgets_replay_the_ingested_incidents_and_refuse_without_them
     quick = study_config.expand(cfg, "quick", runs_dir=tmp_path,
                                 scenario_dirs=fake_city_dirs(cfg, "quick", tmp_path))  # fmt: skip
     assert [s.settings.incidents_file for s in quick.sweeps] == [None]
+
+
+def test_a_budgets_notes_are_reported_at_that_budget_only() -> None:
+    """What a budget says of its cities (DC in replay) is not printed on another's report."""
+    cfg = study_config.load("dqn-vs-ddqn")
+    assert not any("dc-downtown" in n for n in cfg.notes_for("quick"))
+    assert any("dc-downtown is evaluated in replay" in n for n in cfg.notes_for("paper"))
+    assert any("both cities are trained and evaluated in replay" in n
+               for n in cfg.notes_for("medium"))  # fmt: skip
+    assert cfg.notes_for("quick") == cfg.notes
 
 
 @pytest.mark.parametrize("name", study_config.config_names())

@@ -52,9 +52,9 @@ def _sources(root: Path, incidents: pd.DataFrame) -> dict[str, Path]:
     sdir = crossroads_scenario(root / "crossroads")
     incidents.to_parquet(root / "incidents.parquet")
     settings = ForecastSettings(
-        SOURCES, ("risk-tour",), {"crossroads": CityData("2024-08-01", (str(root / "incidents.parquet"),))},
+        SOURCES, ("risk-tour",), {"crossroads": CityData("2024-08-01", str(root / "incidents.parquet"))},
     )  # fmt: skip
-    return make_sources(sdir, settings, held_out=HELD_OUT, folder=root / "sources", data_dir=None,
+    return make_sources(sdir, settings, held_out=HELD_OUT, folder=root / "sources",
                         say=lambda _: None)  # fmt: skip
 
 
@@ -225,10 +225,10 @@ def test_the_quick_experiment_end_to_end(tmp_path: Path) -> None:
         "title": "forecast to patrol, tiny", "analysis": "forecast-to-patrol", "algos": ["ddqn"],
         "heuristics": ["risk-tour"], "holdout_days": 2,
         "forecast": {"sources": ["uniform", "hour_of_week", "oracle"], "steer": ["risk-tour"],
-                     "cities": {"crossroads": {"history_start": "2024-08-01",
-                                               "incidents": [str(tmp_path / "incidents.parquet")]}}},
+                     "cities": {"crossroads": {"history_start": "2024-08-01"}}},
         "budgets": {"quick": {"seeds": 1, "shifts": 1, "episodes": 2,
-                              "cities": {"crossroads": {"train": "none", "eval": "none"}}}},
+                              "cities": {"crossroads": {"train": "none", "eval": "none",
+                                                        "incidents": str(tmp_path / "incidents.parquet")}}}},
     }  # fmt: skip
     path = tmp_path / "tiny-forecast.yaml"
     path.write_text(yaml.safe_dump(config))
@@ -262,7 +262,18 @@ def test_the_config_is_checked_and_shares_the_sweeps(tmp_path: Path) -> None:
     theirs = study_config.expand(study_config.load("dqn-vs-ddqn"), "paper", runs_dir=tmp_path,
                                  scenario_dirs=dirs)  # fmt: skip
     assert [s.settings.out for s in ours.sweeps] == [s.settings.out for s in theirs.sweeps]
-    assert cfg.forecast_settings("quick").stgcn_epochs == 10
+    assert cfg.forecast_settings("quick", {}).stgcn_epochs == 10
+    # one incidents file per city: the budget's, which the held-out shifts replay, and the
+    # forecasts fit on; the forecast block keeps only where each city's history starts
+    medium = {
+        s.city.scenario: s.settings.incidents_file
+        for s in study_config.expand(
+            cfg, "medium", runs_dir=tmp_path, scenario_dirs=fake_city_dirs(cfg, "medium", tmp_path)
+        ).sweeps
+    }
+    cities = cfg.forecast_settings("medium", medium).cities
+    assert cities["seattle-downtown"].incidents == str(tmp_path / "data/seattle/incidents.parquet")
+    assert cities["dc-downtown"].history_start == "2024-01-01"
     text = cfg.path.read_text()
     bad = tmp_path / "bad.yaml"
     bad.write_text(text.replace("sources: [uniform, hour_of_week, long_term, stgcn, oracle]",
@@ -271,6 +282,14 @@ def test_the_config_is_checked_and_shares_the_sweeps(tmp_path: Path) -> None:
         study_config.load(bad)
     bad.write_text(text.replace('history_start: "2020-01-01"', 'since: "2020-01-01"'))
     with pytest.raises(study_config.StudyConfigError, match="forecast.cities.seattle-downtown"):
+        study_config.load(bad)
+    bad.write_text(
+        text.replace(
+            'seattle-downtown: {history_start: "2020-01-01"}',
+            'seattle-downtown: {history_start: "2020-01-01", incidents: [x.csv]}',
+        )
+    )
+    with pytest.raises(study_config.StudyConfigError, match="budget's cities.<city>.incidents"):
         study_config.load(bad)
 
 

@@ -62,6 +62,14 @@ def shifts(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 @pytest.fixture(scope="module")
 def report(shifts: dict) -> tuple[Path, Path]:
+    from experiments.bench._common import BenchResult
+
+    bench = BenchResult("cities")  # what the cities bench measured of crossroads' replay
+    for key, value in {"edges": 805, "edge_tt_rel_err_median": 0.071, "edge_tt_rel_err_p90": 0.38,
+                       "path_tt_rel_err_median": 0.019}.items():  # fmt: skip
+        bench.add(f"fidelity.crossroads.replay.{key}", value, "ratio")
+    bench.add("ranking_identical.crossroads", 1.0, "bool", target=">= 1")
+    bench.write(shifts["runs"])
     return build_report(shifts["runs"])
 
 
@@ -141,6 +149,11 @@ def test_report_gathers_figures_claims_and_provenance(report: tuple[Path, Path])
     text = md.read_text()
     assert "| study | PPO earns more reward than DDQN | t(9) = 18.27, p < 1e-4 |" in text
     assert "](study/figures/lorenz.png)" in text
+    # each faster traffic mode an experiment used, with what the cities bench measured of it
+    assert "| crossroads | replay | study | 805 | 7.1% | 38.0% | 1.9% | yes |" in text
+    assert ("| crossroads-b | none | study | not measured | not measured | not measured | "
+            "not measured | not measured |") in text  # fmt: skip
+    assert "What the faster traffic modes give up against micro" in page
     the_map = (index.parent / "study/maps/map_crossroads.html").read_text()
     assert re.search(r"<script[^>]*\ssrc=", the_map) is None and "Plotly" in the_map  # inlined
 

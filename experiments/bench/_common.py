@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ class BenchResult:
         out.parent.mkdir(parents=True, exist_ok=True)
         doc = {
             "bench": self.name,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
             "git_sha": git_sha(),
             "machine": machine_description(),
             "versions": package_versions(),

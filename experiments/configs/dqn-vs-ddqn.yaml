@@ -19,12 +19,15 @@ budgets:
     episodes: 2
     cities:
       synthetic: {train: none, eval: none}
-  medium:                    # a first real-city result one session on 2 cores finishes; DC: paper
+  medium:                    # a first real-city result on both cities one session on 2 cores finishes
     seeds: 3
     shifts: 25
     episodes: 10
     cities:
       seattle-downtown: {train: replay, eval: replay, incidents: data/seattle/incidents.parquet}
+      dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
+    notes:
+      - "both cities are trained and evaluated in replay (recorded edge speeds): the report gives replay's measured fidelity"
   paper:                     # the study's budget: 100 training shifts, 10 seeds
     seeds: 10
     shifts: 100
@@ -33,5 +36,5 @@ budgets:
       seattle-downtown: {train: replay, eval: micro, incidents: data/seattle/incidents.parquet}
       # a DC shift in micro takes over an hour: DC is evaluated in replay (docs/benchmarks.md)
       dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
-notes:
-  - "dc-downtown is evaluated in replay (recorded edge speeds), not micro: a DC shift in micro takes over an hour; docs/benchmarks.md gives replay's measured fidelity"
+    notes:
+      - "dc-downtown is evaluated in replay (recorded edge speeds), not micro: a DC shift in micro takes over an hour; the report gives replay's measured fidelity"

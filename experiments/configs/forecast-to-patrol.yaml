@@ -13,15 +13,13 @@ holdout_days: 7
 forecast:
   sources: [uniform, hour_of_week, long_term, stgcn, oracle]
   steer: [risk-tour, greedy]  # the heuristics that read risk, driven by each source
-  cities:                    # the incident history each city's forecasts fit on
-    synthetic: {history_start: "2024-01-01"}   # its Hawkes log, drawn by the experiment
-    seattle-downtown:
-      history_start: "2020-01-01"
-      incidents: [seattle/crime/seattle_spd_crime_data_2020.csv.gz,
-                  seattle/crime/seattle_spd_crime_data_2021.csv.gz]
-    dc-downtown:
-      history_start: "2024-01-01"
-      incidents: [dc/crime/dc_crime_incidents_2024.csv.gz]
+  # where each city's forecasts start their history; the incidents are the budget's
+  # cities.<city>.incidents (the file the held-out shifts replay), without one the
+  # scenario's Hawkes log drawn by the experiment (the synthetic city)
+  cities:
+    synthetic: {history_start: "2024-01-01"}
+    seattle-downtown: {history_start: "2020-01-01"}
+    dc-downtown: {history_start: "2024-01-01"}
 claims:                      # no published study to compare with: what is measured, shown
   - claim: "The risk tour gets part of the oracle's margin over uniform risk from each forecast (oracle-scored risk covered)"
     study: "not reported by any published patrol study"
@@ -43,14 +41,17 @@ budgets:
     episodes: 4
     stgcn_epochs: 10
     cities:
-      seattle-downtown: {train: none, eval: none}
-  medium:                    # a first real-city result one session on 2 cores finishes; DC: paper
+      seattle-downtown: {train: none, eval: none, incidents: data/seattle/incidents.parquet}
+  medium:                    # a first real-city result on both cities one session on 2 cores finishes
     seeds: 3
     shifts: 25
     episodes: 10
     stgcn_epochs: 10
     cities:
       seattle-downtown: {train: replay, eval: replay, incidents: data/seattle/incidents.parquet}
+      dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
+    notes:
+      - "both cities are trained and evaluated in replay (recorded edge speeds): the report gives replay's measured fidelity"
   paper:
     seeds: 10
     shifts: 100
@@ -58,6 +59,7 @@ budgets:
     cities:
       seattle-downtown: {train: replay, eval: micro, incidents: data/seattle/incidents.parquet}
       dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
+    notes:
+      - "dc-downtown is evaluated in replay (recorded edge speeds), not micro: a DC shift in micro takes over an hour; the report gives replay's measured fidelity"
 notes:
   - "the learners train on the scenario's own risk tables and are evaluated with each source's; the oracle knows each shift's incidents and only steers its own row and scores every row"
-  - "dc-downtown is evaluated in replay, not micro (a DC shift in micro takes over an hour)"

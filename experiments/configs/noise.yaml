@@ -21,13 +21,16 @@ budgets:
     noise: [1, 8]            # one noisy level: every evaluation again costs minutes
     cities:
       synthetic: {train: none, eval: none}
-  medium:                    # a first real-city result one session on 2 cores finishes; DC: paper
+  medium:                    # a first real-city result on both cities one session on 2 cores finishes
     seeds: 3
     shifts: 25
     episodes: 10
     noise: [1, 4, 8]
     cities:
       seattle-downtown: {train: replay, eval: replay, incidents: data/seattle/incidents.parquet}
+      dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
+    notes:
+      - "both cities are trained and evaluated in replay (recorded edge speeds): the report gives replay's measured fidelity"
   paper:
     seeds: 10
     shifts: 100
@@ -35,6 +38,7 @@ budgets:
     cities:
       seattle-downtown: {train: replay, eval: micro, incidents: data/seattle/incidents.parquet}
       dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
+    notes:
+      - "dc-downtown is evaluated in replay (recorded edge speeds), not micro: a DC shift in micro takes over an hour; the report gives replay's measured fidelity"
 notes:
   - "trained clean (the default telemetry) and evaluated noisy; training at each level is not run"
-  - "dc-downtown is evaluated in replay, not micro (a DC shift in micro takes over an hour)"
