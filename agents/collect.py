@@ -44,7 +44,7 @@ def env_settings(cfg: TrainConfig, *, dates: list[str] | None = None) -> dict[st
     e = cfg.env
     if dates is None:
         dates, _ = split_dates(e.scenario, e.holdout_days)
-    return {
+    settings: dict[str, Any] = {
         "obs_mode": e.obs_mode,
         "action_space": e.action_space,
         "shift": e.shift,
@@ -53,6 +53,11 @@ def env_settings(cfg: TrainConfig, *, dates: list[str] | None = None) -> dict[st
         "incidents": e.incidents,
         "dates": dates,
     }
+    if e.telemetry_noise != 1.0:
+        from patrol_sim.telemetry import TelemetryConfig
+
+        settings["telemetry"] = TelemetryConfig().scaled(e.telemetry_noise)
+    return settings
 
 
 def obs_td(obs: dict[str, np.ndarray]) -> TensorDict:

@@ -49,8 +49,14 @@ class EnvSection:
     """micro (full SUMO traffic, slow), replay (its recorded edge speeds, fast; record them
     with `patrol nets traffic`) or none (empty roads); evaluation runs in micro"""
     incidents: str = "auto"
+    telemetry_noise: float = 1.0
+    """every telemetry channel's noise × this (``TelemetryConfig.scaled``): 1 is the study's
+    telemetry; the noise experiment also trains at its higher levels"""
 
     def __post_init__(self) -> None:
+        if self.telemetry_noise < 0:
+            msg = f"env.telemetry_noise must be a factor of at least 0, not {self.telemetry_noise}"
+            raise ConfigError(msg)
         if self.traffic not in TRAFFIC_MODES:
             msg = f"env.traffic must be one of {list(TRAFFIC_MODES)}, not {self.traffic!r}"
             raise ConfigError(msg)

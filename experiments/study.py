@@ -74,6 +74,12 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
                 extra.append(
                     (u, _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, level))
                 )
+            for u in study_config.noise_trained_units(
+                p.units, exp.budget.train_noise, p.out, f"{s.key}/"
+            ):
+                level = float(u.folder.name.rpartition("-noise")[2].partition("-seed")[0])
+                keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, level)
+                extra.append((u, {} if u.is_train else keys))
         if cfg.analysis == "cross-city":
             for other in exp.sweeps:
                 if other.city.scenario == s.city.scenario:
@@ -199,12 +205,14 @@ def collect_episodes(p: Plan) -> list[dict[str, Any]]:
     """Every evaluation row of the experiment's policies, with the keys that tell them apart."""
     cfg = p.expansion.config
     wanted = set(cfg.algos) | set(cfg.heuristics) | set(cfg.forecast.get("steer", []))
+    wanted |= {study_config.noise_trained_name(a, lvl) for a in cfg.algos
+               for lvl in p.expansion.budget.train_noise}  # fmt: skip
     sources: list[tuple[sweep.Unit, dict[str, Any]]] = []
     for s in p.expansion.sweeps:
         keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
         sources += [(u, keys) for u in p.sweeps[s.city.scenario].units if not u.is_train]
     rows = []
-    for u, keys in [*sources, *p.extra]:
+    for u, keys in [*sources, *((u, k) for u, k in p.extra if not u.is_train)]:
         for r in _read_csv(u.folder / "episodes.csv"):
             m = _SEEDED.match(r["policy"])
             algo, seed = (m["algo"], m["seed"]) if m else (r["policy"], "")
@@ -286,6 +294,7 @@ def status(cfg: StudyConfig, budget: str, *, runs_dir: Path,
         out, here = s.settings.out or Path(), base[s.city.scenario]
         if cfg.analysis == "noise":
             units += study_config.noise_units(here, cfg.noise_levels(budget), out, "")
+            units += study_config.noise_trained_units(here, exp.budget.train_noise, out, "")
         if cfg.analysis == "cross-city":
             for city, there in base.items():
                 if city != s.city.scenario:

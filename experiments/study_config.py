@@ -15,7 +15,9 @@ traffic modes. :func:`expand` turns one (config, budget) into sweep units
   keyed by what its units depend on (shifts, episodes, traffic modes, observation,
   shift, held-out days), so experiments of the same budget share their trained runs
   and evaluations: ``ddqn-vs-ppo`` does not train DDQN again after ``dqn-vs-ddqn``.
-- ``noise``: every evaluation again at each telemetry noise level (``--noise``).
+- ``noise``: every evaluation again at each telemetry noise level (``--noise``), and at
+  the budget's ``train_noise`` levels every learner trained again at that level and
+  evaluated there (its runs ``<algo>-noise<L>-seed<k>``).
 - ``cross-city``: every trained run of one city evaluated on the other's episode set.
 
 Training dates are the scenario's window less its last ``holdout_days`` dates,
@@ -68,6 +70,7 @@ class Budget:
     noise: tuple[float, ...] = ()  # the noise levels at this budget (default: the config's)
     stgcn_epochs: int = 80  # forecast-to-patrol: the ST-GCN's training epochs at this budget
     notes: tuple[str, ...] = ()  # what the report says of this budget only (e.g. DC's mode)
+    train_noise: tuple[float, ...] = ()  # noise: the levels learners also train at
 
 
 @dataclass(frozen=True)
@@ -185,7 +188,8 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
                                 int(b.pop("episodes")), tuple(cities),
                                 tuple(float(x) for x in b.pop("noise", [])),
                                 int(b.pop("stgcn_epochs", 80)),
-                                tuple(str(n) for n in b.pop("notes", [])))  # fmt: skip
+                                tuple(str(n) for n in b.pop("notes", [])),
+                                tuple(float(x) for x in b.pop("train_noise", [])))  # fmt: skip
         need(not b, f"budget {bname}: unknown keys {sorted(b)}")
         need(budgets[bname].seeds >= 1 and budgets[bname].episodes >= 1,
              f"budget {bname}: at least one seed and one episode")  # fmt: skip
@@ -204,6 +208,10 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
     if analysis == "forecast-to-patrol":
         _check_forecast(cfg, need)
     need(analysis != "noise" or bool(cfg.noise), "a noise experiment needs noise levels")
+    for bud in budgets.values():
+        need(not bud.train_noise or (analysis == "noise" and set(bud.train_noise) <= set(
+             cfg.noise_levels(bud.name)) - {1.0}), f"budget {bud.name}: train_noise is for a "
+             "noise experiment, at levels it evaluates (not 1)")  # fmt: skip
     need(analysis != "cross-city" or all(len(b.cities) >= 1 for b in budgets.values()),
          "a cross-city experiment needs cities")  # fmt: skip
     return cfg
@@ -311,6 +319,42 @@ def noise_units(base: list[sweep.Unit], levels: tuple[float, ...], out: Path,
             found.append(sweep.Unit(f"{prefix}noise-{level:g}/{run}", folder, argv,
                                     out / "logs" / f"noise-{level:g}-{run}.log", needs=u.needs,
                                     rows=u.rows, policy=u.policy))  # fmt: skip
+    return found
+
+
+def noise_trained_name(algo: str, level: float) -> str:
+    """The algorithm name of a learner trained at telemetry noise × ``level``."""
+    return f"{algo}-noise{level:g}"
+
+
+def noise_trained_units(base: list[sweep.Unit], levels: tuple[float, ...], out: Path,
+                        prefix: str) -> list[sweep.Unit]:  # fmt: skip
+    """Each trained run of a sweep trained again at every level (``env.telemetry_noise``:
+    ``TelemetryConfig.scaled``), and its evaluation at that level on the sweep's shifts."""
+    evals = {u.needs: u for u in base if u.needs}
+    found = []
+    for level in levels:
+        for u in base:
+            if not u.is_train or u.name not in evals:
+                continue
+            algo, _, seed = u.folder.name.rpartition("-seed")
+            run = f"{noise_trained_name(algo, level)}-seed{seed}"
+            train, ev = out / "noise-trained" / "train" / run, out / "noise-trained" / "eval" / run
+            argv = list(u.argv)
+            argv[argv.index("--run-dir") + 1] = str(train)
+            found.append(sweep.Unit(f"{prefix}noise-trained/train/{run}", train,
+                                    (*argv, f"env.telemetry_noise={level:g}"),
+                                    out / "logs" / f"train-{run}.log",
+                                    cpus=u.cpus))  # fmt: skip
+            e = evals[u.name]
+            argv = list(_with_out(e.argv, ev))
+            argv[argv.index("--policy") + 1] = f"{run}={train}"
+            found.append(sweep.Unit(f"{prefix}noise-trained/eval/{run}", ev,
+                                    (*argv, "--noise", f"{level:g}"),
+                                    out / "logs" / f"eval-{run}.log",
+                                    needs=f"{prefix}noise-trained/train/{run}",
+                                    rows=frozenset((run, k) for _, k in e.rows),
+                                    policy=train / "policy.pt"))  # fmt: skip
     return found
 
 

@@ -227,6 +227,7 @@ def _noise(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]],
             md.append(f"| {city} | {policy} | {r1:.1f} | {rt:.1f} | {t.mean_diff:+.1f} "
                       f"[{t.ci[0]:+.1f}, {t.ci[1]:+.1f}] | {t.p:.2g} |")  # fmt: skip
     md += ["", "Per shift, a learner's reward is the mean over its trained seeds.", ""]
+    md += _noise_trained(cfg, budget, rows)
     for c in cfg.claims:
         best = max(change, key=lambda a: float(np.mean(change[a])), default="")
         measured = (", ".join(f"{a} {float(np.mean(v)):+.1f}" for a, v in change.items())
@@ -325,3 +326,33 @@ def _margin_share(by: dict[str, list[dict[str, Any]]], policy: str, metric: str,
         return "— (the oracle does no better than uniform)", math.nan, math.nan, math.nan
     r = stats.retention(s[:, :n], o[:, :n], u[:n])
     return _pct(r.retention, r.ci), r.retention, r.ci[0], r.ci[1]
+
+
+def _noise_trained(cfg: StudyConfig, budget: str, rows: list[dict[str, Any]]) -> list[str]:
+    """Each learner trained at the level it is evaluated at against the one trained clean,
+    both evaluated at that level on the same shifts (the budget's ``train_noise``)."""
+    from experiments.study_config import noise_trained_name
+
+    levels = cfg.budget(budget).train_noise
+    if not levels:
+        return [f"Not trained at a noise level at budget `{budget}`: every learner trained with "
+                "the default telemetry (× 1).", ""]  # fmt: skip
+    md = ["## Trained at the noise level it is evaluated at, minus trained at × 1 (paired shifts)",
+          "", "| city | learner | level | trained × 1 | trained at the level | difference [95 % CI] | p |",
+          "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for city in sorted({r["scenario"] for r in rows}):
+        for level in levels:
+            here = [r for r in rows if r["scenario"] == city and r["trained_on"] == city
+                    and float(r["noise"]) == level]  # fmt: skip
+            for algo in cfg.algos:
+                noisy = noise_trained_name(algo, level)
+                clean, trained = _shift_values(here, algo), _shift_values(here, noisy)
+                common = sorted(clean.keys() & trained.keys())
+                if len(common) < 2:
+                    continue
+                t = stats.paired_t([trained[k] for k in common], [clean[k] for k in common])
+                md.append(f"| {city} | {algo} | × {level:g} | "
+                          f"{np.mean([clean[k] for k in common]):.1f} | "
+                          f"{np.mean([trained[k] for k in common]):.1f} | {t.mean_diff:+.1f} "
+                          f"[{t.ci[0]:+.1f}, {t.ci[1]:+.1f}] | {t.p:.2g} |")  # fmt: skip
+    return [*md, ""]

@@ -299,6 +299,45 @@ def test_a_killed_run_rerun_finishes_the_rest_and_gives_the_same_table(
     assert (runs / name).read_text() == (done / name).read_text()
 
 
+def test_noise_trains_the_learners_again_at_a_level_and_pairs_them_with_the_clean_ones(
+    tiny, tmp_path: Path
+) -> None:
+    """train_noise: DDQN trained again with every channel's noise × 8 and evaluated at × 8 on
+    the sweep's shifts, beside the clean-trained DDQN there (the tiny sweep's, not trained
+    again); a level the experiment does not evaluate is refused."""
+    import yaml
+
+    _, runs, build, _ = tiny
+    config = tmp_path / "tiny-noise.yaml"
+    config.write_text(TINY.replace("analysis: compare", "analysis: noise\nnoise: [1, 8]")
+                      .replace("    episodes: 2\n", "    episodes: 2\n    train_noise: [8]\n"))  # fmt: skip
+    res = subprocess.run([*PATROL, *_run(config, runs, build)], capture_output=True, text=True,
+                         timeout=900)  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert _ran(res.stdout) == {"noise-8/ddqn-seed0", "noise-trained/train/ddqn-noise8-seed0",
+                                "noise-trained/eval/ddqn-noise8-seed0"}  # fmt: skip
+    (run,) = (runs / "experiments/_sweeps").glob(
+        "synthetic/*/noise-trained/train/ddqn-noise8-seed0"
+    )
+    from agents.collect import env_settings
+    from agents.config import config_from_dict
+
+    trained = config_from_dict(yaml.safe_load((run / "config.yaml").read_text()))
+    assert trained.env.telemetry_noise == 8.0
+    telemetry = env_settings(trained, dates=["2024-10-01"])["telemetry"]  # what its envs get
+    assert (telemetry.gnss_noise, telemetry.speed_noise) == pytest.approx((8 * 0.02, 8 * 0.3))
+    folder = runs / "experiments" / "tiny-noise"
+    with (folder / "episodes.csv").open() as fh:
+        seen = {(r["algo"], r["noise"]) for r in csv.DictReader(fh)}
+    assert seen == {("ddqn", "1.0"), ("ddqn", "8.0"), ("ddqn-noise8", "8.0")}
+    md = (folder / "table.md").read_text()
+    assert "## Trained at the noise level it is evaluated at" in md
+    assert "| synthetic | ddqn | × 8 | " in md
+    config.write_text(config.read_text().replace("train_noise: [8]", "train_noise: [4]"))
+    with pytest.raises(study_config.StudyConfigError, match="train_noise is for a noise"):
+        study_config.load(config)
+
+
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:Precision loss occurred:RuntimeWarning")  # 2 episodes
 def test_the_ray_backend_gives_the_local_backends_results(tiny, tmp_path: Path,

@@ -1,5 +1,6 @@
 # Every learner and heuristic under rising telemetry noise: trained with the default telemetry
-# (noise × 1), evaluated at each level (TelemetryConfig.scaled multiplies GNSS, visual, fuel
+# (noise × 1), evaluated at each level, and at a budget's train_noise levels trained again at
+# the level (env.telemetry_noise) and evaluated there (TelemetryConfig.scaled multiplies GNSS, visual, fuel
 # and speed noise, and the risk features' noise under GNSS loss).
 title: "Reward and risk covered under rising telemetry noise (trained at × 1)"
 analysis: noise
@@ -35,10 +36,11 @@ budgets:
     seeds: 10
     shifts: 100
     episodes: 20
+    train_noise: [8]         # every learner trained again at × 8, evaluated there
     cities:
       seattle-downtown: {train: replay, eval: micro, incidents: data/seattle/incidents.parquet}
       dc-downtown: {train: replay, eval: replay, incidents: data/dc/incidents.parquet}
     notes:
       - "dc-downtown is evaluated in replay (recorded edge speeds), not micro: a DC shift in micro takes over an hour; the report gives replay's measured fidelity"
 notes:
-  - "trained clean (the default telemetry) and evaluated noisy; training at each level is not run"
+  - "trained clean (the default telemetry) and evaluated at each level; trained at the level it is evaluated at only where the budget says (train_noise: paper, × 8)"
