@@ -23,6 +23,7 @@ import json
 import os
 import re
 import subprocess
+import threading
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -43,6 +44,8 @@ class Variant:
     args: tuple[str, ...] = ()
     net: str | None = None  # "static-signals": the net's actuated programs run as fixed plans
     cold: bool = False  # starts from an empty network (the saved state does not fit it)
+    # warms up its own state with its options (the base's state does not load under them)
+    own_state: bool = False
 
 
 # The options of issue 21, one at a time against the recipe ("base").
@@ -50,8 +53,13 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("base"),
     Variant("reroute-300s", ("--device.rerouting.period", "300")),
     Variant("reroute-threads-2", ("--device.rerouting.threads", "2")),
+    Variant("dijkstra", ("--routing-algorithm", "dijkstra")),
     Variant("astar", ("--routing-algorithm", "astar")),
     Variant("CH", ("--routing-algorithm", "CH")),
+    Variant("CHWrapper", ("--routing-algorithm", "CHWrapper")),
+    Variant("CCH", ("--routing-algorithm", "CCH")),
+    # the same 180-s moving average of edge speeds, updated every 10 s instead of every
+    # second; a state saved with 180 one-second steps aborts SUMO when loaded with 18
     Variant(
         "adapt-10s",
         (
@@ -60,24 +68,18 @@ VARIANTS: tuple[Variant, ...] = (
             "--device.rerouting.adaptation-steps",
             "18",
         ),
-    ),  # fmt: skip
-    Variant(
-        "astar+adapt-10s",
-        (
-            "--routing-algorithm",
-            "astar",
-            "--device.rerouting.adaptation-interval",
-            "10",
-            "--device.rerouting.adaptation-steps",
-            "18",
-        ),
+        own_state=True,
     ),  # fmt: skip
     Variant("static-signals", net="static-signals"),
     Variant("detector-length-5", ("--tls.actuated.detector-length", "5")),
+    Variant("jam-threshold-30", ("--tls.actuated.jam-threshold", "30")),
     Variant("step-2s", ("--step-length", "2")),
     Variant("action-step-2s", ("--default.action-step-length", "2")),
-    Variant("no-internal-links", ("--no-internal-links", "true"), cold=True),
+    # a state saved with internal lanes does not load without them
+    Variant("no-internal-links", ("--no-internal-links", "true"), own_state=True),
     Variant("base-cold", cold=True),
+    # the traffic's own spread: the same recipe under another seed, warmed up from empty
+    Variant("seed-43", ("--seed", "43"), own_state=True),
     Variant("teleport-120s", ("--time-to-teleport", "120")),
 )
 VARIANT_BY_NAME = {v.name: v for v in VARIANTS}
@@ -188,22 +190,34 @@ def _statistics(path: Path) -> dict[str, float]:
     }
 
 
-def _run_measured(cmd: list[str], *, cwd: Path, log: Path) -> tuple[float, float]:
+def _run_measured(
+    cmd: list[str], *, cwd: Path, log: Path, timeout_s: float | None = None
+) -> tuple[float, float]:
     """Run ``cmd``; return (CPU seconds of that child alone, wall seconds).
 
     ``os.wait4`` gives the child's own resource usage, so runs in parallel threads
-    are measured apart (``RUSAGE_CHILDREN`` would sum them).
+    are measured apart (``RUSAGE_CHILDREN`` would sum them). A run past ``timeout_s``
+    of wall time is killed (a variant many times slower than base, such as CH).
     """
     with log.open("w") as out:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=sumo_env(), cwd=cwd)
+        timer = threading.Timer(timeout_s, proc.kill) if timeout_s else None
+        if timer is not None:
+            timer.start()
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
+        if timer is not None:
+            timer.cancel()
     proc.returncode = os.waitstatus_to_exitcode(status)
+    cpu = usage.ru_utime + usage.ru_stime
+    if timeout_s and wall >= timeout_s and proc.returncode != 0:
+        msg = f"{cmd[2]}: stopped after {wall:.0f} s wall, {cpu:.0f} CPU s (the timeout)"
+        raise RuntimeError(msg)
     if proc.returncode != 0:
         msg = f"{cmd[2]}: SUMO failed (exit {proc.returncode}): {log.read_text()[-2000:]}"
         raise RuntimeError(msg)
-    return usage.ru_utime + usage.ru_stime, wall
+    return cpu, wall
 
 
 def run_window(
@@ -215,6 +229,7 @@ def run_window(
     state: Path | None,
     work: Path,
     tag: str = "",
+    timeout_s: float | None = None,
 ) -> dict[str, Any]:
     """One measured SUMO run of ``variant`` over [begin, begin + window_s).
 
@@ -243,7 +258,7 @@ def run_window(
     if state is not None and not variant.cold:
         extra += ["--load-state", str(state)]
     cmd = sumo_cmd(sumocfg, begin=begin, end=end, extra=[*outputs, *extra])
-    cpu, wall = _run_measured(cmd, cwd=scenario_dir, log=work / f"{tag}.log")
+    cpu, wall = _run_measured(cmd, cwd=scenario_dir, log=work / f"{tag}.log", timeout_s=timeout_s)
     load_cmd = sumo_cmd(sumocfg, begin=begin, end=begin + 1, extra=extra)
     load_cpu, load_wall = _run_measured(load_cmd, cwd=scenario_dir, log=work / f"{tag}.load.log")
     last = _last_summary_step(work / f"{tag}.summary.xml")
@@ -318,14 +333,18 @@ def profile(
     work: Path,
     workers: int = 1,
     ref_every: int = 1,
+    warmup_s: float = 1800.0,
+    timeout_s: float | None = None,
 ) -> list[dict[str, Any]]:
     """Each variant once per window, interleaved with reference runs (:func:`run_order`).
 
     ``windows``: (begin, saved state at begin). The reference runs show what the
     machine's load does to the figures; each row has the load average at its start.
-    ``workers`` runs that many SUMO processes at once (CPU time is measured per
-    process; wall time then includes their contention). Rows are appended to
-    ``work/rows.jsonl`` as they finish, so an interrupted profile keeps its runs.
+    A variant with ``own_state`` first warms up its own state under its options, for
+    ``warmup_s`` up to ``begin`` as the window's state was (kept in ``work`` for the
+    next profile). ``workers`` runs that many SUMO processes at once (CPU time is
+    measured per process; wall time then includes their contention). Rows are appended
+    to ``work/rows.jsonl`` as they finish, so an interrupted profile keeps its runs.
     """
     order = run_order(variants, ref_every=ref_every)
     jobs = [(i, v, begin, state) for begin, state in windows for i, v in enumerate(order)]
@@ -334,11 +353,18 @@ def profile(
 
     def one(job: tuple[int, Variant, float, Path | None]) -> dict[str, Any]:
         i, v, begin, state = job
-        load = load_average()
         try:
+            if v.own_state and state is not None:
+                state = work / f"state_{int(begin)}_{v.name}.xml.gz"
+                if not state.exists():
+                    save_window_state(next(scenario_dir.glob("*.sumocfg")), begin=begin - warmup_s,
+                                      warmup_s=warmup_s, out=state, extra=v.args)  # fmt: skip
+            load = load_average()
             row = run_window(scenario_dir, v, begin=begin, window_s=window_s, state=state,
-                             work=work, tag=f"{i:02d}_{v.name}_{int(begin)}")  # fmt: skip
+                             work=work, tag=f"{i:02d}_{v.name}_{int(begin)}",
+                             timeout_s=timeout_s)  # fmt: skip
         except RuntimeError as exc:  # a variant SUMO refuses or crashes on: a row that says so
+            load = load_average()
             row = {"variant": v.name, "begin": begin, "error": str(exc)[-500:]}
         row = {"seq": i, "load": load, **row}
         with log.open("a") as fd:

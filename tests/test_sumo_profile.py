@@ -18,7 +18,9 @@ from patrol_io.sumo_home import sumo_env
 from sumo_nets.demand import geh
 from sumo_nets.sumo_profile import (
     VARIANT_BY_NAME,
+    Variant,
     profile,
+    run_window,
     save_window_state,
     static_signals_net,
     sumo_cmd,
@@ -106,14 +108,13 @@ def test_profile_interleaves_references_and_measures_each_run(
 ) -> None:
     cfg = synthetic_build / "synthetic.sumocfg"
     state = save_window_state(cfg, begin=25200, warmup_s=120, out=tmp_path / "s.xml.gz")
-    variants = [
-        VARIANT_BY_NAME[n] for n in ("base", "teleport-120s", "step-2s", "no-internal-links")
-    ]
+    cold_nil = Variant("no-internal-links-cold", ("--no-internal-links", "true"), cold=True)
+    variants = [*(VARIANT_BY_NAME[n] for n in ("base", "teleport-120s", "step-2s")), cold_nil]
     rows = profile(synthetic_build, variants, windows=[(25320, state)], window_s=120,
                    work=tmp_path / "runs", workers=2)  # fmt: skip
     names = [r["variant"] for r in rows]
     assert names == ["base", "teleport-120s", "base", "step-2s", "base",
-                     "base-cold", "no-internal-links", "base-cold"]  # fmt: skip
+                     "base-cold", "no-internal-links-cold", "base-cold"]  # fmt: skip
     by = {r["variant"]: r for r in rows}
     warm, cold = by["base"], by["base-cold"]
     assert warm["running"] > cold["running"] > 0  # the state carries the warm network
@@ -151,8 +152,6 @@ def test_recipe_routing_options_reach_the_sumocfg() -> None:
 @pytest.mark.slow
 def test_profile_keeps_going_past_a_failing_variant(synthetic_build: Path, tmp_path: Path) -> None:
     """A variant SUMO refuses (or crashes on) is a row with its error; the others still run."""
-    from sumo_nets.sumo_profile import Variant
-
     bad = Variant("bad", ("--no-such-option", "1"))
     rows = profile(synthetic_build, [bad], windows=[(25200, None)], window_s=60,
                    work=tmp_path / "runs")  # fmt: skip
@@ -160,6 +159,36 @@ def test_profile_keeps_going_past_a_failing_variant(synthetic_build: Path, tmp_p
     assert "no-such-option" in rows[1]["error"]
     assert all(r["running"] > 0 for r in (rows[0], rows[2]))
     assert len((tmp_path / "runs" / "rows.jsonl").read_text().splitlines()) == 3
+
+
+@pytest.mark.slow
+def test_own_state_variant_warms_up_under_its_options(
+    synthetic_build: Path, tmp_path: Path
+) -> None:
+    """no-internal-links cannot load the base's state (saved with internal lanes); with
+    ``own_state`` it warms up its own over the same span and starts as warm as base."""
+    cfg = synthetic_build / "synthetic.sumocfg"
+    state = save_window_state(cfg, begin=25200, warmup_s=300, out=tmp_path / "s.xml.gz")
+    from_base = Variant("nil-from-base-state", ("--no-internal-links", "true"))
+    rows = profile(synthetic_build, [VARIANT_BY_NAME["no-internal-links"], from_base],
+                   windows=[(25500, state)], window_s=60, work=tmp_path / "runs",
+                   warmup_s=300, ref_every=2)  # fmt: skip
+    by = {r["variant"]: r for r in rows}
+    assert "error" in by["nil-from-base-state"]
+    own = by["no-internal-links"]
+    assert "error" not in own, own
+    assert (tmp_path / "runs" / "state_25500_no-internal-links.xml.gz").exists()
+    cold = run_window(synthetic_build, VARIANT_BY_NAME["base-cold"], begin=25500, window_s=60,
+                      state=None, work=tmp_path / "cold")  # fmt: skip
+    # warmed up for 5 minutes: far more vehicles on the net than a cold start's first minute
+    assert own["running"] > 0.8 * by["base"]["running"] > cold["running"]
+
+
+def test_a_run_past_the_timeout_is_stopped(synthetic_build: Path, tmp_path: Path) -> None:
+    """A variant many times slower than base (CH here) is stopped, and says so."""
+    with pytest.raises(RuntimeError, match=r"stopped after \d+ s wall"):
+        run_window(synthetic_build, VARIANT_BY_NAME["base"], begin=25200, window_s=7200,
+                   state=None, work=tmp_path, timeout_s=1.0)  # fmt: skip
 
 
 _MESO_PROBE = """

@@ -44,6 +44,8 @@ def register(verbs: argparse._SubParsersAction) -> None:
     pr.add_argument("--window", type=float, default=600.0, help="measured window, s")
     pr.add_argument("--workers", type=int, default=1, help="SUMO runs at once")
     pr.add_argument("--ref-every", type=int, default=1, help="variants between base runs")
+    pr.add_argument("--timeout", type=float, default=None,
+                    help="wall seconds after which a run is stopped (a row with its error)")  # fmt: skip
     pr.add_argument("--out", default=None, help="default: runs/nets/<name>/profile")
     pr.add_argument("--build-dir", default=None)
     pr.set_defaults(func=_profile)
@@ -85,7 +87,8 @@ def _profile(args: argparse.Namespace) -> int:
         windows.append((begin, state))
     rows = sp.profile(sdir.resolve(), [sp.VARIANT_BY_NAME[n] for n in names],
                       windows=windows, window_s=args.window, work=out / "runs",
-                      workers=args.workers, ref_every=args.ref_every)  # fmt: skip
+                      workers=args.workers, ref_every=args.ref_every, warmup_s=args.warmup,
+                      timeout_s=args.timeout)  # fmt: skip
     (out / "profile.json").write_text(json.dumps(rows, indent=1) + "\n")
     (out / "profile.md").write_text(sp.markdown_table(rows))
     print(sp.markdown_table(rows))
