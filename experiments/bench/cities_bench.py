@@ -15,6 +15,10 @@
   modes (shortened episodes on the real cities), and whether the order agrees.
 - dc-downtown's demand: the recipe's scale and its GEH < 5 share (count_fit), against
   the scaled targets and against the unscaled counts (the issue's yardstick).
+- dc_micro_vs_synthetic_micro: dc-downtown's micro decisions/s over the synthetic
+  city's, both from this run's interleaved repeats.
+- dc-city (8 600 junctions): decisions/s, the env's start and the peak resident memory
+  of a process that holds one env, in ``DC_CITY_MODE``; each repeat in a fresh process.
 
 Scenarios without a recording get one first (`patrol nets traffic`, DAY shift).
 """
@@ -46,11 +50,16 @@ REPEATS = 3
 PAIRS = int(os.environ.get("PATROL_BENCH_PAIRS", "20"))
 WINDOW_S = {"synthetic": 3600.0, "seattle-downtown": 1800.0, "dc-downtown": 1200.0}
 RANK_POLICIES = ("greedy", "idleness", "fixed-loop", "random")
-RANK_SEEDS = 3
+RANK_SEEDS = int(os.environ.get("PATROL_BENCH_RANK_SEEDS", "3"))
+# dc-city runs in the fastest mode that keeps the patrol's travel times: replay (edge
+# travel-time error against micro 6-8 % on the other three cities, path error half of
+# none's, at none's speed); its micro is ~2.6 decisions/s (docs/benchmarks.md).
+BIG_CITY = "dc-city"
+DC_CITY_MODE = "replay"
 RANK_WINDOW_S = {"synthetic": None, "seattle-downtown": 3600.0, "dc-downtown": 1800.0}
 # Hours of the DAY shift a missing recording covers: the real cities' windows fit in
 # the first hour (a whole DC shift in micro takes over 90 minutes of wall time).
-RECORD_HOURS = {"synthetic": None, "seattle-downtown": 1.0, "dc-downtown": 1.0}
+RECORD_HOURS = {"synthetic": None, "seattle-downtown": 1.0, "dc-downtown": 1.0, "dc-city": 1.0}
 
 
 def _env(folder: Path, name: str, mode: str) -> PatrolEnv:
@@ -76,6 +85,40 @@ def decisions_per_s(env: PatrolEnv, *, seed: int, n: int = DECISIONS) -> float:
         if term or trunc:
             break
     return steps / (time.perf_counter() - t0)
+
+
+def speed_in_own_process(folder: Path, name: str, mode: str, seed: int) -> dict[str, float]:
+    """decisions/s of one env in this process, its start and this process's peak RSS.
+
+    Run in a fresh (spawned) process, so the peak resident memory is one env's: the
+    net in sumolib's Python objects and libsumo's simulation.
+    """
+    import resource
+
+    t0 = time.perf_counter()
+    env = _env(folder, name, mode)
+    start_s = time.perf_counter() - t0
+    try:
+        dps = decisions_per_s(env, seed=seed)
+    finally:
+        env.close()
+    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return {"decisions_per_s": dps, "start_s": start_s, "peak_rss_mb": rss_kb / 1024}
+
+
+def big_city(res: BenchResult, folder: Path, name: str, mode: str) -> None:
+    """``name``'s decisions/s, env start and peak RSS per process, REPEATS fresh processes."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    runs = []
+    for seed in range(REPEATS):
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+            runs.append(pool.submit(speed_in_own_process, folder, name, mode, seed).result())
+    for key, unit in (("decisions_per_s", "1/s"), ("start_s", "s"), ("peak_rss_mb", "MiB")):
+        vals = [r[key] for r in runs]
+        res.add(f"{key}.{name}.{mode}", statistics.median(vals), unit, repeats=vals)
 
 
 def _entries(env: PatrolEnv) -> tuple[list[float], list[int]]:
@@ -253,6 +296,13 @@ def run(*, runs_dir: str | Path, data_dir: str | Path | None, build: str | Path 
     med = {k: statistics.median(v) for k, v in speeds.items()}
     for (name, mode), vals in speeds.items():
         res.add(f"decisions_per_s.{name}.{mode}", med[name, mode], "1/s", repeats=vals)
+    if "dc-downtown" in folders:  # issue 21's yardstick, from the same interleaved repeats
+        res.add("dc_micro_vs_synthetic_micro",
+                med["dc-downtown", "micro"] / med["synthetic", "micro"], "ratio",
+                target=">= 0.05")  # fmt: skip
+    if data is not None:
+        big_city(res, _ensure(BIG_CITY, Path(build), data), BIG_CITY, DC_CITY_MODE)
+    res.write(runs_dir)  # the speeds, kept should the fidelity episodes be cut short
     for name in names:
         key = "dc" if name == "dc-downtown" else name
         targets = {"dc": (">= 25", ">= 0.7")}.get(key, (None, None))

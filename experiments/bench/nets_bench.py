@@ -27,7 +27,8 @@ from patrol_sim.risk import write_uniform_edge_risk
 REAL = ("seattle-downtown", "dc-downtown")
 CITY = ("dc-city",)
 # A date inside each scenario's date window.
-DATES = {"seattle-downtown": "2021-06-01", "dc-downtown": "2024-11-05", "synthetic": "2024-10-08"}
+DATES = {"seattle-downtown": "2021-06-01", "dc-downtown": "2024-11-05", "dc-city": "2024-11-05",
+         "synthetic": "2024-10-08"}  # fmt: skip
 DECISIONS = 60
 REPEATS = 3
 
