@@ -39,6 +39,9 @@ traffic:
   # SUMO's routing options (docs/networks.md, "Profile"): A* finds paths as fast as
   # Dijkstra's (ties may go another way) exploring a third fewer edges; rerouting is a
   # third of SUMO's time here, and A* saved 7 % of the peak's CPU, the traffic unchanged.
+  # Measured and not kept: CH, CHWrapper and CCH (slower: each rebuilds or re-customizes
+  # on every weight update), adaptation every 10 s and --no-internal-links (the traffic
+  # moves beyond another seed's spread), the actuated detectors' settings (no faster).
   routing: {routing-algorithm: astar}
   candidates: 4000      # candidate routes (randomTrips, fringe factor 10) the fit draws on
 stations:
