@@ -99,7 +99,8 @@ def policy_means(episodes: pd.DataFrame, by: list[str], metric: str) -> pd.DataF
         per_seed = g.groupby("run_seed")[metric].mean()
         values = per_seed if len(per_seed) > 1 else g[metric]
         mean, half = mean_ci([float(v) for v in values])
-        out.append({**dict(zip(by, np.atleast_1d(key), strict=True)), "mean": mean,
+        keys = key if isinstance(key, tuple) else (key,)  # each key keeps its type
+        out.append({**dict(zip(by, keys, strict=True)), "mean": mean,
                     "half": half, "n": len(values)})  # fmt: skip
     return pd.DataFrame(out)
 
@@ -144,25 +145,35 @@ def learning_curves(curves: pd.DataFrame, out: Path, *, window: int = 5) -> Path
 
 
 def noise_curves(episodes: pd.DataFrame, out: Path) -> Path:
-    """Reward and risk covered against the telemetry noise level, per policy, with CIs."""
+    """Reward and risk covered against the telemetry noise level, one line per algorithm or
+    heuristic (a learner's CI over its seeds), noise on a log₂ axis; learners trained at a
+    level (``<algo>-noise<L>``) are hollow markers at that level."""
     metrics = ["reward", "risk_covered"]
     scenarios = sorted(episodes["scenario"].unique())
+    levels = sorted(float(x) for x in episodes["noise"].unique())
+    names = sorted(episodes["algo"].astype(str).unique())
+    markers = "osD^v<>pPX*h"
     with page_style():
         fig, axes = _panels(len(metrics) * len(scenarios), height=2.8)
         for i, (scen, metric) in enumerate((s, m) for s in scenarios for m in metrics):
             ax = axes[i]
-            stats = policy_means(
-                episodes[episodes["scenario"] == scen], ["policy", "noise"], metric
-            )
-            for policy, g in stats.groupby("policy"):
+            stats = policy_means(episodes[episodes["scenario"] == scen], ["algo", "noise"], metric)
+            for algo, g in stats.groupby("algo"):
                 g = g.sort_values("noise")
-                ax.errorbar(g["noise"], g["mean"], yerr=g["half"], marker="o", ms=3, capsize=3,
-                            lw=1.2, label=policy)  # fmt: skip
+                at = names.index(str(algo))
+                trained_noisy = "-noise" in str(algo)
+                ax.errorbar(g["noise"], g["mean"], yerr=g["half"], marker=markers[at % 12], ms=4,
+                            capsize=3, lw=0 if trained_noisy else 1.2, color=TAB10[at % 10],
+                            mfc="none" if trained_noisy else TAB10[at % 10],
+                            label=str(algo) if i == 0 else None)  # fmt: skip
+            ax.set_xscale("log", base=2)
+            ax.set_xticks(levels, [f"× {x:g}" for x in levels])
+            ax.minorticks_off()
             ax.set_title(f"{scen}: {METRIC_WORDS[metric]}")
-            ax.set_xlabel("telemetry noise level (0 = clean)")
+            ax.set_xlabel("telemetry noise (× 1: as trained)")
             ax.set_ylabel(METRIC_WORDS[metric])
-        axes[0].legend(loc="best")
         fig.tight_layout()
+        fig.legend(loc="upper center", ncols=min(len(names), 5), bbox_to_anchor=(0.5, 0.0))
         return _save(fig, out)
 
 
