@@ -31,7 +31,7 @@ from torchrl.modules import ActorValueOperator, MaskedCategorical, Probabilistic
 from torchrl.objectives import A2CLoss, ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from agents import checkpoint
+from agents import checkpoint, demonstrations
 from agents.collect import Transition, Workers, saved_transition, stack_transitions
 from agents.config import ActorCriticConfig, MLPSection
 from agents.training import (
@@ -93,6 +93,33 @@ def make_loss(net: ActorValueOperator, cfg: ActorCriticConfig) -> tuple[nn.Modul
         loss = A2CLoss(actor, critic, entropy_coeff=c.entropy_coef, critic_coeff=c.critic_coef)
     gae = GAE(gamma=c.gamma, lmbda=c.gae_lambda, value_network=critic, average_gae=False)
     return loss, gae
+
+
+IMITATION = "imitation.pt"
+"""the policy right after behaviour cloning (the warm start's starting point)"""
+
+
+def behaviour_cloning_loss(
+    net: ActorValueOperator, batch: TensorDict, critic_coef: float
+) -> torch.Tensor:
+    """Cross-entropy of the masked policy on the demonstrator's actions, plus the critic
+    fitted (smooth L1, as the RL losses' critic) to the demonstrations' discounted returns."""
+    td = batch.select("observation", "action_mask").clone()
+    with set_exploration_type(ExplorationType.RANDOM):
+        td = net.get_policy_operator()(td)
+    dist = MaskedCategorical(logits=td["logits"], mask=td["action_mask"])
+    actor = -dist.log_prob(batch["action"].reshape(-1)).mean()
+    value = net.get_value_operator()(td)["state_value"]
+    critic = nn.functional.smooth_l1_loss(value, batch[demonstrations.RETURN_KEY])
+    return actor + critic_coef * critic
+
+
+def demo_agreement(net: ActorValueOperator, demos: TensorDict) -> float:
+    """The share of demonstration states whose most probable action is the demonstrator's."""
+    net.eval()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        acts = net.get_policy_operator()(demos.select("observation", "action_mask").clone())
+    return float((acts["action"].reshape(-1) == demos["action"].reshape(-1)).float().mean())
 
 
 def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
@@ -159,6 +186,23 @@ def train(cfg: ActorCriticConfig, run_dir: str | Path, *, resume: bool = False) 
                         k: v.item() for k, v in out.items() if k.startswith(("loss_", "entropy"))
                     }
                     log.update(prog.updates, prog.frames, grad_norm=float(grad_norm), **scalars)
+
+    ws = cfg.warm_start
+    if ws.source != "none" and not resume:  # behaviour cloning before RL
+        demos = demonstrations.prepare(cfg, run_dir)
+        net.train()
+        for _ in range(ws.pretrain_steps):
+            idx = torch.randint(len(demos), (cfg.optim.minibatch_size,))
+            total = behaviour_cloning_loss(net, demos[idx], cfg.loss.critic_coef)
+            optim.zero_grad()
+            total.backward()
+            nn.utils.clip_grad_norm_(loss.parameters(), cfg.optim.max_grad_norm)
+            optim.step()
+        checkpoint.save_policy(
+            run_dir / IMITATION,
+            base_state(cfg, layout, prog) | {"model": net.state_dict(),
+                                             "agreement": demo_agreement(net, demos)},
+        )  # fmt: skip
 
     log = open_log(cfg, run_dir, prog, resumed=resume)
     last_ckpt = start_frames = prog.frames

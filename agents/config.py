@@ -23,6 +23,7 @@ import yaml
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 TRAFFIC_MODES = ("micro", "replay", "none")
 ACTION_SPACES = ("slots", "drive", "targets")
+DEMO_SOURCES = ("none", "risk-tour")
 
 
 class ConfigError(ValueError):
@@ -159,6 +160,32 @@ class PGOptimSection:
 
 
 @dataclass
+class WarmStartSection:
+    """Start from demonstrations (agents.demonstrations): DQfD for DQN, behaviour cloning for
+    PPO and A2C, then RL; ``source: none`` (the default) trains exactly as without it."""
+
+    source: str = "none"
+    """none, or the demonstrator: risk-tour"""
+    shifts: int = 10
+    """training shifts the demonstrator drives (its own seed stream, never held-out dates)"""
+    pretrain_steps: int = 2_000
+    """gradient steps on the demonstrations alone, before RL (then ``imitation.pt``)"""
+    margin: float = 0.8
+    """DQN: the large-margin loss's margin l(a_E, a) for a ≠ a_E (Hester et al. 2018)"""
+    demo_share: float = 0.25
+    """DQN: the share of each RL batch drawn from the demonstrations"""
+
+    def __post_init__(self) -> None:
+        if self.source not in DEMO_SOURCES:
+            msg = f"warm_start.source must be one of {list(DEMO_SOURCES)}, not {self.source!r}"
+            raise ConfigError(msg)
+        if not 0 <= self.demo_share < 1:
+            raise ConfigError(f"warm_start.demo_share must be in [0, 1), not {self.demo_share!r}")
+        if self.source != "none" and self.shifts < 1:
+            raise ConfigError(f"warm_start.shifts must be >= 1, not {self.shifts!r}")
+
+
+@dataclass
 class TrainConfig:
     algo: str = ""
     seed: int = 0
@@ -166,6 +193,7 @@ class TrainConfig:
     collector: CollectorSection = field(default_factory=CollectorSection)
     semi_mdp: SemiMDPSection = field(default_factory=SemiMDPSection)
     logger: LoggerSection = field(default_factory=LoggerSection)
+    warm_start: WarmStartSection = field(default_factory=WarmStartSection)
 
 
 @dataclass

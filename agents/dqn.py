@@ -32,7 +32,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
-from agents import checkpoint
+from agents import checkpoint, demonstrations
 from agents.collect import Transition, Workers, stack_transitions
 from agents.config import DQNConfig
 from agents.training import (
@@ -89,6 +89,25 @@ def make_loss(qnet: QValueActor, cfg: DQNConfig) -> tuple[DQNLoss, HardUpdate | 
     return loss, updater
 
 
+def margin_loss(qnet: QValueActor, batch: TensorDict, margin: float) -> torch.Tensor:
+    """DQfD's large-margin loss (Hester et al. 2018) on demonstration transitions:
+    max_a [Q(s, a) + l(a_E, a)] − Q(s, a_E), l = ``margin`` for a ≠ a_E, 0 for a_E, the max
+    over the state's valid actions — zero once the demonstrator's action leads every other
+    by the margin."""
+    q = qnet(batch.select("observation", "action_mask").clone())["action_value"]
+    q = q.masked_fill(~batch["action_mask"], float("-inf"))
+    demo = batch["action"].long().reshape(-1, 1)
+    bonus = torch.full_like(q, margin).scatter(-1, demo, 0.0)
+    return ((q + bonus).amax(-1) - q.gather(-1, demo).squeeze(-1)).mean()
+
+
+def greedy_agreement(qnet: QValueActor, demos: TensorDict) -> float:
+    """The share of demonstration states where the greedy action is the demonstrator's."""
+    with torch.no_grad():
+        acts = qnet(demos.select("observation", "action_mask").clone())["action"]
+    return float((acts.reshape(-1) == demos["action"].reshape(-1)).float().mean())
+
+
 def make_explorer(qnet: QValueActor, cfg: DQNConfig) -> EGreedyModule:
     e = cfg.exploration
     return EGreedyModule(
@@ -98,6 +117,10 @@ def make_explorer(qnet: QValueActor, cfg: DQNConfig) -> EGreedyModule:
         annealing_num_steps=e.anneal_frames,
         action_mask_key="action_mask",
     )
+
+
+IMITATION = "imitation.pt"
+"""the policy right after pre-training on the demonstrations (the warm start's starting point)"""
 
 
 def updates_due(cfg: DQNConfig, frames: int) -> int:
@@ -121,9 +144,17 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.optim.lr)
     explorer = make_explorer(qnet, cfg)
     policy = TensorDictSequential(qnet, explorer)
+    ws = cfg.warm_start
+    demo_buffer, keys = None, []
+    n_demo = round(ws.demo_share * cfg.buffer.batch_size) if ws.source != "none" else 0
     buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size
+        storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size - n_demo
     )
+    if ws.source != "none":
+        demos = demonstrations.prepare(cfg, run_dir)
+        keys = demonstrations.transition_keys(demos)
+        demo_buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(len(demos)))
+        demo_buffer.extend(demos.select(*keys))
     prog = Progress(next_episode=[0] * cfg.collector.workers)
     if resume:
         state, folder = resume_state(run_dir, cfg.algo)
@@ -160,20 +191,42 @@ def train(cfg: DQNConfig, run_dir: str | Path, *, resume: bool = False) -> Path:
             buffer.extend(stack_transitions(unwritten))
             unwritten.clear()
 
+    def step(batch: TensorDict, n_demo: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """One gradient step: TD loss on ``batch``, plus the margin loss on its last
+        ``n_demo`` rows (the demonstrations)."""
+        total = loss(batch)["loss"]
+        if n_demo:
+            total = total + margin_loss(qnet, batch[-n_demo:], ws.margin)
+        optim.zero_grad()
+        total.backward()
+        grad_norm = nn.utils.clip_grad_norm_(loss.parameters(), cfg.optim.max_grad_norm)
+        optim.step()
+        target_updater.step()
+        return total, grad_norm
+
     def update() -> None:
         write_buffer()
         with clock.learning():
-            batch = buffer.sample()
-            out = loss(batch)
-            optim.zero_grad()
-            out["loss"].backward()
-            grad_norm = nn.utils.clip_grad_norm_(loss.parameters(), cfg.optim.max_grad_norm)
-            optim.step()
-            target_updater.step()
+            if demo_buffer is None or n_demo == 0:
+                total, grad_norm = step(buffer.sample(), 0)
+            else:  # DQfD: a fixed share of each batch from the demonstrations
+                own = buffer.sample().select(*keys)
+                total, grad_norm = step(
+                    torch.cat([own, demo_buffer.sample(n_demo).select(*keys)]), n_demo
+                )
         prog.updates += 1
         if prog.updates % cfg.logger.log_every_updates == 0:
-            log.update(prog.updates, prog.frames, loss=out["loss"].item(),
+            log.update(prog.updates, prog.frames, loss=total.item(),
                        grad_norm=float(grad_norm), eps=float(explorer.eps))  # fmt: skip
+
+    if demo_buffer is not None and not resume:  # DQfD's pre-training on the demonstrations alone
+        for _ in range(ws.pretrain_steps):
+            step(demo_buffer.sample(cfg.buffer.batch_size), cfg.buffer.batch_size)
+        checkpoint.save_policy(
+            run_dir / IMITATION,
+            base_state(cfg, layout, prog) | {"model": qnet.state_dict(),
+                                             "agreement": greedy_agreement(qnet, demos)},
+        )  # fmt: skip
 
     log = open_log(cfg, run_dir, prog, resumed=resume)
     last_ckpt = start_frames = prog.frames

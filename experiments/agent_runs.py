@@ -75,7 +75,7 @@ def train_run(cfg: TrainConfig, sdir: Path, run_dir: Path, *, resume: bool = Fal
         run_dir / "resumed" if resume else run_dir, config=dataclasses.asdict(cfg), seed=cfg.seed,
         inputs=scenario_inputs(sdir),
         extra={"obs_mode": cfg.env.obs_mode, "action_space": cfg.env.action_space,
-               "update_to_data": update_to_data(cfg)},
+               "update_to_data": update_to_data(cfg), "warm_start": cfg.warm_start.source},
     )  # fmt: skip
     return train(cfg, run_dir, resume=resume)
 

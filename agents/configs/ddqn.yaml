@@ -38,6 +38,12 @@ optim:
   utd: 0.25                  # update-to-data ratio: one gradient update per 4 decisions
 model:
   hidden: [128, 64]
+warm_start:                  # demonstrations first (docs/agents.md, "Warm starts")
+  source: none               # none | risk-tour
+  shifts: 10                 # training shifts the demonstrator drives
+  pretrain_steps: 2000       # gradient steps on the demonstrations alone, before RL
+  margin: 0.8                # large-margin loss (DQfD)
+  demo_share: 0.25           # share of each RL batch drawn from the demonstrations
 logger:
   log_every_updates: 10
   checkpoint_every_frames: 20000

@@ -35,6 +35,10 @@ model:
   hidden: [128, 64]
   layer_norm: true
   dropout: 0.1
+warm_start:                  # demonstrations first (docs/agents.md, "Warm starts")
+  source: none               # none | risk-tour
+  shifts: 10                 # training shifts the demonstrator drives
+  pretrain_steps: 2000       # gradient steps on the demonstrations alone, before RL
 logger:
   log_every_updates: 1
   checkpoint_every_frames: 20000
