@@ -84,14 +84,15 @@ def record(cfg: TrainConfig, run_dir: str | Path) -> TensorDict:
     try:
         for k in range(ws.shifts):
             obs, _ = env.reset()
-            base = env.unwrapped
+            base: Any = env.unwrapped  # the PatrolEnv under the seed schedule
             tour.reset(base)
             shift: list[Transition] = []
             done = False
             while not done:
                 td = obs_td(obs)
                 td["action"] = torch.tensor(demo_action(space, tour, obs, base))
-                obs, reward, terminated, truncated, info = env.step(int(td["action"]))
+                obs, r, terminated, truncated, info = env.step(int(td["action"]))
+                reward = float(r)
                 shift.append(transition(td, obs, reward, terminated, truncated, info, tau_s=tau_s))
                 done = terminated or truncated
             for tr, g in zip(shift, returns_to_go(shift, gamma_of(cfg)), strict=True):
