@@ -93,9 +93,8 @@ def margin_loss(qnet: QValueActor, batch: TensorDict, margin: float) -> torch.Te
     """DQfD's large-margin loss (Hester et al. 2018) on demonstration transitions:
     max_a [Q(s, a) + l(a_E, a)] − Q(s, a_E), l = ``margin`` for a ≠ a_E, 0 for a_E, the max
     over the state's valid actions — zero once the demonstrator's action leads every other
-    by the margin."""
-    q = qnet(batch.select("observation", "action_mask").clone())["action_value"]
-    q = q.masked_fill(~batch["action_mask"], float("-inf"))
+    by the margin. ``QValueActor`` fills invalid actions' values with ``finfo.min``."""
+    q = qnet(batch.select("observation", "action_mask").clone())["action_value"]  # masked
     demo = batch["action"].long().reshape(-1, 1)
     bonus = torch.full_like(q, margin).scatter(-1, demo, 0.0)
     return ((q + bonus).amax(-1) - q.gather(-1, demo).squeeze(-1)).mean()

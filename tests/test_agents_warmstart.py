@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from tensordict import TensorDict
 
 from agents import demonstrations
 from agents.baselines import make_policy
 from agents.collect import env_settings
 from agents.config import ConfigError, config_from_dict, load_config
+from agents.dqn import make_qnet, margin_loss
 from agents.evaluate import LearnedPolicy
 from patrol_sim.env import PatrolEnv
 
@@ -25,14 +27,12 @@ WARM = ["warm_start.source=risk-tour", "warm_start.shifts=1", "warm_start.pretra
 
 
 def _train(scenario: Path, run_dir: Path, algo: str, *sets: str) -> None:
-    """A tiny `patrol agents train` in the targets space on empty roads (no RL update)."""
+    """A tiny `patrol agents train` in the targets space on empty roads (by default no RL
+    update after the pre-training; ``sets`` come last and override)."""
+    no_rl = "buffer.learning_starts=1000" if algo == "ddqn" else "optim.frames_per_batch=1000"
     cmd = [*PATROL, "agents", "train", "--algo", algo, "--scenario", str(scenario),
            "--run-dir", str(run_dir), "--set", "logger.progress=false", "env.traffic=none",
-           "env.action_space=targets", "collector.total_frames=40", *sets]  # fmt: skip
-    if algo == "ddqn":
-        cmd.append("buffer.learning_starts=1000")  # pre-training only: no RL update after it
-    else:
-        cmd.append("optim.frames_per_batch=1000")
+           "env.action_space=targets", "collector.total_frames=40", no_rl, *sets]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
 
@@ -111,6 +111,27 @@ def test_source_none_trains_as_without_a_warm_start(synthetic_build: Path, tmp_p
     assert weights[0].keys() == weights[1].keys()
     for k in weights[0]:
         assert np.array_equal(weights[0][k].numpy(), weights[1][k].numpy()), k
+
+
+def test_margin_loss_is_dqfds_over_the_valid_actions() -> None:
+    """max_a [Q(s, a) + l(a_E, a)] − Q(s, a_E), l = margin off the demonstrator's action,
+    the max over valid actions only; zero once a_E leads every valid action by the margin."""
+    cfg = load_config("ddqn", overrides=["model.hidden=[]"])
+    qnet = make_qnet({"obs_dim": 2, "n_actions": 4}, cfg)
+    layer = qnet.module[0].module[0]  # the MLP's one linear layer: Q(s, ·) = its bias
+    torch.nn.init.zeros_(layer.weight)
+    with torch.no_grad():
+        layer.bias.copy_(torch.tensor([1.0, 1.5, 0.0, 9.0]))
+    batch = TensorDict(
+        {"observation": torch.zeros(3, 2), "action": torch.tensor([0, 1, 2]),
+         "action_mask": torch.tensor([[True, True, True, False]] * 3)},
+        batch_size=[3],
+    )  # fmt: skip
+    # a_E = 0: max(1, 1.5 + .8, 0 + .8) − 1 = 1.3; a_E = 1: max(1.8, 1.5, .8) − 1.5 = 0.3;
+    # a_E = 2: 2.3 − 0 (the masked 9.0 never counts)
+    loss = margin_loss(qnet, batch, 0.8).detach()
+    assert float(loss) == pytest.approx((1.3 + 0.3 + 2.3) / 3)
+    assert float(margin_loss(qnet, batch[1:2], 0.4).detach()) == pytest.approx(0.0)
 
 
 def test_warm_start_config_errors_name_the_key() -> None:
