@@ -17,7 +17,7 @@ from tensordict import TensorDict
 from agents import demonstrations
 from agents.baselines import make_policy
 from agents.collect import env_settings
-from agents.config import ConfigError, config_from_dict, load_config
+from agents.config import ConfigError, DQNConfig, config_from_dict, load_config
 from agents.dqn import make_qnet, margin_loss
 from agents.evaluate import LearnedPolicy
 from patrol_sim.env import PatrolEnv
@@ -117,6 +117,7 @@ def test_margin_loss_is_dqfds_over_the_valid_actions() -> None:
     """max_a [Q(s, a) + l(a_E, a)] − Q(s, a_E), l = margin off the demonstrator's action,
     the max over valid actions only; zero once a_E leads every valid action by the margin."""
     cfg = load_config("ddqn", overrides=["model.hidden=[]"])
+    assert isinstance(cfg, DQNConfig)
     qnet = make_qnet({"obs_dim": 2, "n_actions": 4}, cfg)
     layer = qnet.module[0].module[0]  # the MLP's one linear layer: Q(s, ·) = its bias
     torch.nn.init.zeros_(layer.weight)
