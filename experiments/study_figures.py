@@ -342,10 +342,11 @@ def kde_patrol_map(
                           & (incidents["run_seed"] == path["run_seed"].iloc[0])
                           & (incidents["date"] == path["date"].iloc[0])]  # fmt: skip
         caught = shift["intercepted"].astype(str).str.lower() == "true"
+        seen = shift.x.between(x0, x1) & shift.y.between(y0, y1)  # the replay reads the city's
         ax.scatter(shift.x[~caught], shift.y[~caught], marker="x", s=22, color="#b00000",
-                   zorder=4, label=f"incident missed ({int((~caught).sum())})")  # fmt: skip
+                   zorder=4, label=_count_label("incident missed", ~caught, seen))  # fmt: skip
         ax.scatter(shift.x[caught], shift.y[caught], marker="*", s=80, color="lime",
-                   edgecolor="k", zorder=5, label=f"incident intercepted ({int(caught.sum())})")  # fmt: skip
+                   edgecolor="k", zorder=5, label=_count_label("incident intercepted", caught, seen))  # fmt: skip
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
@@ -355,6 +356,12 @@ def kde_patrol_map(
         ax.legend(loc="lower left", framealpha=0.9)
         fig.tight_layout()
         return _save(fig, out)
+
+
+def _count_label(what: str, chosen: pd.Series, seen: pd.Series) -> str:
+    """A marker's legend entry: how many, and how many of them lie beyond the map."""
+    n, beyond = int(chosen.sum()), int((chosen & ~seen).sum())
+    return f"{what} ({n}, {beyond} beyond the map)" if beyond else f"{what} ({n})"
 
 
 def map_shift(paths: pd.DataFrame, episodes: pd.DataFrame | None, scenario: str) -> pd.DataFrame:

@@ -187,3 +187,15 @@ def test_demo_page_opens_in_chromium(shifts: dict, chromium: str, tmp_path: Path
     assert len(seen.images) == 4 and all(seen.images.values()), seen.images
     assert seen.too_wide == [] and seen.scroll_width <= seen.page_width
     json.dumps(rows, default=float)  # the rows are what metrics.json holds
+
+
+def test_a_maps_incident_counts_say_how_many_lie_beyond_it() -> None:
+    """The replay reads the whole city's incidents: the legend counts those off the map."""
+    from experiments.study_figures import _count_label
+
+    missed = pd.Series([True, True, True, False])
+    on_map = pd.Series([True, False, False, True])
+    assert (
+        _count_label("incident missed", missed, on_map) == "incident missed (3, 2 beyond the map)"
+    )
+    assert _count_label("incident intercepted", ~missed, on_map) == "incident intercepted (1)"
