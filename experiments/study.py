@@ -77,7 +77,7 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
             for u in study_config.noise_trained_units(
                 p.units, exp.budget.train_noise, p.out, f"{s.key}/"
             ):
-                level = float(u.folder.name.rpartition("-noise")[2].partition("-seed")[0])
+                level = study_config.noise_trained_level(u.folder.name)
                 keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, level)
                 extra.append((u, {} if u.is_train else keys))
         if cfg.analysis == "cross-city":

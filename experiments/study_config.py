@@ -327,6 +327,11 @@ def noise_trained_name(algo: str, level: float) -> str:
     return f"{algo}-noise{level:g}"
 
 
+def noise_trained_level(run: str) -> float:
+    """The level of a ``noise_trained_name`` run folder (``<algo>-noise<L>-seed<k>``)."""
+    return float(run.rpartition("-noise")[2].partition("-seed")[0])
+
+
 def noise_trained_units(base: list[sweep.Unit], levels: tuple[float, ...], out: Path,
                         prefix: str) -> list[sweep.Unit]:  # fmt: skip
     """Each trained run of a sweep trained again at every level (``env.telemetry_noise``:
@@ -340,7 +345,7 @@ def noise_trained_units(base: list[sweep.Unit], levels: tuple[float, ...], out: 
             algo, _, seed = u.folder.name.rpartition("-seed")
             run = f"{noise_trained_name(algo, level)}-seed{seed}"
             train, ev = out / "noise-trained" / "train" / run, out / "noise-trained" / "eval" / run
-            argv = list(u.argv)
+            argv = list(u.argv)  # `agents train ... --set <sets>`: the sets come last
             argv[argv.index("--run-dir") + 1] = str(train)
             found.append(sweep.Unit(f"{prefix}noise-trained/train/{run}", train,
                                     (*argv, f"env.telemetry_noise={level:g}"),
