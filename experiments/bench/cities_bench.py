@@ -39,7 +39,8 @@ from experiments.bench._common import BenchResult
 from experiments.bench.nets_bench import DATES, _uniform_risk
 from patrol_io.scenario_file import is_built
 from patrol_sim.env import PatrolEnv
-from patrol_sim.traffic import TrafficRecordingError, record_traffic
+from patrol_sim.scenario import load_scenario
+from patrol_sim.traffic import TrafficRecordingError, check_shift, read_recording, record_traffic
 from sumo_nets.recipes import build_scenario
 
 CITIES = ("seattle-downtown", "dc-downtown")
@@ -271,8 +272,9 @@ def _ensure(name: str, build: Path, data: Path | None) -> Path:
     if not is_built(folder):
         build_scenario(name, build=build, data=data, seed=0)
     _uniform_risk(folder, DATES[name])
-    try:
-        PatrolEnv(folder, traffic="replay").close()
+    try:  # the bench drives DAY: a recording of other shifts only gets DAY recorded beside them
+        meta, _ = read_recording(load_scenario(folder))
+        check_shift(meta, "DAY")
     except TrafficRecordingError:
         record_traffic(folder, shifts=["DAY"], hours=RECORD_HOURS[name])
     return folder
