@@ -26,6 +26,8 @@ which are the held-out evaluation dates (``agents.episodes.split_dates``).
 
 from __future__ import annotations
 
+import hashlib
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -274,6 +276,7 @@ def expand(
                       f"-holdout{cfg.holdout_days}")  # fmt: skip
         if city.incidents:
             budget_key += "-real-incidents"
+        budget_key += _sets_key(cfg.sets)
         key = f"{city.scenario}/{budget_key}"
         sets = [f"env.traffic={city.train_traffic}", f"env.obs_mode={cfg.obs_mode}",
                 f"env.shift={cfg.shift}", f"env.holdout_days={cfg.holdout_days}",
@@ -287,6 +290,20 @@ def expand(
             out=Path(runs_dir) / EXPERIMENTS_SUBDIR / SWEEPS_SUBDIR / key, jobs=jobs, ray=ray,
         ), key))  # fmt: skip
     return Expansion(cfg, b, sweeps)
+
+
+def _sets_key(sets: tuple[str, ...]) -> str:
+    """The config's own ``set:`` overrides in its sweeps' folder name, so that runs trained
+    with other settings (an action space, a warm start) never share a folder with the
+    defaults' runs: ``env.action_space=targets`` → ``-action_space-targets``."""
+    words = []
+    for item in sets:
+        key, _, value = item.partition("=")
+        words.append(re.sub(r"[^A-Za-z0-9._]+", "-", f"{key.rpartition('.')[2]}-{value}"))
+    name = "-".join(words)
+    if len(name) > 48:
+        name = hashlib.sha256("\n".join(sets).encode()).hexdigest()[:10]
+    return f"-{name}" if name else ""
 
 
 def _incidents_file(city: City, runs_dir: Path) -> str | None:

@@ -120,6 +120,20 @@ def test_the_paper_budget_shares_trained_runs_between_experiments(tmp_path: Path
     assert set(outs["noise"]) == {"seattle-downtown", "dc-downtown"}
 
 
+def test_a_configs_own_settings_keep_its_runs_apart_from_the_defaults(tmp_path: Path) -> None:
+    """transfer-targets trains in the `targets` action space: never in cross-city's folders."""
+    outs = {}
+    for name in ("cross-city", "transfer-targets"):
+        cfg = study_config.load(name)
+        exp = study_config.expand(cfg, "paper", runs_dir=tmp_path,
+                                  scenario_dirs=fake_city_dirs(cfg, "paper", tmp_path))  # fmt: skip
+        outs[name] = {s.city.scenario: s.settings.out for s in exp.sweeps}
+        assert all("env.action_space=targets" in s.settings.sets
+                   for s in exp.sweeps) == (name == "transfer-targets")  # fmt: skip
+    dc = outs["cross-city"]["dc-downtown"], outs["transfer-targets"]["dc-downtown"]
+    assert dc[1].name == f"{dc[0].name}-action_space-targets"
+
+
 def test_cross_city_evaluates_each_citys_runs_on_the_others_shifts(tmp_path: Path) -> None:
     from experiments import sweep
 
