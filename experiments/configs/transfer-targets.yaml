@@ -9,7 +9,7 @@
 title: "Transfer in the targets action space: Double DQN trained on each city, evaluated on every other"
 analysis: cross-city
 algos: [ddqn]
-heuristics: [oracle-plan, risk-tour, idleness, random]
+heuristics: [risk-tour, idleness, random]
 obs_mode: local
 set: [env.action_space=targets]
 shift: EVENING
@@ -43,4 +43,3 @@ budgets:
       - "dc-downtown is evaluated in replay (recorded edge speeds), not micro: a DC shift in micro takes over an hour; the report gives replay's measured fidelity"
 notes:
   - "native and transferred agents drive the same saved shifts of each city in the same traffic mode"
-  - "oracle-plan (it knows the shift's risk in advance) is the bound every policy is measured against"
