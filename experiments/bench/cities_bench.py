@@ -20,7 +20,8 @@
 - dc-city (8 600 junctions): decisions/s, the env's start and the peak resident memory
   of a process that holds one env, in ``DC_CITY_MODE``; each repeat in a fresh process.
 
-Scenarios without a recording get one first (`patrol nets traffic`, DAY shift).
+Scenarios without a DAY recording get one first (`patrol nets traffic`, DAY shift), beside
+the shifts already recorded (the experiments' EVENING ones).
 """
 
 from __future__ import annotations
