@@ -266,6 +266,25 @@ def test_an_experiment_draws_its_figures_and_maps_from_a_replayed_shift(tiny) ->
     assert any(n.startswith("maps: synthetic, episode 0 ") for n in s.notes), s.notes
 
 
+def test_a_learner_of_another_action_space_is_replayed_in_its_own(synthetic_build: Path,
+                                                                   tmp_path: Path) -> None:  # fmt: skip
+    """A config's `set:` trains in `targets` (transfer-targets does): the map's shift replays
+    the learner in `targets` and the risk tour beside it in `slots`, each its own env."""
+    config = tmp_path / "targets.yaml"
+    config.write_text(
+        TINY.replace("compare: []\n", "compare: []\nset: [env.action_space=targets]\n")
+    )
+    runs = tmp_path / "runs"
+    res = subprocess.run([*PATROL, *_run(config, runs, synthetic_build.parent.parent)],
+                         capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    with (runs / "experiments" / "targets" / "paths.csv").open() as fh:
+        paths = list(csv.DictReader(fh))
+    assert {r["policy"] for r in paths} == {"ddqn", "risk-tour"}
+    (train,) = (runs / "experiments" / "_sweeps" / "synthetic").glob("*-action_space-targets/train")
+    assert json.loads((train / "ddqn-seed0" / "run.json").read_text())["action_space"] == "targets"
+
+
 def test_a_rerun_that_runs_no_unit_keeps_the_recorded_shifts(tiny, tmp_path: Path,
                                                             capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
     config, done, build, _ = tiny
