@@ -202,7 +202,9 @@ def congestion_factor(table: pd.DataFrame) -> np.ndarray:
     *Moving* speed is distance over the time vehicles were not halted: the
     patrol-only simulation keeps the signals, which add their red time by
     themselves. *Uncongested* is the edge's 90th percentile of moving speed over
-    every recorded interval (quiet hours included): the patrol brakes for turns
+    every interval of ``table`` (the replay passes one shift's, quiet hours
+    included, so that a shift replays the same whichever others are recorded
+    beside it): the patrol brakes for turns
     and accelerates out of junctions by itself in the replay, so the factor
     carries only what other vehicles cost it.
     """
@@ -264,7 +266,6 @@ class SpeedReplay:
         self.edge_ids = list(edge_ids)
         self.free_speed = np.asarray(free_speed, dtype=float)
         self._table = table
-        self._factor = congestion_factor(table)
         self._by_shift: dict[str, np.ndarray] = {}
 
     @classmethod
@@ -295,7 +296,9 @@ class SpeedReplay:
         ok = j.notna().to_numpy()
         j = j[ok].astype(int).to_numpy()
         k = (rows["offset_s"].to_numpy()[ok] // self.period_s).astype(int)
-        factor = self._factor[(self._table["shift"] == shift).to_numpy()][ok]
+        # the shift's own intervals only: its replay does not move when another shift is
+        # recorded beside it (the cities bench adds a DAY hour to EVENING-only recordings)
+        factor = congestion_factor(rows)[ok]
         v = np.maximum(factor * self.free_speed[j], MIN_REPLAY_SPEED)
         speeds[k, j] = v
         self._by_shift[shift] = speeds

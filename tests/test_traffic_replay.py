@@ -165,3 +165,27 @@ def test_travel_times_now_read_the_replayed_speeds(recorded: Path) -> None:
         assert (expected < free - 1e-6).any()
     finally:
         env.close()
+
+
+def test_a_shift_replays_the_same_whichever_shifts_are_recorded_beside_it(
+    recorded: Path, tmp_path: Path
+) -> None:
+    """Recording DAY beside MIDNIGHT (as the cities bench does to the experiments' EVENING-only
+    recordings) must not move MIDNIGHT's replayed speeds: each shift's uncongested speeds come
+    from its own intervals."""
+    from patrol_sim.scenario import load_scenario
+    from patrol_sim.traffic import SpeedReplay, read_recording
+
+    copy = tmp_path / "synthetic"
+    shutil.copytree(recorded, copy)
+
+    def speeds(shift: str) -> np.ndarray:
+        meta, table = read_recording(load_scenario(copy))
+        edges = sorted(set(table["edge_id"]))
+        return SpeedReplay(meta, table, edges, np.full(len(edges), 15.0)).shift_speeds(shift)
+
+    alone = speeds(SHIFT)
+    record_traffic(copy, shifts=["DAY"], period_s=600, seed=0, hours=1.0)
+    assert sorted(read_recording(load_scenario(copy))[0]["shifts"]) == ["DAY", SHIFT]
+    assert (speeds("DAY") < 15.0).any()  # DAY's own traffic is there
+    np.testing.assert_array_equal(speeds(SHIFT), alone)
