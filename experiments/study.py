@@ -166,7 +166,7 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     figures, maps = figures_for(folder), maps_for(folder)
     summary = Summary(
         experiment=cfg.name, title=cfg.title, budget=budget,
-        command=_command(name, budget, runs_dir, jobs, ray), seeds=p.expansion.seeds,
+        command=_command(name, budget, runs_dir, jobs, ray, build_dir), seeds=p.expansion.seeds,
         scenarios=[c.scenario for c in b.cities], dates=_dates(p),
         traffic={c.scenario: f"train {c.train_traffic}, evaluate {c.eval_traffic}"
                  for c in b.cities},
@@ -182,9 +182,11 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     return lines, folder
 
 
-def _command(name: str, budget: str, runs_dir: Path, jobs: int, ray: str | None) -> str:
+def _command(name: str, budget: str, runs_dir: Path, jobs: int, ray: str | None,
+             build_dir: str | None = None) -> str:  # fmt: skip
     """The command line that reproduces the folder (a rerun skips what is done)."""
     argv = ["patrol", "experiments", "run", name, "--budget", budget, "--runs-dir", str(runs_dir)]
+    argv += ["--build-dir", str(build_dir)] if build_dir else []
     argv += ["--jobs", str(jobs)] if ray is None else ["--ray", *([ray] if ray else [])]
     return shlex.join(argv)
 

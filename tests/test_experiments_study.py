@@ -201,7 +201,7 @@ def tiny(synthetic_build: Path, tmp_path_factory: pytest.TempPathFactory):
 
 
 def test_an_experiment_writes_its_folder(tiny) -> None:
-    config, runs, _, stdout = tiny
+    config, runs, build, stdout = tiny
     folder = runs / "experiments" / "tiny"
     s = read_summary(folder)
     assert (s.experiment, s.budget, s.seeds, s.scenarios) == ("tiny", "quick", [0], ["synthetic"])
@@ -210,6 +210,7 @@ def test_an_experiment_writes_its_folder(tiny) -> None:
     assert s.dates["synthetic"]["held_out"] == ["2024-10-22", "2024-10-28"]
     assert set(s.dates["synthetic"]["eval"]) <= {f"2024-10-{d}" for d in range(22, 29)}
     assert s.command.startswith("patrol experiments run")
+    assert f"--build-dir {build}" in s.command  # the folder it read the city from
     with (folder / "curves.csv").open() as fh:
         curves = list(csv.DictReader(fh))
     assert list(curves[0]) == CURVE_COLUMNS
