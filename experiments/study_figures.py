@@ -441,6 +441,19 @@ def reference_rows(episodes: pd.DataFrame, *, vary: str) -> pd.DataFrame:
     return episodes[keep]
 
 
+def transfer_means(moved: pd.DataFrame) -> pd.DataFrame | None:
+    """Reward per (algorithm on evaluation city, trained where): ``native`` or ``from <city>``,
+    one bar per training city (with three cities, pooling them would hide which travels)."""
+    transferred = set(moved.loc[moved["trained_on"] != moved["scenario"], "algo"])
+    if not transferred:
+        return None
+    ev = moved[moved["algo"].isin(transferred)].copy()
+    ev["trained"] = np.where(ev["trained_on"] == ev["scenario"], "native",
+                             "from " + ev["trained_on"].astype(str))  # fmt: skip
+    ev["evaluated"] = ev["algo"].astype(str) + " on " + ev["scenario"].astype(str)
+    return policy_means(ev, ["evaluated", "trained"], "reward")
+
+
 def _episode_figures(
     episodes: pd.DataFrame, draw: Callable[[str, str, Callable[[Path], Path]], None]
 ) -> None:
@@ -450,17 +463,12 @@ def _episode_figures(
         draw("noise.png", "Reward and risk covered against telemetry noise level, mean and "
              "95 % CI (over seeds for learners, over shifts for heuristics).",
              lambda p: noise_curves(noisy, p))  # fmt: skip
-    moved = reference_rows(episodes, vary="trained_on")
-    transferred = set(moved.loc[moved["trained_on"] != moved["scenario"], "algo"])
-    if transferred:
-        ev = moved[moved["algo"].isin(transferred)].copy()
-        ev["trained"] = np.where(ev["trained_on"] == ev["scenario"], "native", "transferred")
-        ev["evaluated"] = ev["algo"].astype(str) + " on " + ev["scenario"].astype(str)
-        stats = policy_means(ev, ["evaluated", "trained"], "reward")
+    stats = transfer_means(reference_rows(episodes, vary="trained_on"))
+    if stats is not None:
         draw("transfer.png", "Cross-city transfer: reward on the evaluation city of agents "
-             "trained there (native) and on the other city (transferred, no retraining); "
+             "trained there (native) and on each other city (from …, no retraining); "
              "95 % CI over seeds.", partial(
-                 grouped_bars, stats, group="evaluated", bar="trained",
+                 grouped_bars, stats, group="evaluated", bar="trained", order=["native"],
                  ylabel=METRIC_WORDS["reward"], title="Native vs transferred agents"))  # fmt: skip
     forecast = reference_rows(episodes, vary="forecaster")
     if (forecast["forecaster"] != "scenario").any():  # the sweep's own rows are not a source

@@ -26,6 +26,7 @@ from experiments.study_figures import (
     lorenz_gini,
     lorenz_points,
     policy_bars,
+    transfer_means,
 )
 from experiments.study_report import build_report
 from patrol_sim.env import PatrolEnv
@@ -106,6 +107,23 @@ def test_figures_follow_what_the_csvs_vary(tmp_path: Path) -> None:
     ep[keep].to_csv(folder / sf.EPISODES_FILE, index=False)
     drawn = {Path(f.path).stem for f in figures_for(folder)}
     assert drawn == {"learning_curves", "lorenz", "zone_hours"}
+
+
+def test_transfer_bars_keep_each_training_city_apart() -> None:
+    """Three cities: the bars on one city are its native runs and one per city trained on."""
+    rows = [{"trained_on": src, "scenario": dst, "algo": "ddqn", "run_seed": seed,
+             "episode": k, "reward": base + seed + k}
+            for src, dst, base in (("a", "a", 100.0), ("b", "a", 50.0), ("c", "a", 10.0),
+                                   ("a", "b", 70.0), ("b", "b", 90.0))
+            for seed in (0, 1) for k in (0, 1)]  # fmt: skip
+    stats = transfer_means(pd.DataFrame(rows))
+    assert stats is not None
+    got = {(r.evaluated, r.trained): r.mean for r in stats.itertuples()}
+    assert got == {("ddqn on a", "native"): 101.0, ("ddqn on a", "from b"): 51.0,
+                   ("ddqn on a", "from c"): 11.0, ("ddqn on b", "native"): 91.0,
+                   ("ddqn on b", "from a"): 71.0}  # fmt: skip
+    native_only = pd.DataFrame([r for r in rows if r["trained_on"] == r["scenario"]])
+    assert transfer_means(native_only) is None
 
 
 def test_zone_hours_are_the_risk_tables_mean_per_hour_of_day(tmp_path: Path) -> None:
