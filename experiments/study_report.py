@@ -163,7 +163,8 @@ def _fidelity(exps: list[Experiment], runs_dir: Path) -> tuple[list[list[str]], 
                      "not measured" if same is None else ("yes" if same else "no"),
                      when if metrics else "—"])  # fmt: skip
     note = (f"From {path} (`make bench`: the cities bench drives the same paths in micro and "
-            "in each faster mode; docs/benchmarks.md).") if metrics else (
+            "in each faster mode, on windows of the DAY shift, whichever shift the experiments "
+            "ran; docs/benchmarks.md).") if metrics else (
             f"No cities bench in {path.parent}: `make bench RUNS_DIR={runs_dir}` measures what "
             "each faster mode gives up against micro (docs/benchmarks.md has the last figures).")  # fmt: skip
     return rows, note
