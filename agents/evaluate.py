@@ -132,18 +132,23 @@ def action_space(policy: Policy) -> str:
     return "slots"
 
 
-def _env_for(policy: Policy) -> Any:
-    """The worker's env, made again (libsumo: one per process) for another action space."""
-    env = _WORKER["env"]
+def env_for(env: Any, scenario: str | Path, settings: dict[str, Any], policy: Policy) -> Any:
+    """``env`` where it acts in ``policy``'s action space; otherwise ``env`` closed and one
+    that does made (libsumo: one simulation per process)."""
     want = action_space(policy)
-    if env.cfg.action_space != want:
-        from patrol_sim.env import PatrolEnv
+    if env is not None and env.cfg.action_space == want:
+        return env
+    from patrol_sim.env import PatrolEnv
 
+    if env is not None:
         env.close()
-        env = _WORKER["env"] = PatrolEnv(
-            _WORKER["scenario"], **{**_WORKER["settings"], "action_space": want}
-        )
-    return env
+    return PatrolEnv(scenario, **{**settings, "action_space": want})
+
+
+def _env_for(policy: Policy) -> Any:
+    """The worker's env, made again for another action space."""
+    _WORKER["env"] = env_for(_WORKER["env"], _WORKER["scenario"], _WORKER["settings"], policy)
+    return _WORKER["env"]
 
 
 def _run_job(job: tuple[str, int, str, int]) -> dict[str, Any]:

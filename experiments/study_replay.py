@@ -40,11 +40,10 @@ def best_learner(episodes: list[dict[str, Any]], scenario: str,
 def record_city(folder: Path, sweep: PreparedSweep, traffic: str,
                 learner: tuple[str, int] | None) -> list[str]:  # fmt: skip
     """Replay episode 0 of the sweep's set with ``learner`` and the risk tour; who was drawn."""
-    from agents.evaluate import LearnedPolicy, action_space, env_settings, load_policy, play
+    from agents.evaluate import LearnedPolicy, env_for, env_settings, load_policy, play
     from experiments.agent_runs import saved_episode_set
     from experiments.episode_record import record_episode, record_zone_hours
     from patrol_io.scenario_file import risk_table_paths
-    from patrol_sim.env import PatrolEnv
 
     sdir = sweep.settings.scenario
     city = sdir.name
@@ -56,14 +55,15 @@ def record_city(folder: Path, sweep: PreparedSweep, traffic: str,
         drawn.append((algo, seed, load_policy(f"{algo}-seed{seed}={run}")))
     drawn.append((REFERENCE_HEURISTIC, 0, load_policy(REFERENCE_HEURISTIC)))
     learned = [p for _, _, p in drawn if isinstance(p, LearnedPolicy)]
-    settings = env_settings(learned, episodes)
-    for label, seed, policy in drawn:  # each in its own action space (the tour's: slots)
-        env = PatrolEnv(str(sdir), **{**settings, "action_space": action_space(policy)})
-        try:
+    settings, env = env_settings(learned, episodes), None
+    try:
+        for label, seed, policy in drawn:  # each in its own action space (the tour's: slots)
+            env = env_for(env, str(sdir), settings, policy)
             play(env, policy, episodes, EPISODE)
             record_episode(env, folder, scenario=city, policy=label, run_seed=seed)
-        finally:
-            env.close()  # libsumo: one simulation per process
+    finally:
+        if env is not None:
+            env.close()
     record_zone_hours(risk_table_paths(sdir)["zone_risk"], folder, scenario=city)
     return [f"{label} (seed {seed})" if label != REFERENCE_HEURISTIC else label
             for label, seed, _ in drawn]  # fmt: skip
