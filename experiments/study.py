@@ -62,8 +62,15 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
     dirs = {c.scenario: resolve_scenario(c.scenario, build_dir).resolve() for c in cities}
     exp = study_config.expand(cfg, budget, runs_dir=runs_dir, scenario_dirs=dirs, jobs=jobs,
                               ray=ray)  # fmt: skip
+    _check_variants(cfg, exp)
     sweeps = {s.city.scenario: prepare_sweep(s.settings, prefix=f"{s.key}/") for s in exp.sweeps}
     extra: list[tuple[sweep.Unit, dict[str, Any]]] = []
+    for v in cfg.variants:  # variant by variant over the cities: a stopped run has whole ones
+        for s in exp.sweeps:
+            p = sweeps[s.city.scenario]
+            native = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
+            for u in study_config.variant_units(p.units, (v,), p.out, f"{s.key}/"):
+                extra.append((u, {} if u.is_train else native))
     for s in exp.sweeps:
         p = sweeps[s.city.scenario]
         if cfg.analysis == "noise":
@@ -90,6 +97,21 @@ def plan(cfg: StudyConfig, budget: str, *, runs_dir: Path, build_dir: str | None
                     keys = _keys(other.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
                     extra.append((u, keys))
     return Plan(exp, sweeps, extra)
+
+
+def _check_variants(cfg: StudyConfig, exp: Expansion) -> None:
+    """Build every variant's training config, so that a bad override fails before any unit."""
+    from experiments.agent_runs import train_config
+
+    for v in cfg.variants:
+        for s in exp.sweeps:
+            for algo in cfg.algos:
+                try:
+                    train_config(algo, sets=[*s.settings.sets, *v.sets], seed=0,
+                                 shifts=s.settings.shifts)  # fmt: skip
+                except ValueError as exc:
+                    msg = f"{cfg.path}: variant {v.name!r} ({algo}): {exc}"
+                    raise study_config.StudyConfigError(msg) from exc
 
 
 def forecast_phase(p: Plan, budget: str, runs_dir: Path, *, jobs: int, ray: str | None,
@@ -209,6 +231,7 @@ def collect_episodes(p: Plan) -> list[dict[str, Any]]:
     wanted = set(cfg.algos) | set(cfg.heuristics) | set(cfg.forecast.get("steer", []))
     wanted |= {study_config.noise_trained_name(a, lvl) for a in cfg.algos
                for lvl in p.expansion.budget.train_noise}  # fmt: skip
+    wanted |= {n for a in cfg.algos for v in cfg.variants for n in v.policies(a)}
     sources: list[tuple[sweep.Unit, dict[str, Any]]] = []
     for s in p.expansion.sweeps:
         keys = _keys(s.city.scenario, s.city.scenario, s.city.eval_traffic, 1.0)
@@ -261,10 +284,10 @@ def record_fairness(p: Plan, folder: Path) -> list[str]:
 def collect_curves(p: Plan) -> list[dict[str, Any]]:
     """Reward per training shift of every trained run of the experiment."""
     rows = []
-    for city, s in p.sweeps.items():
-        for u in s.units:
-            if not u.is_train:
-                continue
+    trained = [(city, u) for city, s in p.sweeps.items() for u in s.units]
+    trained += [(u.name.split("/")[0], u) for u, _ in p.extra if "/variants/" in u.name]
+    for city, u in trained:
+        if u.is_train:
             algo, seed = _SEEDED.match(u.folder.name).groups()  # type: ignore[union-attr]
             for k, r in enumerate(_read_csv(u.folder / "episodes.csv")):
                 rows.append({"scenario": city, "policy": u.folder.name, "algo": algo,
@@ -294,6 +317,7 @@ def status(cfg: StudyConfig, budget: str, *, runs_dir: Path,
     units = [u for us in base.values() for u in us]
     for s in exp.sweeps:
         out, here = s.settings.out or Path(), base[s.city.scenario]
+        units += study_config.variant_units(here, cfg.variants, out, "")
         if cfg.analysis == "noise":
             units += study_config.noise_units(here, cfg.noise_levels(budget), out, "")
             units += study_config.noise_trained_units(here, exp.budget.train_noise, out, "")

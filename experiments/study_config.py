@@ -19,6 +19,10 @@ traffic modes. :func:`expand` turns one (config, budget) into sweep units
   the budget's ``train_noise`` levels every learner trained again at that level and
   evaluated there (its runs ``<algo>-noise<L>-seed<k>``).
 - ``cross-city``: every trained run of one city evaluated on the other's episode set.
+- ``variants`` (a ``compare`` experiment's ablations): every learner trained again with each
+  variant's ``set:`` overrides on top of the config's (an action space, an observation, a
+  warm start), and evaluated on the sweep's episode set, as policy ``<algo>_<variant>``; a
+  warm-started variant's imitation checkpoint beside it, as ``<algo>_<variant>_imitation``.
 
 Training dates are the scenario's window less its last ``holdout_days`` dates,
 which are the held-out evaluation dates (``agents.episodes.split_dates``).
@@ -76,6 +80,25 @@ class Budget:
 
 
 @dataclass(frozen=True)
+class Variant:
+    """An ablation of the config's learners: a name and the ``set:`` overrides it adds."""
+
+    name: str
+    sets: tuple[str, ...]
+
+    @property
+    def warm(self) -> bool:
+        """Whether it starts from demonstrations (its imitation checkpoint is evaluated too)."""
+        return any(s.replace(" ", "").startswith("warm_start.source=") and
+                   s.partition("=")[2].strip() != "none" for s in self.sets)  # fmt: skip
+
+    def policies(self, algo: str) -> tuple[str, ...]:
+        """The policy names it evaluates for ``algo``: the trained one, then its imitation."""
+        name = f"{algo}_{self.name}"
+        return (name, f"{name}_imitation") if self.warm else (name,)
+
+
+@dataclass(frozen=True)
 class Claim:
     """One of the study's claims and how to check it (``analysis`` reads the keys it knows)."""
 
@@ -98,6 +121,7 @@ class StudyConfig:
     shift: str = "EVENING"
     holdout_days: int = 7
     sets: tuple[str, ...] = ()
+    variants: tuple[Variant, ...] = ()
     claims: tuple[Claim, ...] = ()
     notes: tuple[str, ...] = ()
     forecast: dict[str, Any] = field(default_factory=dict)  # forecast-to-patrol's sources
@@ -197,13 +221,20 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
              f"budget {bname}: at least one seed and one episode")  # fmt: skip
     claims = tuple(Claim(c.pop("claim"), str(c.pop("study")), dict(c.pop("check", {})))
                    for c in raw.pop("claims", []))  # fmt: skip
+    variants = tuple(Variant(str(n), tuple(str(x) for x in (v or [])))
+                     for n, v in dict(raw.pop("variants", {}) or {}).items())  # fmt: skip
+    for v in variants:
+        need(analysis == "compare", f"variants are a compare experiment's ablations, not "
+             f"{analysis!r}'s")  # fmt: skip
+        need(bool(re.fullmatch(r"[a-z0-9_]+", v.name)) and bool(v.sets),
+             f"variant {v.name!r}: a name of a-z, 0-9 and _ with at least one `set:` override")  # fmt: skip
     cfg = StudyConfig(
         name=path.stem, title=raw.pop("title"), analysis=analysis, algos=algos,
         heuristics=heuristics, budgets=budgets, compare=tuple(compare),
         noise=tuple(float(x) for x in raw.pop("noise", [])),
         obs_mode=raw.pop("obs_mode", "local"), shift=raw.pop("shift", "EVENING"),
         holdout_days=int(raw.pop("holdout_days", 7)), sets=tuple(raw.pop("set", [])),
-        claims=claims, notes=tuple(raw.pop("notes", [])), forecast=dict(raw.pop("forecast", {})),
+        variants=variants, claims=claims, notes=tuple(raw.pop("notes", [])), forecast=dict(raw.pop("forecast", {})),
         path=path,
     )  # fmt: skip
     need(not raw, f"unknown keys {sorted(raw)}")
@@ -376,6 +407,40 @@ def noise_trained_units(base: list[sweep.Unit], levels: tuple[float, ...], out: 
                                     out / "logs" / f"eval-{run}.log",
                                     needs=f"{prefix}noise-trained/train/{run}",
                                     rows=frozenset((run, k) for _, k in e.rows),
+                                    policy=train / "policy.pt"))  # fmt: skip
+    return found
+
+
+def variant_units(base: list[sweep.Unit], variants: tuple[Variant, ...], out: Path,
+                  prefix: str) -> list[sweep.Unit]:  # fmt: skip
+    """Each trained run of a sweep trained again with every variant's overrides (its runs
+    ``<algo>_<variant>-seed<k>`` in ``<out>/variants/``), and its evaluation on the sweep's
+    shifts, a warm start's imitation checkpoint (``imitation.pt``) evaluated beside it."""
+    evals = {u.needs: u for u in base if u.needs}
+    found = []
+    for v in variants:
+        for u in base:
+            if not u.is_train or u.name not in evals:
+                continue
+            algo, _, seed = u.folder.name.rpartition("-seed")
+            run = f"{algo}_{v.name}-seed{seed}"
+            train, ev = out / "variants" / "train" / run, out / "variants" / "eval" / run
+            argv = list(u.argv)  # `agents train ... --set <sets>`: the sets come last
+            argv[argv.index("--run-dir") + 1] = str(train)
+            found.append(sweep.Unit(f"{prefix}variants/train/{run}", train, (*argv, *v.sets),
+                                    out / "logs" / f"train-{run}.log", cpus=u.cpus))  # fmt: skip
+            policies = [f"{run}={train}"]
+            if v.warm:
+                policies.append(f"{v.policies(algo)[1]}-seed{seed}={train / 'imitation.pt'}")
+            e = evals[u.name]
+            argv = list(_with_out(e.argv, ev))
+            at = argv.index("--policy") + 1
+            argv[at : at + 1] = policies
+            found.append(sweep.Unit(f"{prefix}variants/eval/{run}", ev, tuple(argv),
+                                    out / "logs" / f"eval-{run}.log",
+                                    needs=f"{prefix}variants/train/{run}",
+                                    rows=frozenset((p.partition("=")[0], k) for p in policies
+                                                   for _, k in e.rows),
                                     policy=train / "policy.pt"))  # fmt: skip
     return found
 

@@ -114,9 +114,10 @@ def _shift_values(rows: list[dict[str, Any]], policy: str, key: str = "reward") 
 
 def _compare(cfg: StudyConfig, budget: str, blocks: dict[tuple, list[dict[str, Any]]],
              claims: list[Claim]) -> list[str]:  # fmt: skip
-    md = ["## Paired t-tests (reward, the same saved shifts)", "",
-          "| city | a − b | shifts | t (df) | p | mean difference [95 % CI] | d_z |",
-          "|---|---|---|---|---|---|---|"]  # fmt: skip
+    md = ["## Paired t-tests (the same saved shifts)", "",
+          "| city | a − b | shifts | reward: t (df) | p | mean difference [95 % CI] | d_z | "
+          "risk covered / shift: difference [95 % CI] (p) | intercepted: difference [95 % CI] (p) |",
+          "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     tests: dict[tuple[str, str, str], stats.PairedTest] = {}
     for (scenario, trained_on, noise), block in blocks.items():
         if trained_on != scenario or float(noise) != 1.0:
@@ -125,13 +126,20 @@ def _compare(cfg: StudyConfig, budget: str, blocks: dict[tuple, list[dict[str, A
             va, vb = _shift_values(block, a), _shift_values(block, b)
             common = sorted(va.keys() & vb.keys())
             if len(common) < 2:
-                md.append(f"| {scenario} | {a} − {b} | {len(common)} | too few shifts to pair |||")
+                md.append(f"| {scenario} | {a} − {b} | {len(common)} | too few shifts to pair "
+                          "||||||")  # fmt: skip
                 continue
             t = stats.paired_t([va[k] for k in common], [vb[k] for k in common])
             tests[(scenario, a, b)] = t
+            more = []
+            for metric in ("risk_covered", "intercepted"):
+                ma, mb = _shift_values(block, a, metric), _shift_values(block, b, metric)
+                m = stats.paired_t([ma[k] for k in common], [mb[k] for k in common])
+                more.append(f"{m.mean_diff:.3g} [{m.ci[0]:.3g}, {m.ci[1]:.3g}] ({m.p:.2g})")
             md.append(f"| {scenario} | {a} − {b} | {t.n} | {t.t:.2f} ({t.df}) | {t.p:.2g} | "
-                      f"{t.mean_diff:.1f} [{t.ci[0]:.1f}, {t.ci[1]:.1f}] | {t.d_z:.2f} |")  # fmt: skip
-    md += ["", "Per shift, a learner's reward is the mean over its trained seeds.", ""]
+                      f"{t.mean_diff:.1f} [{t.ci[0]:.1f}, {t.ci[1]:.1f}] | {t.d_z:.2f} | "
+                      f"{' | '.join(more)} |")  # fmt: skip
+    md += ["", "Per shift, a learner's value is the mean over its trained seeds.", ""]
     for c in cfg.claims:
         a, b = c.check.get("better", ""), c.check.get("worse", "")
         found = {s: t for (s, x, y), t in tests.items() if (x, y) == (a, b)}

@@ -143,14 +143,24 @@ def units(
                 needs=f"{prefix}train/{run}",
                 rows=frozenset((run, e) for e in range(episodes)), policy=train / "policy.pt",
             ))  # fmt: skip
-    if heuristics:
-        ev = out / "eval" / "heuristics"
+    for name, group in heuristic_units(heuristics):
+        ev = out / "eval" / name
         found.append(Unit(
-            f"{prefix}eval/heuristics", ev, ("agents", "evaluate", "--policy", *heuristics, *on_set,
-            "--out", str(ev)), out / "logs" / "eval-heuristics.log",
-            rows=frozenset((h, e) for h in heuristics for e in range(episodes)),
+            f"{prefix}eval/{name}", ev, ("agents", "evaluate", "--policy", *group, *on_set,
+            "--out", str(ev)), out / "logs" / f"eval-{name}.log",
+            rows=frozenset((h, e) for h in group for e in range(episodes)),
         ))  # fmt: skip
     return found
+
+
+def heuristic_units(heuristics: list[str]) -> list[tuple[str, list[str]]]:
+    """(unit name, its heuristics): the five of :data:`SWEEP_HEURISTICS` named share one unit,
+    ``heuristics``, and any other (``oracle-plan``, minutes a shift) has its own, so that
+    adding it to a sweep never evaluates the five again (nor drops its rows from their unit)."""
+    light = [h for h in heuristics if h in SWEEP_HEURISTICS]
+    return ([("heuristics", light)] if light else []) + [
+        (h, [h]) for h in heuristics if h not in SWEEP_HEURISTICS
+    ]
 
 
 @dataclass

@@ -132,7 +132,9 @@ def write_table(p: PreparedSweep) -> list[Path]:
     if s.compare is not None:
         pairs = s.compare
     elif s.heuristics:
-        best = summarise(read_rows([p.out / "eval" / "heuristics"]))[0].policy
+        # the yardstick is the best of the heuristics' own unit (oracle-plan is the bound)
+        name = sweep.heuristic_units(s.heuristics)[0][0]
+        best = summarise(read_rows([p.out / "eval" / name]))[0].policy
         pairs = [(a, best) for a in s.algos]
     else:
         pairs = []
