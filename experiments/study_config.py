@@ -228,6 +228,10 @@ def _parse(path: Path, raw: dict[str, Any]) -> StudyConfig:
              f"{analysis!r}'s")  # fmt: skip
         need(bool(re.fullmatch(r"[a-z0-9_]+", v.name)) and bool(v.sets),
              f"variant {v.name!r}: a name of a-z, 0-9 and _ with at least one `set:` override")  # fmt: skip
+    named = {*algos, *heuristics, *(n for a in algos for v in variants for n in v.policies(a))}
+    for a, b in compare:
+        need(a in named and b in named, f"compare {a}:{b}: the pair must name the config's "
+             f"policies, of {sorted(named)}")  # fmt: skip
     cfg = StudyConfig(
         name=path.stem, title=raw.pop("title"), analysis=analysis, algos=algos,
         heuristics=heuristics, budgets=budgets, compare=tuple(compare),

@@ -98,6 +98,24 @@ def test_rerun_finishes_only_what_is_missing(local_sweep, tmp_path: Path,
     assert (out / "table/paired.md").read_text() == (done / "table/paired.md").read_text()
 
 
+def test_oracle_plan_joins_a_finished_sweep_in_a_unit_of_its_own(local_sweep,
+                                                                  synthetic_build: Path) -> None:  # fmt: skip
+    """The bound (minutes a shift) added to a finished sweep: the heuristics' unit stays
+    finished, and oracle-plan is the one unit left to run."""
+    from experiments.sweep import units
+
+    done, _ = local_sweep
+    found = units(done, scenario=synthetic_build, cpus={"ddqn": 1}, seeds=[0, 1],
+                  sets=["env.traffic=none"], shifts=1, heuristics=["idleness", "random",
+                  "oracle-plan"], episodes=2, seed=0)  # fmt: skip
+    by_name = {u.name: u for u in found}
+    assert by_name["eval/heuristics"].finished() == "metrics.json complete"
+    oracle = by_name["eval/oracle-plan"]
+    assert oracle.finished() is None and oracle.rows == {("oracle-plan", 0), ("oracle-plan", 1)}
+    assert oracle.argv[oracle.argv.index("--policy") + 1 :][:2] == ("oracle-plan", "--scenario")
+    assert [u.name for u in found if u.finished() is None] == ["eval/oracle-plan"]
+
+
 @pytest.mark.slow
 def test_a_retrained_run_is_evaluated_again(local_sweep, tmp_path: Path,
                                             synthetic_build: Path) -> None:  # fmt: skip

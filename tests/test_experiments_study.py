@@ -98,14 +98,19 @@ def test_every_shipped_config_expands_into_its_units(name: str, tmp_path: Path) 
                                 prefix=f"{s.key}/")  # fmt: skip
             trains = [u for u in units if u.is_train]
             assert len(trains) == len(cfg.algos) * b.seeds
-            assert len(units) == 2 * len(trains) + 1  # + the heuristics' evaluation
+            # + the heuristics' evaluation, and oracle-plan's where it is one of them
+            assert len(units) == 2 * len(trains) + 1 + ("oracle-plan" in cfg.heuristics)
+            variants = study_config.variant_units(units, cfg.variants, s.settings.out, "")
+            assert len(variants) == 2 * len(cfg.variants) * len(trains)
             if cfg.analysis == "noise":
                 levels = cfg.noise_levels(budget)
                 noisy = study_config.noise_units(units, levels, s.settings.out, "")
                 assert len(noisy) == (len(levels) - 1) * (len(units) - len(trains))
                 assert all(u.argv[-2] == "--noise" for u in noisy)
     if cfg.analysis == "compare":
-        assert cfg.compare and all(a in cfg.algos and b in cfg.algos for a, b in cfg.compare)
+        named = {*cfg.algos, *cfg.heuristics}
+        named |= {n for a in cfg.algos for v in cfg.variants for n in v.policies(a)}
+        assert cfg.compare and all(a in named and b in named for a, b in cfg.compare)
 
 
 def test_the_paper_budget_shares_trained_runs_between_experiments(tmp_path: Path) -> None:
@@ -370,6 +375,62 @@ def test_noise_trains_the_learners_again_at_a_level_and_pairs_them_with_the_clea
     config.write_text(config.read_text().replace("train_noise: [8]", "train_noise: [4]"))
     with pytest.raises(study_config.StudyConfigError, match="train_noise is for a noise"):
         study_config.load(config)
+
+
+def test_variants_retrain_each_learner_with_their_overrides_beside_the_configs_own(
+    tiny, tmp_path: Path
+) -> None:
+    """agents-ablations' variants: DDQN trained again in `drive` and warm-started in
+    `targets` (its imitation checkpoint evaluated too), each on the sweep's shifts beside the
+    tiny sweep's own DDQN (not trained again), paired with it in the table; a bad override
+    is refused, naming its variant, before any unit runs."""
+    from experiments import study
+
+    _, runs, build, _ = tiny
+    config = tmp_path / "tiny-variants.yaml"
+    config.write_text(TINY.replace("compare: []", """compare: ["ddqn_drive:ddqn", "ddqn_warm:ddqn_warm_imitation"]
+variants:
+  drive: [env.action_space=drive]
+  warm: [env.action_space=targets, warm_start.source=risk-tour, warm_start.shifts=1, warm_start.pretrain_steps=20]"""))  # fmt: skip
+    res = subprocess.run([*PATROL, *_run(config, runs, build, "--jobs", "2")],
+                         capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert _ran(res.stdout) == {f"variants/{k}/ddqn_{v}-seed0" for k in ("train", "eval")
+                                for v in ("drive", "warm")}  # fmt: skip
+    (sweep_dir,) = (runs / "experiments/_sweeps/synthetic").glob("*/variants")
+    trained = {v: json.loads((sweep_dir / f"train/ddqn_{v}-seed0/run.json").read_text())
+               for v in ("drive", "warm")}  # fmt: skip
+    assert {v: r["action_space"] for v, r in trained.items()} == {"drive": "drive",
+                                                                  "warm": "targets"}  # fmt: skip
+    folder = runs / "experiments" / "tiny-variants"
+    with (folder / "episodes.csv").open() as fh:
+        seen = {r["algo"] for r in csv.DictReader(fh)}
+    assert seen == {"ddqn", "ddqn_drive", "ddqn_warm", "ddqn_warm_imitation"}
+    with (folder / "curves.csv").open() as fh:
+        assert {r["algo"] for r in csv.DictReader(fh)} == {"ddqn", "ddqn_drive", "ddqn_warm"}
+    md = (folder / "table.md").read_text()
+    assert "| synthetic | ddqn_drive − ddqn | 2 | " in md
+    assert "| synthetic | ddqn_warm − ddqn_warm_imitation | 2 | " in md
+    assert "risk covered / shift: difference [95 % CI] (p)" in md
+    config.write_text(config.read_text().replace("action_space=drive", "action_space=jump"))
+    with pytest.raises(study_config.StudyConfigError, match="variant 'drive' \\(ddqn\\): .*jump"):
+        study.plan(study_config.load(config), "quick", runs_dir=runs, build_dir=str(build))
+
+
+def test_a_variant_needs_a_compare_experiment_and_a_pair_names_known_policies(
+    tmp_path: Path,
+) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(TINY.replace("analysis: compare", "analysis: noise\nnoise: [1, 2]")
+                   + "variants:\n  drive: [env.action_space=drive]\n")  # fmt: skip
+    with pytest.raises(study_config.StudyConfigError, match="variants are a compare"):
+        study_config.load(bad)
+    bad.write_text(TINY + "variants:\n  Drive: [env.action_space=drive]\n")
+    with pytest.raises(study_config.StudyConfigError, match="variant 'Drive': a name of a-z"):
+        study_config.load(bad)
+    bad.write_text(TINY.replace("compare: []", 'compare: ["ddqn_drive:ddqn"]'))
+    with pytest.raises(study_config.StudyConfigError, match="compare ddqn_drive:ddqn: "):
+        study_config.load(bad)
 
 
 @pytest.mark.slow
