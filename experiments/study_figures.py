@@ -186,10 +186,11 @@ def grouped_bars(
     ylabel: str,
     title: str,
     order: list[str] | None = None,
+    groups: list[str] | None = None,
 ) -> Path:
-    """Bars with 95 % CI whiskers: one cluster per ``group`` value, one bar per ``bar`` value
-    (in ``order``, then alphabetically)."""
-    groups = sorted(stats[group].astype(str).unique())
+    """Bars with 95 % CI whiskers: one cluster per ``group`` value (in ``groups``, else
+    alphabetically), one bar per ``bar`` value (in ``order``, then alphabetically)."""
+    groups = groups or sorted(stats[group].astype(str).unique())
     present = set(stats[bar].astype(str))
     bars = [b for b in order or [] if b in present] + sorted(present - set(order or []))
     width = 0.8 / len(bars)
@@ -200,7 +201,9 @@ def grouped_bars(
             sub = sub.set_index(sub[group].astype(str)).reindex(groups)
             x = np.arange(len(groups)) + (k - (len(bars) - 1) / 2) * width
             ax.bar(x, sub["mean"], width, yerr=sub["half"], capsize=3, label=b)
-        ax.set_xticks(np.arange(len(groups)), groups, rotation=20 if len(groups) > 4 else 0)
+        tilt = len(groups) > 4  # long names under many clusters: tilted, ending at their tick
+        ax.set_xticks(np.arange(len(groups)), groups, rotation=30 if tilt else 0,
+                      ha="right" if tilt else "center", rotation_mode="anchor")  # fmt: skip
         ax.set_ylabel(ylabel)
         ax.set_title(title)
         if len(bars) > 3:  # a row of entries under the axes, clear of the whiskers
@@ -457,7 +460,16 @@ def transfer_means(moved: pd.DataFrame) -> pd.DataFrame | None:
 def _episode_figures(
     episodes: pd.DataFrame, draw: Callable[[str, str, Callable[[Path], Path]], None]
 ) -> None:
-    """Noise curves, transfer bars and forecast bars: each where episodes.csv varies that key."""
+    """The held-out reward per policy; noise curves, transfer bars and forecast bars: each
+    where episodes.csv varies that key."""
+    native = reference_rows(episodes, vary="")
+    if native["algo"].nunique() > 1:
+        stats = policy_means(native, ["algo", "scenario"], "reward")
+        best_first = list(stats.groupby("algo")["mean"].mean().sort_values(ascending=False).index)
+        draw("reward.png", "Held-out reward per policy on each city's saved shifts (best "
+             "first), mean and 95 % CI (over seeds for learners, over shifts for heuristics).",
+             partial(grouped_bars, stats, group="algo", bar="scenario", groups=best_first,
+                     ylabel=METRIC_WORDS["reward"], title="Held-out reward"))  # fmt: skip
     noisy = reference_rows(episodes, vary="noise")
     if noisy["noise"].nunique() > 1:
         draw("noise.png", "Reward and risk covered against telemetry noise level, mean and "
