@@ -103,7 +103,7 @@ sweep: $(STAMP)
 # RUNS_DIR/experiments/<name>/; BUDGET=quick|medium|paper; JOBS and RAY as for sweep. A rerun finishes
 # what a stopped one left. paper-quick: every experiment at the quick budget (synthetic city).
 BUDGET      ?= quick
-EXPERIMENTS := dqn-vs-ddqn ddqn-vs-ppo baselines cross-city noise fairness forecast-to-patrol transfer-targets
+EXPERIMENTS := dqn-vs-ddqn ddqn-vs-ppo baselines cross-city noise fairness forecast-to-patrol transfer-targets agents-ablations
 RAY_FLAG     = $(if $(filter local,$(RAY)),--ray,$(if $(RAY),--ray $(RAY)))
 .PHONY: experiments-list paper-quick paper real-cities $(EXPERIMENTS)
 $(EXPERIMENTS): $(STAMP)
