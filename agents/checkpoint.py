@@ -35,6 +35,7 @@ def env_layout(env: Any) -> dict[str, Any]:
         "scenario": env.scenario.name,
         "obs_mode": env.cfg.obs_mode,
         "action_space": env.cfg.action_space,
+        "target_scale": env.cfg.target_scale,
         "obs_dim": int(env.observation_space["observation"].shape[0]),
         "n_actions": int(env.n_actions),
         "k_slots": int(env.K),
@@ -46,7 +47,7 @@ def env_layout(env: Any) -> dict[str, Any]:
 
 
 # what a layout written before the key existed meant
-LAYOUT_DEFAULTS = {"action_space": "slots"}
+LAYOUT_DEFAULTS = {"action_space": "slots", "target_scale": "network"}
 
 
 def layout_value(layout: dict[str, Any], key: str) -> Any:
@@ -56,7 +57,8 @@ def layout_value(layout: dict[str, Any], key: str) -> Any:
 
 def check_layout(saved: dict[str, Any], current: dict[str, Any], *, path: str | Path) -> None:
     """Refuse a checkpoint whose observation or action layout differs from the env's."""
-    keys = ("obs_mode", "action_space", "k_slots", "n_actions", "junctions", "zones", "obs_dim")
+    keys = ("obs_mode", "action_space", "target_scale", "k_slots", "n_actions", "junctions",
+            "zones", "obs_dim")  # fmt: skip
     diffs = [
         f"{k}: checkpoint {layout_value(saved, k)!r}, scenario {layout_value(current, k)!r}"
         for k in keys
@@ -66,7 +68,7 @@ def check_layout(saved: dict[str, Any], current: dict[str, Any], *, path: str | 
         msg = (
             f"{path} was trained on {saved.get('scenario')!r} with another observation/action "
             f"layout than {current.get('scenario')!r} gives: " + "; ".join(diffs) + ". "
-            "Evaluate it with the obs_mode, action_space and k_slots it was trained with; a 'paper'-mode "
+            "Evaluate it with the obs_mode, action_space, target_scale and k_slots it was trained with; a 'paper'-mode "
             "agent only runs on its own city (use obs_mode 'local' to transfer across cities)."
         )
         raise CheckpointError(msg)

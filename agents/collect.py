@@ -47,6 +47,7 @@ def env_settings(cfg: TrainConfig, *, dates: list[str] | None = None) -> dict[st
     settings: dict[str, Any] = {
         "obs_mode": e.obs_mode,
         "action_space": e.action_space,
+        "target_scale": e.target_scale,
         "shift": e.shift,
         "k_slots": e.k_slots,
         "traffic": e.traffic,

@@ -23,6 +23,7 @@ import yaml
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 TRAFFIC_MODES = ("micro", "replay", "none")
 ACTION_SPACES = ("slots", "drive", "targets")
+TARGET_SCALES = ("network", "decision")  # patrol_sim.actions.targets
 DEMO_SOURCES = ("none", "risk-tour")
 
 
@@ -42,6 +43,9 @@ class EnvSection:
     action_space: str = "slots"
     """slots (exits × scan, plus dwell), drive (exits only) or targets (one of the risk
     tour's K best targets, driven as one semi-MDP step): docs/environment.md"""
+    target_scale: str = "network"
+    """targets: each target's risk and score over the network's risk scale (network) or over
+    the decision's best target's (decision: the same range on every city)"""
     shift: str = "EVENING"
     k_slots: int = 6
     holdout_days: int = 7
@@ -60,6 +64,11 @@ class EnvSection:
             raise ConfigError(msg)
         if self.traffic not in TRAFFIC_MODES:
             msg = f"env.traffic must be one of {list(TRAFFIC_MODES)}, not {self.traffic!r}"
+            raise ConfigError(msg)
+        if self.target_scale not in TARGET_SCALES:
+            msg = (
+                f"env.target_scale must be one of {list(TARGET_SCALES)}, not {self.target_scale!r}"
+            )
             raise ConfigError(msg)
         if self.action_space not in ACTION_SPACES:
             msg = (

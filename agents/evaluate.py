@@ -174,7 +174,7 @@ def evaluate(
 
     Every policy is loaded and every checkpoint checked against the scenario here
     first, so a bad name or a checkpoint that does not fit fails before any worker
-    starts. The env takes the checkpoints' ``obs_mode`` and ``k_slots`` unless
+    starts. The env takes the checkpoints' ``obs_mode``, ``k_slots`` and ``target_scale`` unless
     ``env_overrides`` sets them, and each policy's action space (:func:`action_space`).
     """
     loaded = [load_policy(spec, seed=seed, act=act) for spec in policies]
@@ -205,8 +205,8 @@ def env_settings(
 ) -> dict[str, Any]:
     """The evaluation env's settings: the episode set's, the checkpoints' layout, overrides."""
     settings = {"shift": episodes.shift, **episodes.env, **(overrides or {})}
-    for key in ("obs_mode", "k_slots"):
-        values = {p.layout[key] for p in learned}
+    for key in ("obs_mode", "k_slots", "target_scale"):
+        values = {checkpoint.layout_value(p.layout, key) for p in learned}
         if key in settings or not values:
             continue
         if len(values) > 1:

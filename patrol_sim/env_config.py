@@ -20,6 +20,9 @@ class EnvConfig:
     obs_mode: str = "local"  # local | reach (local + what each exit leads to) | paper
     # slots (exits × scan, plus dwell) | drive (exits only) | targets (the risk tour's K best)
     action_space: str = "slots"
+    # targets: each target's unwatched risk and score over the network's risk scale (network:
+    # ρ99·I_cap) or over the decision's best target's (decision: scale-free across cities)
+    target_scale: str = "network"
     k_slots: int = 6  # direction slots; must cover the widest junction
     dwell_s: float = 300.0  # Koper stop length
     scan_speed: float = 8.33  # m/s cap while scanning

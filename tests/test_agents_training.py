@@ -205,6 +205,14 @@ def test_checkpoint_with_another_layout_is_refused(tiny_ddqn: Path, synthetic_bu
             CheckpointError, match=r"action_space: checkpoint 'slots', scenario 'drive'"
         ):
             checkpoint.check_layout(old, agent.layout | {"action_space": "drive"}, path="x.pt")
+        # and on the network's risk scale: a scale-free `targets` agent is not evaluated on it
+        old = {k: v for k, v in agent.layout.items() if k != "target_scale"}
+        checkpoint.check_layout(old, agent.layout | {"target_scale": "network"}, path="x.pt")
+        with pytest.raises(
+            CheckpointError, match=r"target_scale: checkpoint 'decision', scenario 'network'"
+        ):
+            checkpoint.check_layout(agent.layout | {"target_scale": "decision"}, agent.layout,
+                                    path="x.pt")  # fmt: skip
     finally:
         wider.close()
         paper.close()

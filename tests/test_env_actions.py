@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from agents.baselines import make_policy
+from patrol_sim.actions.targets import N_TARGET_FEATURES
 from patrol_sim.env import Mode, PatrolEnv
 
 RISKY = {"n1_1-n2_1", "n1_1-n0_1"}  # two blocks of the crossroads carry risk, no other
@@ -131,3 +132,35 @@ def test_targets_mask_only_the_edges_worth_driving_to(crossroads_env) -> None:
         assert env.stats["invalid_actions"] == before + 1
         assert env.road.ids[env.current_edge()] in RISKY  # it drove to a target
         assert not (term or trunc)
+
+
+def _target_features(env: PatrolEnv, steps: int) -> np.ndarray:
+    """[decision, slot, feature] of ``steps`` decisions driving slot 0 from a fixed start."""
+    obs, _ = env.reset(seed=3, options={"date": "2024-10-01"})
+    seen = []
+    for _ in range(steps):
+        seen.append(obs["observation"][-N_TARGET_FEATURES * env.K :].reshape(env.K, -1))
+        obs, *_ = env.step(0)
+    return np.array(seen)
+
+
+def test_targets_decision_scale_is_the_network_scale_over_the_decisions_best(
+    synthetic_build: Path,
+) -> None:
+    """`target_scale: decision` (scale-free, for transfer): the same states give each target's
+    risk and score over the decision's largest — slot 0's score is 1 — and the same drive."""
+    got = {}
+    for scale in ("network", "decision"):
+        env = PatrolEnv(synthetic_build, action_space="targets", traffic="none",
+                        incidents="none", target_scale=scale)  # fmt: skip
+        try:
+            got[scale] = _target_features(env, 12)
+        finally:
+            env.close()
+    net, dec = got["network"], got["decision"]
+    assert not np.allclose(net[:, 0, 3], 1.0)  # on the network's scale, slot 0 is not 1
+    np.testing.assert_array_equal(dec[:, :, [0, 2]], net[:, :, [0, 2]])
+    for f in (1, 3):
+        best = net[:, :, f].max(axis=1, keepdims=True)
+        np.testing.assert_allclose(dec[:, :, f], net[:, :, f] / best, rtol=1e-5)
+    assert np.all(dec[:, 0, 3] == 1.0) and dec[:, :, [1, 3]].max() <= 1.0

@@ -11,7 +11,11 @@ at the same junctions. No scan, no dwell.
 
 With no target worth driving to (no risk anywhere), slot 0 takes the first exit,
 as the tour does. The action space adds per slot what the target is to the
-observation (:meth:`TargetActions.features`).
+observation (:meth:`TargetActions.features`): its unwatched risk and its score
+over the network's risk scale (``target_scale: network``), or over the decision's
+best target's (``decision``), so that a city of concentrated risk (Seattle's best
+targets reach 3–4× the synthetic city's largest values on the network scale) shows a
+learner the same range as the city it trained on.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from patrol_sim.actions.base import ActionSpace, Choice
 from patrol_sim.tour_search import RankedTargets, TargetRanking
 
 N_TARGET_FEATURES = 4
+TARGET_SCALES = ("network", "decision")
 
 
 class TargetActions(ActionSpace):
@@ -35,6 +40,10 @@ class TargetActions(ActionSpace):
         self.feature_dim = N_TARGET_FEATURES * self.n
         self.ranking = TargetRanking()
         self._value_ref = env.risk_scale * self.ranking.idle_cap_s  # ρ·min(I, I_cap) at its cap
+        self.scale = env.cfg.target_scale
+        if self.scale not in TARGET_SCALES:
+            msg = f"target_scale must be one of {list(TARGET_SCALES)}, not {self.scale!r}"
+            raise ValueError(msg)
         self._ranked: RankedTargets | None = None
         self._path: list[int] = []  # the path being driven, from the current edge on
         self._chosen = 0
@@ -79,7 +88,8 @@ class TargetActions(ActionSpace):
         return None
 
     def features(self) -> np.ndarray:
-        """Per slot: valid, the target's unwatched risk, the drive there, its score (~[0, 1])."""
+        """Per slot: valid, the target's unwatched risk, the drive there (÷ 10 min, ≤ 5), its
+        score; risk and score ÷ the network's scale, or ÷ the decision's largest (in [0, 1])."""
         assert self._ranked is not None
         ranked, env = self._ranked, self.env
         out = np.zeros((self.n, N_TARGET_FEATURES), dtype=np.float32)
@@ -88,8 +98,13 @@ class TargetActions(ActionSpace):
             risk = env.edge_risk_now()[e]
             value = risk * np.minimum(env.idleness_now()[e], self.ranking.idle_cap_s)
             drive = ranked.search.drive_s[e]
+            score = ranked.score[e] * 600.0
+            if self.scale == "network":
+                value, score = value / self._value_ref, score / self._value_ref
+            else:
+                value, score = value / max(value.max(), 1e-12), score / max(score.max(), 1e-12)
             out[: len(e), 0] = 1.0
-            out[: len(e), 1] = value / self._value_ref
+            out[: len(e), 1] = value
             out[: len(e), 2] = np.minimum(drive / 600.0, 5.0)
-            out[: len(e), 3] = ranked.score[e] * 600.0 / self._value_ref
+            out[: len(e), 3] = score
         return out.reshape(-1)
