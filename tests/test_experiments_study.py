@@ -381,7 +381,8 @@ def test_variants_retrain_each_learner_with_their_overrides_beside_the_configs_o
     tiny, tmp_path: Path
 ) -> None:
     """agents-ablations' variants: DDQN trained again in `drive` and warm-started in
-    `targets` (its imitation checkpoint evaluated too), each on the sweep's shifts beside the
+    `targets` on the decision's scale (its imitation checkpoint evaluated too, in an env of
+    that scale: the checkpoints' layout says which), each on the sweep's shifts beside the
     tiny sweep's own DDQN (not trained again), paired with it in the table; a bad override
     is refused, naming its variant, before any unit runs."""
     from experiments import study
@@ -391,7 +392,7 @@ def test_variants_retrain_each_learner_with_their_overrides_beside_the_configs_o
     config.write_text(TINY.replace("compare: []", """compare: ["ddqn_drive:ddqn", "ddqn_warm:ddqn_warm_imitation"]
 variants:
   drive: [env.action_space=drive]
-  warm: [env.action_space=targets, warm_start.source=risk-tour, warm_start.shifts=1, warm_start.pretrain_steps=20]"""))  # fmt: skip
+  warm: [env.action_space=targets, env.target_scale=decision, warm_start.source=risk-tour, warm_start.shifts=1, warm_start.pretrain_steps=20]"""))  # fmt: skip
     res = subprocess.run([*PATROL, *_run(config, runs, build, "--jobs", "2")],
                          capture_output=True, text=True, timeout=900)  # fmt: skip
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
@@ -402,6 +403,10 @@ variants:
                for v in ("drive", "warm")}  # fmt: skip
     assert {v: r["action_space"] for v, r in trained.items()} == {"drive": "drive",
                                                                   "warm": "targets"}  # fmt: skip
+    import yaml  # the warm run trained on the decision's scale, and was evaluated (above) in it
+
+    warm = yaml.safe_load((sweep_dir / "train/ddqn_warm-seed0/config.yaml").read_text())
+    assert warm["env"]["target_scale"] == "decision"
     folder = runs / "experiments" / "tiny-variants"
     with (folder / "episodes.csv").open() as fh:
         seen = {r["algo"] for r in csv.DictReader(fh)}
