@@ -388,30 +388,13 @@ def noise_trained_units(base: list[sweep.Unit], levels: tuple[float, ...], out: 
                         prefix: str) -> list[sweep.Unit]:  # fmt: skip
     """Each trained run of a sweep trained again at every level (``env.telemetry_noise``:
     ``TelemetryConfig.scaled``), and its evaluation at that level on the sweep's shifts."""
-    evals = {u.needs: u for u in base if u.needs}
     found = []
     for level in levels:
-        for u in base:
-            if not u.is_train or u.name not in evals:
-                continue
-            algo, _, seed = u.folder.name.rpartition("-seed")
+        for u, e, algo, seed in _trained(base):
             run = f"{noise_trained_name(algo, level)}-seed{seed}"
-            train, ev = out / "noise-trained" / "train" / run, out / "noise-trained" / "eval" / run
-            argv = list(u.argv)  # `agents train ... --set <sets>`: the sets come last
-            argv[argv.index("--run-dir") + 1] = str(train)
-            found.append(sweep.Unit(f"{prefix}noise-trained/train/{run}", train,
-                                    (*argv, f"env.telemetry_noise={level:g}"),
-                                    out / "logs" / f"train-{run}.log",
-                                    cpus=u.cpus))  # fmt: skip
-            e = evals[u.name]
-            argv = list(_with_out(e.argv, ev))
-            argv[argv.index("--policy") + 1] = f"{run}={train}"
-            found.append(sweep.Unit(f"{prefix}noise-trained/eval/{run}", ev,
-                                    (*argv, "--noise", f"{level:g}"),
-                                    out / "logs" / f"eval-{run}.log",
-                                    needs=f"{prefix}noise-trained/train/{run}",
-                                    rows=frozenset((run, k) for _, k in e.rows),
-                                    policy=train / "policy.pt"))  # fmt: skip
+            found += _retrained(u, e, out / "noise-trained", run, prefix,
+                                sets=(f"env.telemetry_noise={level:g}",),
+                                eval_args=("--noise", f"{level:g}"))  # fmt: skip
     return found
 
 
@@ -420,33 +403,45 @@ def variant_units(base: list[sweep.Unit], variants: tuple[Variant, ...], out: Pa
     """Each trained run of a sweep trained again with every variant's overrides (its runs
     ``<algo>_<variant>-seed<k>`` in ``<out>/variants/``), and its evaluation on the sweep's
     shifts, a warm start's imitation checkpoint (``imitation.pt``) evaluated beside it."""
-    evals = {u.needs: u for u in base if u.needs}
     found = []
     for v in variants:
-        for u in base:
-            if not u.is_train or u.name not in evals:
-                continue
-            algo, _, seed = u.folder.name.rpartition("-seed")
+        for u, e, algo, seed in _trained(base):
             run = f"{algo}_{v.name}-seed{seed}"
-            train, ev = out / "variants" / "train" / run, out / "variants" / "eval" / run
-            argv = list(u.argv)  # `agents train ... --set <sets>`: the sets come last
-            argv[argv.index("--run-dir") + 1] = str(train)
-            found.append(sweep.Unit(f"{prefix}variants/train/{run}", train, (*argv, *v.sets),
-                                    out / "logs" / f"train-{run}.log", cpus=u.cpus))  # fmt: skip
-            policies = [f"{run}={train}"]
-            if v.warm:
-                policies.append(f"{v.policies(algo)[1]}-seed{seed}={train / 'imitation.pt'}")
-            e = evals[u.name]
-            argv = list(_with_out(e.argv, ev))
-            at = argv.index("--policy") + 1
-            argv[at : at + 1] = policies
-            found.append(sweep.Unit(f"{prefix}variants/eval/{run}", ev, tuple(argv),
-                                    out / "logs" / f"eval-{run}.log",
-                                    needs=f"{prefix}variants/train/{run}",
-                                    rows=frozenset((p.partition("=")[0], k) for p in policies
-                                                   for _, k in e.rows),
-                                    policy=train / "policy.pt"))  # fmt: skip
+            imitation = (f"{v.policies(algo)[1]}-seed{seed}",) if v.warm else ()
+            found += _retrained(u, e, out / "variants", run, prefix, sets=v.sets,
+                                also=imitation)  # fmt: skip
     return found
+
+
+def _trained(base: list[sweep.Unit]) -> list[tuple[sweep.Unit, sweep.Unit, str, str]]:
+    """(training unit, its evaluation, algorithm, seed) of every evaluated run of a sweep."""
+    evals = {u.needs: u for u in base if u.needs}
+    return [(u, evals[u.name], *u.folder.name.rpartition("-seed")[::2])
+            for u in base if u.is_train and u.name in evals]  # fmt: skip
+
+
+def _retrained(u: sweep.Unit, e: sweep.Unit, folder: Path, run: str, prefix: str, *,
+               sets: tuple[str, ...], eval_args: tuple[str, ...] = (),
+               also: tuple[str, ...] = ()) -> list[sweep.Unit]:  # fmt: skip
+    """A sweep's training unit ``u`` again as ``run`` in ``folder``/train with more ``sets``,
+    and its evaluation ``e`` again on the new run (plus ``eval_args``); ``also``: policy
+    names of the new run's ``imitation.pt`` evaluated beside it."""
+    train, ev = folder / "train" / run, folder / "eval" / run
+    argv = list(u.argv)  # `agents train ... --set <sets>`: the sets come last
+    argv[argv.index("--run-dir") + 1] = str(train)
+    name = f"{prefix}{folder.name}/train/{run}"
+    trained = sweep.Unit(name, train, (*argv, *sets), folder.parent / "logs" / f"train-{run}.log",
+                         cpus=u.cpus)  # fmt: skip
+    policies = [f"{run}={train}", *(f"{a}={train / 'imitation.pt'}" for a in also)]
+    argv = list(_with_out(e.argv, ev))
+    at = argv.index("--policy") + 1
+    argv[at : at + 1] = policies
+    evaluated = sweep.Unit(f"{prefix}{folder.name}/eval/{run}", ev, (*argv, *eval_args),
+                           folder.parent / "logs" / f"eval-{run}.log", needs=name,
+                           rows=frozenset((p.partition("=")[0], k) for p in policies
+                                          for _, k in e.rows),
+                           policy=train / "policy.pt")  # fmt: skip
+    return [trained, evaluated]
 
 
 def transfer_units(source: list[sweep.Unit], target: list[sweep.Unit], out: Path,
