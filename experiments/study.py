@@ -155,23 +155,37 @@ def _keys(trained_on: str, scenario: str, traffic: str, noise: float) -> dict[st
 
 
 def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | None = None,
-                   jobs: int = 1, ray: str | None = None,
-                   say: sweep.Report = print) -> tuple[list[str], Path | None]:  # fmt: skip
+                   jobs: int = 1, ray: str | None = None, say: sweep.Report = print,
+                   partial: bool = False) -> tuple[list[str], Path | None]:  # fmt: skip
     """Run (or finish) the experiment; (lines saying what ran, its folder or None if a unit
-    failed: rerunning the same command finishes it)."""
+    failed: rerunning the same command finishes it). ``partial``: run nothing, and write the
+    folder from the units finished so far (an experiment of several sessions, halfway)."""
     from experiments.study_figures import figures_for  # matplotlib: only where figures are drawn
     from experiments.study_maps import maps_for
 
     t0 = time.perf_counter()
     cfg = study_config.load(name)
     p = plan(cfg, budget, runs_dir=runs_dir, build_dir=build_dir, jobs=jobs, ray=ray)
-    outcomes = execute(p.units, jobs=jobs, ray=ray, say=say)
-    if cfg.analysis == "forecast-to-patrol" and not failed(outcomes):
-        outcomes += forecast_phase(p, budget, runs_dir, jobs=jobs, ray=ray, say=say)
-    lines = sweep.summary(outcomes)
-    if failed(outcomes):
-        lines.append(f"experiment {cfg.name} not finished: rerun the same command to finish it")
-        return lines, None
+    partial_note = []
+    if partial:
+        if cfg.analysis == "forecast-to-patrol":
+            msg = (f"{cfg.name}: --partial cannot read forecast-to-patrol, whose forecast units "
+                   "are planned only once its sweeps have finished: run it without --partial")  # fmt: skip
+            raise study_config.StudyConfigError(msg)
+        p, total = finished_part(p), len(p.units)
+        outcomes: list[sweep.Outcome] = []
+        partial_note = [f"partial: {len(p.units)} of {total} units finished, the tables read "
+                        f"those alone (seeds and shifts as they say); `{_command(name, budget, runs_dir, jobs, ray, build_dir)}` "
+                        "finishes the rest"]  # fmt: skip
+        lines = [partial_note[0]]
+    else:
+        outcomes = execute(p.units, jobs=jobs, ray=ray, say=say)
+        if cfg.analysis == "forecast-to-patrol" and not failed(outcomes):
+            outcomes += forecast_phase(p, budget, runs_dir, jobs=jobs, ray=ray, say=say)
+        lines = sweep.summary(outcomes)
+        if failed(outcomes):
+            lines.append(f"experiment {cfg.name} not finished: rerun the same command to finish it")
+            return lines, None
     folder = experiment_dir(runs_dir, cfg.name)
     folder.mkdir(parents=True, exist_ok=True)
     episodes = collect_episodes(p)
@@ -180,11 +194,14 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
     _write_csv(folder / CURVES_FILE, CURVE_COLUMNS, curves)
     notes = record_fairness(p, folder) if cfg.analysis == "fairness" else []
     tables, claims, more = study_tables.analyse(cfg, budget, episodes, folder)
+    if partial:  # a claim is judged on the whole budget only
+        claims = [dataclasses.replace(c, verdict="not comparable") for c in claims]
     notes += more
     b = p.expansion.budget
     evaluated = {c.scenario: (p.sweeps[c.scenario], c.eval_traffic) for c in b.cities}
+    ran = partial or any(o.status == "ran" for o in outcomes)  # partial: another set of units
     notes += study_replay.record_shifts(folder, evaluated, episodes, cfg.algos,
-                                        anything_ran=any(o.status == "ran" for o in outcomes))  # fmt: skip
+                                        anything_ran=ran)  # fmt: skip
     figures, maps = figures_for(folder), maps_for(folder)
     summary = Summary(
         experiment=cfg.name, title=cfg.title, budget=budget,
@@ -193,7 +210,7 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
         traffic={c.scenario: f"train {c.train_traffic}, evaluate {c.eval_traffic}"
                  for c in b.cities},
         wall_s=time.perf_counter() - t0, tables=tables, figures=figures, maps=maps, claims=claims,
-        notes=[*cfg.notes_for(budget), *notes],
+        notes=[*partial_note, *cfg.notes_for(budget), *notes],
     )  # fmt: skip
     write_summary(folder, summary)
     write_run_info(folder, config={"experiment": cfg.name, "budget": budget,
@@ -202,6 +219,15 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
                    seed=0, inputs=[cfg.path, *[s.out / "episode_set.json" for s in p.sweeps.values()], *p.inputs])  # fmt: skip
     lines.append(f"wrote {folder}")
     return lines, folder
+
+
+def finished_part(p: Plan) -> Plan:
+    """The plan's finished units alone (an evaluation only with its training run finished)."""
+    done = {u.name for u in p.units if u.finished() is not None}
+    keep = [u.name for u in p.units if u.name in done and (u.needs is None or u.needs in done)]
+    sweeps = {c: dataclasses.replace(s, units=[u for u in s.units if u.name in keep])
+              for c, s in p.sweeps.items()}  # fmt: skip
+    return Plan(p.expansion, sweeps, [(u, k) for u, k in p.extra if u.name in keep], p.inputs)
 
 
 def _command(name: str, budget: str, runs_dir: Path, jobs: int, ray: str | None,

@@ -123,6 +123,11 @@ def _compare(cfg: StudyConfig, budget: str, blocks: dict[tuple, list[dict[str, A
         if trained_on != scenario or float(noise) != 1.0:
             continue
         for a, b in cfg.compare:
+            missing = {a, b} - {str(r["algo"]) for r in block}
+            if missing:  # a partial run's table (`--partial`): not evaluated yet
+                md.append(f"| {scenario} | {a} − {b} | 0 | no rows of {', '.join(sorted(missing))}"
+                          " yet ||||||")  # fmt: skip
+                continue
             va, vb = _shift_values(block, a), _shift_values(block, b)
             common = sorted(va.keys() & vb.keys())
             if len(common) < 2:

@@ -422,6 +422,30 @@ variants:
         study.plan(study_config.load(config), "quick", runs_dir=runs, build_dir=str(build))
 
 
+def test_a_partial_run_writes_the_tables_of_the_finished_units_and_runs_nothing(
+    tiny, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--partial, halfway through an experiment of several sessions: the tiny sweep's DDQN is
+    finished, its `drive` variant is not; the table shows DDQN, says the variant's pair has no
+    rows yet, and the summary says how much is done and which command finishes it."""
+    config, done, build, _ = tiny
+    runs = tmp_path / "runs"
+    shutil.copytree(done, runs)
+    config = tmp_path / "halfway.yaml"
+    config.write_text(TINY.replace("compare: []", 'compare: ["ddqn_drive:ddqn"]\nvariants:\n'
+                                   "  drive: [env.action_space=drive]"))  # fmt: skip
+    assert main(_run(config, runs, build, "--partial")) == 0
+    out = capsys.readouterr().out
+    assert "partial: 2 of 4 units finished" in out and "started" not in out
+    assert not list((runs / "experiments/_sweeps").glob("synthetic/*/variants/train/*"))
+    folder = runs / "experiments" / "halfway"
+    md = (folder / "table.md").read_text()
+    assert "\n| ddqn | 1 | 2 | " in md and "\n| ddqn_drive |" not in md
+    assert "| synthetic | ddqn_drive − ddqn | 0 | no rows of ddqn_drive yet |" in md
+    (note,) = [n for n in read_summary(folder).notes if n.startswith("partial: ")]
+    assert f"`patrol experiments run {config} --budget quick" in note
+
+
 def test_a_variant_needs_a_compare_experiment_and_a_pair_names_known_policies(
     tmp_path: Path,
 ) -> None:

@@ -2,7 +2,7 @@
 
 - ``run NAME [--budget quick|medium|paper] [--jobs N] [--ray [ADDRESS]]``: every unit of the
   config that is not finished, then ``RUNS_DIR/experiments/NAME/``; a killed run,
-  re-run, finishes the rest.
+  re-run, finishes the rest; ``--partial``: nothing run, the folder from the finished units.
 - ``list``: what each config runs, and how much of it is done.
 """
 
@@ -26,6 +26,9 @@ def register(verbs: argparse._SubParsersAction) -> None:
                    help="run the units as Ray tasks (a local instance without ADDRESS)")  # fmt: skip
     r.add_argument("--runs-dir", default="runs")
     r.add_argument("--build-dir", default=None)
+    r.add_argument("--partial", action="store_true",
+                   help="run nothing: write the tables, figures and summary from the units "
+                        "finished so far (a run of several sessions, halfway)")  # fmt: skip
     r.set_defaults(func=_run)
 
     ls = verbs.add_parser("list", help="what each experiment runs and what is done")
@@ -41,7 +44,7 @@ def _run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     lines, folder = run_experiment(args.name, args.budget, runs_dir=Path(args.runs_dir),
                                    build_dir=args.build_dir, jobs=args.jobs, ray=args.ray,
-                                   say=_say)  # fmt: skip
+                                   say=_say, partial=args.partial)  # fmt: skip
     for line in lines:
         print(line, flush=True)
     return 0 if folder else 1
