@@ -91,6 +91,7 @@ def test_figures_follow_what_the_csvs_vary(tmp_path: Path) -> None:
         f"figures/{n}.png"
         for n in (
             "learning_curves",
+            "reward",
             "noise",
             "transfer",
             "forecast_intercepted",
@@ -106,7 +107,7 @@ def test_figures_follow_what_the_csvs_vary(tmp_path: Path) -> None:
     keep = (ep["noise"] == 0) & (ep["forecaster"] == "stgcn") & (ep["trained_on"] == ep["scenario"])
     ep[keep].to_csv(folder / sf.EPISODES_FILE, index=False)
     drawn = {Path(f.path).stem for f in figures_for(folder)}
-    assert drawn == {"learning_curves", "lorenz", "zone_hours"}
+    assert drawn == {"learning_curves", "reward", "lorenz", "zone_hours"}  # several policies
 
 
 def test_transfer_bars_keep_each_training_city_apart() -> None:
@@ -179,7 +180,7 @@ def test_report_gathers_figures_claims_and_provenance(report: tuple[Path, Path])
 def test_report_opens_in_chromium(report: tuple[Path, Path], chromium: str) -> None:
     seen = check_page(chromium, report[0])
     assert seen.errors == []
-    assert len(seen.images) == 8 and all(seen.images.values()), seen.images
+    assert len(seen.images) == 9 and all(seen.images.values()), seen.images
     # every trace drawn: ≥ 1 band of roads by risk, the path, missed and intercepted incidents
     ((data, drawn),) = seen.maps.values()
     assert list(seen.maps) == ["map_crossroads.html"] and data == drawn >= 4, seen.maps
