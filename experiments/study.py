@@ -223,7 +223,7 @@ def run_experiment(name: str, budget: str, *, runs_dir: Path, build_dir: str | N
 
 def finished_part(p: Plan) -> Plan:
     """The plan's finished units alone (an evaluation only with its training run finished)."""
-    done = {u.name for u in p.units}
+    done = {u.name for u in p.units if u.finished() is not None}
     keep = [u.name for u in p.units if u.name in done and (u.needs is None or u.needs in done)]
     sweeps = {c: dataclasses.replace(s, units=[u for u in s.units if u.name in keep])
               for c, s in p.sweeps.items()}  # fmt: skip

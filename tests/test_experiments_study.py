@@ -426,22 +426,23 @@ def test_a_partial_run_writes_the_tables_of_the_finished_units_and_runs_nothing(
     tiny, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """--partial, halfway through an experiment of several sessions: the tiny sweep's DDQN is
-    finished, its `drive` variant is not; the table shows DDQN, says the variant's pair has no
-    rows yet, and the summary says how much is done and which command finishes it."""
+    finished, its variant `later` is not (the variants test trains others into the same
+    sweep); the table shows DDQN, says the variant's pair has no rows yet, and the summary
+    says how much is done and which command finishes it."""
     config, done, build, _ = tiny
     runs = tmp_path / "runs"
     shutil.copytree(done, runs)
     config = tmp_path / "halfway.yaml"
-    config.write_text(TINY.replace("compare: []", 'compare: ["ddqn_drive:ddqn"]\nvariants:\n'
-                                   "  drive: [env.action_space=drive]"))  # fmt: skip
+    config.write_text(TINY.replace("compare: []", 'compare: ["ddqn_later:ddqn"]\nvariants:\n'
+                                   "  later: [env.action_space=drive]"))  # fmt: skip
     assert main(_run(config, runs, build, "--partial")) == 0
     out = capsys.readouterr().out
     assert "partial: 2 of 4 units finished" in out and "started" not in out
-    assert not list((runs / "experiments/_sweeps").glob("synthetic/*/variants/train/*"))
+    assert not list((runs / "experiments/_sweeps").glob("synthetic/*/variants/*/ddqn_later-*"))
     folder = runs / "experiments" / "halfway"
     md = (folder / "table.md").read_text()
-    assert "\n| ddqn | 1 | 2 | " in md and "\n| ddqn_drive |" not in md
-    assert "| synthetic | ddqn_drive − ddqn | 0 | no rows of ddqn_drive yet |" in md
+    assert "\n| ddqn | 1 | 2 | " in md and "\n| ddqn_later |" not in md
+    assert "| synthetic | ddqn_later − ddqn | 0 | no rows of ddqn_later yet |" in md
     (note,) = [n for n in read_summary(folder).notes if n.startswith("partial: ")]
     assert f"`patrol experiments run {config} --budget quick" in note
 
