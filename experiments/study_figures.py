@@ -208,8 +208,9 @@ def grouped_bars(
         ax.set_title(title)
         if len(bars) > 3:  # a row of entries under the axes, clear of the whiskers
             ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=len(bars))
-        else:
-            ax.legend(loc="best", ncols=len(bars))
+        else:  # headroom above the tallest whisker, so that the legend covers no bar
+            ax.set_ylim(top=ax.get_ylim()[1] * 1.2)
+            ax.legend(loc="upper right", ncols=len(bars))
         ax.grid(axis="x", visible=False)
         fig.tight_layout()
         return _save(fig, out)
